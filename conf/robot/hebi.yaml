@@ -1,0 +1,24 @@
+# The modular kit, scaled after HEBI X-series hardware (see ../shared/NOTES.md).
+# Mounts: a hexagon of radius 0.176 m, each port pointing outward.
+name: hebi
+chassis:
+  size: [0.30, 0.35, 0.08]
+  mass: 3.4
+  mounts:
+    front_left: {x: 0.152, y: 0.088, yaw_deg: 30}
+    middle_left: {x: 0.0, y: 0.176, yaw_deg: 90}
+    back_left: {x: -0.152, y: 0.088, yaw_deg: 150}
+    front_right: {x: 0.152, y: -0.088, yaw_deg: -30}
+    middle_right: {x: 0.0, y: -0.176, yaw_deg: -90}
+    back_right: {x: -0.152, y: -0.088, yaw_deg: -150}
+leg:
+  hip_offset: 0.09
+  femur_length: 0.25
+  tibia_length: 0.30
+  foot_radius: 0.025
+  foot_friction: 1.2
+wheel:
+  arm_length: 0.125
+  wheel_radius: 0.10
+  wheel_width: 0.05
+  friction: 1.0

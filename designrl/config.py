@@ -1,0 +1,278 @@
+"""Typed configuration for every component, registered with Hydra's ConfigStore.
+
+The YAML files in ``conf/`` hold the values; these dataclasses are their schema, so an
+unknown key or a wrong type fails while the config is composed, before any simulator,
+Ray or MLflow starts. Below the command line only these plain objects are passed around.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from hydra.core.config_store import ConfigStore
+
+
+@dataclass
+class SlotConfig:
+    """One decision of the design MDP: a slot filled by one module on one or more mounts.
+
+    Attributes:
+        name: the slot's name, used in messages (``front``).
+        mounts: chassis mounts that receive the chosen module (two for a mirrored pair).
+    """
+
+    name: str = "front"
+    mounts: list[str] = field(default_factory=lambda: ["front_left", "front_right"])
+
+
+@dataclass
+class DesignSpaceConfig:
+    """Which designs exist and which of them are valid.
+
+    Attributes:
+        name: label recorded with runs and checkpoints.
+        modules: one letter per module type; the action space of the design MDP, in order.
+        module_kinds: letter -> physical module kind (``leg``, ``wheel`` or ``none``).
+        empty_module: the letter that leaves a slot deliberately unoccupied.
+        slots: slots in the order they are filled (front to back).
+        required: slots that must hold a module other than ``empty_module``.
+    """
+
+    name: str = "symmetric"
+    modules: list[str] = field(default_factory=lambda: ["l", "w", "n"])
+    module_kinds: dict[str, str] = field(
+        default_factory=lambda: {"l": "leg", "w": "wheel", "n": "none"}
+    )
+    empty_module: str = "n"
+    slots: list[SlotConfig] = field(default_factory=list)
+    required: list[str] = field(default_factory=lambda: ["front", "back"])
+
+
+@dataclass
+class MountConfig:
+    """A port on the chassis: position in the chassis frame and the outward direction."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw_deg: float = 0.0
+
+
+@dataclass
+class ChassisConfig:
+    """The shared hexagonal body (HEBI-based hardware: 3.4 kg with battery)."""
+
+    size: list[float] = field(default_factory=lambda: [0.30, 0.35, 0.08])
+    mass: float = 3.4
+    mounts: dict[str, MountConfig] = field(default_factory=dict)
+
+
+@dataclass
+class LegConfig:
+    """Three-joint leg: hip yaw, shoulder pitch, knee pitch; lengths in metres, masses in kg."""
+
+    hip_offset: float = 0.09
+    femur_length: float = 0.25
+    tibia_length: float = 0.30
+    link_width: float = 0.05
+    foot_radius: float = 0.025
+    hip_mass: float = 0.45
+    femur_mass: float = 0.45
+    tibia_mass: float = 0.2
+    foot_friction: float = 1.2
+    hip_limit: float = 1.2
+    shoulder_limit: float = 1.8
+    knee_limit: float = 2.6
+    hip_effort: float = 15.0
+    shoulder_effort: float = 25.0
+    knee_effort: float = 25.0
+    max_velocity: float = 9.0
+
+
+@dataclass
+class WheelConfig:
+    """Two-joint wheel module: a pitch joint holding the wheel arm, and the wheel drive."""
+
+    mount_offset: float = 0.08
+    arm_length: float = 0.125
+    lateral_offset: float = 0.045
+    wheel_radius: float = 0.10
+    wheel_width: float = 0.05
+    arm_mass: float = 0.45
+    wheel_mass: float = 0.5
+    friction: float = 1.0
+    lateral_friction_ratio: float = 0.6
+    pitch_limit: float = 1.5
+    pitch_effort: float = 25.0
+    drive_effort: float = 9.0
+    drive_max_velocity: float = 10.0
+
+
+@dataclass
+class RobotConfig:
+    """Dimensions, masses and limits of the modular kit."""
+
+    name: str = "hebi"
+    chassis: ChassisConfig = field(default_factory=ChassisConfig)
+    leg: LegConfig = field(default_factory=LegConfig)
+    wheel: WheelConfig = field(default_factory=WheelConfig)
+
+
+@dataclass
+class ObservationConfig:
+    """The fixed-size height grid the network sees, max-pooled from the height map."""
+
+    shape: list[int] = field(default_factory=lambda: [50, 20])
+    x_range: list[float] = field(default_factory=lambda: [-1.0, 15.0])
+    y_range: list[float] = field(default_factory=lambda: [-2.0, 2.0])
+
+
+@dataclass
+class TerrainConfig:
+    """A terrain preset (a distribution of block courses) or a height-map file.
+
+    Ranges are ``[low, high]``; each generated course draws its maximum block height and
+    minimum block distance from them with its seed, then places blocks by Poisson-disc
+    sampling. With ``file`` set, the generator settings are ignored.
+
+    Attributes:
+        name: preset label.
+        seed: seed of the course; the same seed gives the same height map.
+        file: ``.npy``, grayscale ``.png`` or text (``.txt``/``.csv``) height grid.
+        file_cell_size: metres per file cell.
+        file_height_scale: metres per unit (``.png``: metres at pixel value 255).
+        length, width, x_start: course extent in metres (x from ``x_start``, y centred).
+        cell_size: resolution of generated height maps.
+        max_block_height: range of the course's tallest block height.
+        min_block_distance: range of the Poisson-disc minimum distance between blocks.
+        block_size: range of block side lengths.
+        block_height_fraction: block height as a fraction of the course maximum.
+        start_clearance: radius around the start kept free of blocks.
+        observation: the network's height grid.
+    """
+
+    name: str = "mid"
+    seed: int = 0
+    file: str | None = None
+    file_cell_size: float = 0.05
+    file_height_scale: float = 1.0
+    length: float = 16.0
+    width: float = 4.0
+    x_start: float = -1.0
+    cell_size: float = 0.05
+    max_block_height: list[float] = field(default_factory=lambda: [0.07, 0.10])
+    min_block_distance: list[float] = field(default_factory=lambda: [0.3, 1.0])
+    block_size: list[float] = field(default_factory=lambda: [0.1, 1.0])
+    block_height_fraction: list[float] = field(default_factory=lambda: [0.25, 1.0])
+    start_clearance: float = 0.6
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+
+
+@dataclass
+class PerturbationConfig:
+    """Uniform perturbation of each trial's initial state (half-widths)."""
+
+    position: float = 0.05
+    yaw: float = math.pi / 8
+    joint: float = math.pi / 8
+
+
+@dataclass
+class SimConfig:
+    """PyBullet settings of one trial.
+
+    Attributes:
+        control_steps: controller steps per trial (the paper's 150).
+        control_dt: seconds per control step.
+        physics_substeps: physics steps per control step (time step = control_dt / this).
+        solver_iterations: PyBullet constraint solver iterations.
+        settle_steps: control steps holding the nominal pose before the trial's clock starts.
+        collision: terrain collision geometry, ``boxes`` or ``heightfield``.
+        ground_friction, block_friction: lateral friction of floor and blocks.
+        position_gain, velocity_gain: PyBullet position-control gains of joints.
+        flip_cos: a trial fails when the body's up axis has a z component below this.
+        trials: default trials per design evaluation.
+        perturbation: initial state perturbation.
+    """
+
+    control_steps: int = 150
+    control_dt: float = 1.0 / 12.0
+    physics_substeps: int = 10
+    solver_iterations: int = 10
+    settle_steps: int = 6
+    collision: str = "boxes"
+    ground_friction: float = 0.8
+    block_friction: float = 0.7
+    position_gain: float = 0.3
+    velocity_gain: float = 1.0
+    flip_cos: float = 0.0
+    trials: int = 3
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+
+
+@dataclass
+class ControllerConfig:
+    """The shared scripted controller (see ``designrl.control``).
+
+    Attributes:
+        name: controller label.
+        gait_frequency: gait cycles per second.
+        duty_factor: fraction of a cycle a leg is on the ground.
+        stride_amplitude: hip yaw swing half-width (rad).
+        stance_radius: horizontal foot distance from the shoulder (m).
+        stance_depth: foot depth below the shoulder in stance (m).
+        lift_height: foot lift during swing (m).
+        wheel_speed: wheel drive speed (rad/s).
+        wheel_turn_gain: differential fraction of wheel speed per unit turn command.
+        stride_turn_gain: differential fraction of stride per unit turn command.
+        lateral_gain: desired heading per metre of lateral offset (rad/m).
+        max_heading: largest heading the high-level part asks for (rad).
+        yaw_gain: turn command per radian of heading error.
+    """
+
+    name: str = "scripted"
+    gait_frequency: float = 1.2
+    duty_factor: float = 0.5
+    stride_amplitude: float = 0.35
+    stance_radius: float = 0.30
+    stance_depth: float = 0.20
+    lift_height: float = 0.12
+    wheel_speed: float = 9.0
+    wheel_turn_gain: float = 0.5
+    stride_turn_gain: float = 0.8
+    lateral_gain: float = 0.5
+    max_heading: float = 0.6
+    yaw_gain: float = 1.5
+
+
+@dataclass
+class AppConfig:
+    """Root config of every command.
+
+    Attributes:
+        design: the design to simulate (``simulate``), as module letters front to back.
+        output: ``table`` for people, ``json`` for programs.
+        seed: seed of trial perturbations.
+        trials: trials per design (``null``: ``sim.trials``).
+    """
+
+    design_space: DesignSpaceConfig = field(default_factory=DesignSpaceConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    design: str = "lwl"
+    output: str = "table"
+    seed: int = 0
+    trials: int | None = None
+
+
+def register_configs() -> None:
+    """Register the schemas so YAML in ``conf/`` is validated against them."""
+    store = ConfigStore.instance()
+    store.store(name="app_schema", node=AppConfig)
+    store.store(group="design_space", name="design_space_schema", node=DesignSpaceConfig)
+    store.store(group="robot", name="robot_schema", node=RobotConfig)
+    store.store(group="terrain", name="terrain_schema", node=TerrainConfig)
+    store.store(group="sim", name="sim_schema", node=SimConfig)
+    store.store(group="controller", name="controller_schema", node=ControllerConfig)

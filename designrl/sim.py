@@ -1,0 +1,313 @@
+"""The evaluator: one PyBullet DIRECT client that answers "how far does design d get over
+terrain t in N control steps?", averaged over trials from perturbed initial states.
+
+The client lives as long as the evaluator: the terrain is rebuilt only when its height map
+changes and the robot is reloaded only when the design changes (URDF files are written once
+per design into a private cache folder), so repeated evaluations pay only for physics.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from designrl.config import RobotConfig, SimConfig
+from designrl.control import BodyState, Controller, JointCommands
+from designrl.design import Design, DesignSpace
+from designrl.robot import RobotDescription, describe_robot
+from designrl.terrain import HeightMap, height_map_to_boxes
+
+FAIL_NON_FINITE = "non_finite"
+FAIL_FLIPPED = "flipped"
+FAIL_OFF_COURSE = "off_course"
+# A body this far below the floor has fallen off the course's edge.
+FALL_DEPTH = 0.5
+SPAWN_CLEARANCE = 0.03
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One trial: distance along +x (m) and, if it failed, why (its distance is the last
+    finite progress before the failure)."""
+
+    distance: float
+    failure: str | None = None
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """All trials of one design on one terrain."""
+
+    design: str
+    trials: tuple[TrialResult, ...]
+
+    @property
+    def distances(self) -> list[float]:
+        return [t.distance for t in self.trials]
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.distances))
+
+    @property
+    def min(self) -> float:
+        return float(np.min(self.distances))
+
+    @property
+    def max(self) -> float:
+        return float(np.max(self.distances))
+
+    @property
+    def failed(self) -> list[bool]:
+        return [t.failure is not None for t in self.trials]
+
+
+@dataclass
+class _LoadedRobot:
+    description: RobotDescription
+    body: int
+    position_joints: list[int]
+    velocity_joints: list[int]
+    position_forces: list[float]
+    velocity_forces: list[float]
+
+
+class Evaluator:
+    """Owns one PyBullet client; ``evaluate`` runs trials of a design on a terrain."""
+
+    def __init__(
+        self,
+        space: DesignSpace,
+        robot: RobotConfig,
+        sim: SimConfig,
+        controller: Controller,
+    ) -> None:
+        if sim.collision not in ("boxes", "heightfield"):
+            raise ValueError(f"sim.collision={sim.collision!r}: allowed: boxes, heightfield")
+        if sim.control_steps < 1 or sim.physics_substeps < 1 or sim.control_dt <= 0:
+            raise ValueError("sim.control_steps, physics_substeps and control_dt must be positive")
+        self.space = space
+        self.robot_config = robot
+        self.sim = sim
+        self.controller = controller
+        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        self.client.setGravity(0, 0, -9.81)
+        self.client.setTimeStep(sim.control_dt / sim.physics_substeps)
+        self.client.setPhysicsEngineParameter(numSolverIterations=sim.solver_iterations)
+        self._cache = Path(tempfile.mkdtemp(prefix="designrl-urdf-"))
+        self._terrain_key: str | None = None
+        self._terrain_bodies: list[int] = []
+        self._course: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._floor = 0.0
+        self._robot: _LoadedRobot | None = None
+
+    def close(self) -> None:
+        """Disconnect the client and remove the URDF cache."""
+        try:
+            self.client.disconnect()
+        except pybullet.error:
+            pass
+        shutil.rmtree(self._cache, ignore_errors=True)
+
+    def __enter__(self) -> Evaluator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- terrain -------------------------------------------------------------------------
+    def set_terrain(self, height_map: HeightMap) -> None:
+        """Build collision geometry for a height map, unless it is the one already built."""
+        key = height_map.key()
+        if key == self._terrain_key:
+            return
+        for body in self._terrain_bodies:
+            self.client.removeBody(body)
+        self._terrain_bodies = []
+        x0, x1 = height_map.x_range
+        y0, y1 = height_map.y_range
+        self._course = (x0, x1, y0, y1)
+        if self.sim.collision == "boxes":
+            self._build_boxes(height_map)
+        else:
+            self._build_heightfield(height_map)
+        for body in self._terrain_bodies:
+            self.client.changeDynamics(body, -1, lateralFriction=self.sim.block_friction)
+        self._terrain_bodies.insert(0, self._build_floor(height_map))
+        self._terrain_key = key
+
+    def _static_box(self, centre: tuple[float, float, float], half: tuple[float, float, float]
+                    ) -> int:
+        shape = self.client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
+        return self.client.createMultiBody(0, shape, -1, centre)
+
+    def _build_floor(self, height_map: HeightMap) -> int:
+        x0, x1, y0, y1 = self._course
+        self._floor = min(float(height_map.heights.min()), 0.0)
+        thickness = 0.5
+        body = self._static_box(
+            ((x0 + x1) / 2, (y0 + y1) / 2, self._floor - thickness / 2),
+            ((x1 - x0) / 2, (y1 - y0) / 2, thickness / 2),
+        )
+        self.client.changeDynamics(body, -1, lateralFriction=self.sim.ground_friction)
+        return body
+
+    def _build_boxes(self, height_map: HeightMap) -> None:
+        boxes, _ = height_map_to_boxes(height_map)
+        for box in boxes:
+            self._terrain_bodies.append(
+                self._static_box(
+                    (box.x, box.y, (box.z0 + box.z1) / 2),
+                    (box.size_x / 2, box.size_y / 2, (box.z1 - box.z0) / 2),
+                )
+            )
+
+    def _build_heightfield(self, height_map: HeightMap) -> None:
+        heights = height_map.heights
+        nx, ny = heights.shape
+        cell = height_map.cell_size
+        # Bullet's heightfield data is row-major with x fastest; vertices sit at cell centres.
+        shape = self.client.createCollisionShape(
+            pybullet.GEOM_HEIGHTFIELD,
+            meshScale=[cell, cell, 1.0],
+            heightfieldData=heights.T.ravel().tolist(),
+            numHeightfieldRows=nx,
+            numHeightfieldColumns=ny,
+        )
+        x0, x1, y0, y1 = self._course
+        # Bullet centres a heightfield at half its height range (see ../shared/NOTES.md).
+        z = (float(heights.max()) + float(heights.min())) / 2
+        self._terrain_bodies.append(
+            self.client.createMultiBody(0, shape, -1, ((x0 + x1) / 2, (y0 + y1) / 2, z))
+        )
+
+    # -- robot ---------------------------------------------------------------------------
+    def load_robot(self, design: Design) -> _LoadedRobot:
+        """Load a design, unless it is the one already loaded."""
+        if self._robot is not None and self._robot.description.design == design:
+            return self._robot
+        if self._robot is not None:
+            self.client.removeBody(self._robot.body)
+            self._robot = None
+        description = describe_robot(design, self.space, self.robot_config)
+        path = self._cache / f"{design}.urdf"
+        if not path.exists():
+            path.write_text(description.urdf)
+        body = self.client.loadURDF(str(path), useFixedBase=False)
+        index = {
+            self.client.getJointInfo(body, j)[1].decode(): j
+            for j in range(self.client.getNumJoints(body))
+        }
+        leg, wheel = self.robot_config.leg, self.robot_config.wheel
+        for name, j in index.items():
+            if name.endswith("_knee"):
+                self.client.changeDynamics(body, j, lateralFriction=leg.foot_friction)
+            elif name.endswith("_wheel_drive"):
+                self.client.changeDynamics(
+                    body, j, lateralFriction=wheel.friction,
+                    anisotropicFriction=[1.0, wheel.lateral_friction_ratio, 1.0],
+                )
+        efforts = {j: self.client.getJointInfo(body, j)[10] for j in index.values()}
+        position_joints = [index[n] for n in description.position_joints]
+        velocity_joints = [index[n] for n in description.velocity_joints]
+        self._robot = _LoadedRobot(
+            description,
+            body,
+            position_joints,
+            velocity_joints,
+            [efforts[j] for j in position_joints],
+            [efforts[j] for j in velocity_joints],
+        )
+        return self._robot
+
+    def _command(self, robot: _LoadedRobot, commands: JointCommands) -> None:
+        client = self.client
+        if robot.position_joints:
+            n = len(robot.position_joints)
+            client.setJointMotorControlArray(
+                robot.body, robot.position_joints, pybullet.POSITION_CONTROL,
+                targetPositions=commands.positions, forces=robot.position_forces,
+                positionGains=[self.sim.position_gain] * n,
+                velocityGains=[self.sim.velocity_gain] * n,
+            )
+        if robot.velocity_joints:
+            client.setJointMotorControlArray(
+                robot.body, robot.velocity_joints, pybullet.VELOCITY_CONTROL,
+                targetVelocities=commands.velocities, forces=robot.velocity_forces,
+            )
+
+    # -- trials --------------------------------------------------------------------------
+    def evaluate(
+        self, design: Design, height_map: HeightMap, trials: int, seed: int
+    ) -> EvaluationResult:
+        """Run ``trials`` trials of ``design`` on ``height_map``; deterministic in ``seed``."""
+        if trials < 1:
+            raise ValueError(f"trials={trials}: must be at least 1")
+        self.set_terrain(height_map)
+        robot = self.load_robot(design)
+        rng = np.random.default_rng(seed)
+        return EvaluationResult(
+            str(design), tuple(self._trial(robot, rng) for _ in range(trials))
+        )
+
+    def _reset(self, robot: _LoadedRobot, rng: np.random.Generator) -> None:
+        """Place the robot at a perturbed start and let it settle in its nominal pose."""
+        p = self.sim.perturbation
+        client = self.client
+        dx, dy = rng.uniform(-p.position, p.position, size=2)
+        yaw = rng.uniform(-p.yaw, p.yaw)
+        self.controller.reset(robot.description.modules)
+        # Spawned a little above its standing height so that no part starts in the floor.
+        spawn_z = self._floor + self.controller.standing_height() + SPAWN_CLEARANCE
+        client.resetBasePositionAndOrientation(
+            robot.body, (dx, dy, spawn_z),
+            client.getQuaternionFromEuler((0.0, 0.0, yaw)),
+        )
+        client.resetBaseVelocity(robot.body, (0, 0, 0), (0, 0, 0))
+        nominal = self.controller.nominal()
+        offsets = rng.uniform(-p.joint, p.joint, size=len(robot.position_joints))
+        for joint, angle, offset in zip(robot.position_joints, nominal.positions, offsets,
+                                        strict=True):
+            client.resetJointState(robot.body, joint, angle + offset, 0.0)
+        for joint in robot.velocity_joints:
+            client.resetJointState(robot.body, joint, 0.0, 0.0)
+        self._command(robot, nominal)
+        for _ in range(self.sim.settle_steps * self.sim.physics_substeps):
+            client.stepSimulation()
+
+    def _trial(self, robot: _LoadedRobot, rng: np.random.Generator) -> TrialResult:
+        self._reset(robot, rng)
+        client, sim, body = self.client, self.sim, robot.body
+        x_min, x_max, y_min, y_max = self._course
+        (x, y, z), _ = client.getBasePositionAndOrientation(body)
+        start_x = last_x = x
+        for step in range(sim.control_steps):
+            (x, y, z), (qx, qy, qz, qw) = client.getBasePositionAndOrientation(body)
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
+                    and math.isfinite(qw)):
+                return TrialResult(last_x - start_x, FAIL_NON_FINITE)
+            last_x = x
+            # z component of the body's up axis, from the quaternion.
+            if 1.0 - 2.0 * (qx * qx + qy * qy) < sim.flip_cos:
+                return TrialResult(x - start_x, FAIL_FLIPPED)
+            if not y_min < y < y_max or z < self._floor - FALL_DEPTH:
+                return TrialResult(x - start_x, FAIL_OFF_COURSE)
+            if x >= x_max:  # reached the end of the course: done, not failed
+                break
+            yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            self._command(robot, self.controller.act(BodyState(step * sim.control_dt, x, y, yaw)))
+            for _ in range(sim.physics_substeps):
+                client.stepSimulation()
+        (x, y, z), _ = client.getBasePositionAndOrientation(body)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            return TrialResult(last_x - start_x, FAIL_NON_FINITE)
+        if not y_min < y < y_max or z < self._floor - FALL_DEPTH:
+            return TrialResult(x - start_x, FAIL_OFF_COURSE)
+        return TrialResult(x - start_x)
