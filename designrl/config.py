@@ -94,18 +94,18 @@ class WheelConfig:
     """Two-joint wheel module: a pitch joint holding the wheel arm, and the wheel drive."""
 
     mount_offset: float = 0.08
-    arm_length: float = 0.125
+    arm_length: float = 0.195
     lateral_offset: float = 0.045
-    wheel_radius: float = 0.10
+    wheel_radius: float = 0.06
     wheel_width: float = 0.05
     arm_mass: float = 0.45
     wheel_mass: float = 0.5
     friction: float = 1.0
     lateral_friction_ratio: float = 0.6
     pitch_limit: float = 1.5
-    pitch_effort: float = 25.0
+    pitch_effort: float = 60.0
     drive_effort: float = 9.0
-    drive_max_velocity: float = 10.0
+    drive_max_velocity: float = 15.0
 
 
 @dataclass
@@ -225,21 +225,24 @@ class ControllerConfig:
         wheel_speed: wheel drive speed (rad/s).
         wheel_turn_gain: differential fraction of wheel speed per unit turn command.
         stride_turn_gain: differential fraction of stride per unit turn command.
+        leg_splay: fraction by which front and back legs turn from their mount direction
+            toward the side in their neutral pose (0: along the mount, 1: straight out).
         lateral_gain: desired heading per metre of lateral offset (rad/m).
         max_heading: largest heading the high-level part asks for (rad).
         yaw_gain: turn command per radian of heading error.
     """
 
     name: str = "scripted"
-    gait_frequency: float = 1.2
+    gait_frequency: float = 1.25
     duty_factor: float = 0.5
-    stride_amplitude: float = 0.35
+    stride_amplitude: float = 0.45
     stance_radius: float = 0.30
-    stance_depth: float = 0.20
-    lift_height: float = 0.12
-    wheel_speed: float = 9.0
+    stance_depth: float = 0.23
+    lift_height: float = 0.20
+    wheel_speed: float = 14.0
     wheel_turn_gain: float = 0.5
     stride_turn_gain: float = 0.8
+    leg_splay: float = 0.5
     lateral_gain: float = 0.5
     max_heading: float = 0.6
     yaw_gain: float = 1.5

@@ -72,6 +72,7 @@ def leg_ik(reach: float, depth: float, femur: float, tibia: float) -> tuple[floa
 class _Leg:
     side: int
     phase_offset: float
+    neutral_yaw: float
 
 
 class ScriptedController:
@@ -99,7 +100,9 @@ class ScriptedController:
             k = count[module.side]
             count[module.side] += 1
             offset = 0.5 * ((k + (0 if module.side > 0 else 1)) % 2)
-            legs.append((module.mount, _Leg(module.side, offset)))
+            # Splay turns front and back legs toward the side so their stride runs along x.
+            neutral = self._config.leg_splay * wrap_angle(module.side * math.pi / 2 - module.yaw)
+            legs.append((module.mount, _Leg(module.side, offset, neutral)))
         by_mount = dict(legs)
         self._legs = [by_mount[m.mount] for m in self._modules if m.kind == "leg"]
         has_legs = bool(self._legs)
@@ -116,9 +119,10 @@ class ScriptedController:
         shoulder, knee = self._stance
         positions: list[float] = []
         velocities: list[float] = []
+        legs = iter(self._legs)
         for module in self._modules:
             if module.kind == "leg":
-                positions.extend((0.0, shoulder, knee))
+                positions.extend((next(legs).neutral_yaw, shoulder, knee))
             else:
                 positions.append(0.0)
                 velocities.append(0.0)
@@ -168,7 +172,7 @@ class ScriptedController:
                 0.0, 1.0 + gait.side * (-config.stride_turn_gain) * turn
             )
             # Positive hip yaw moves a left foot backward and a right foot forward.
-            hip = -gait.side * amplitude * sweep
+            hip = gait.neutral_yaw - gait.side * amplitude * sweep
             hip = max(-leg.hip_limit, min(leg.hip_limit, hip))
             shoulder, knee = leg_ik(
                 config.stance_radius,

@@ -15,8 +15,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
+
+from designrl.quiet import quiet_c_output
+
+with quiet_c_output():
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 from designrl.config import RobotConfig, SimConfig
 from designrl.control import BodyState, Controller, JointCommands
@@ -30,6 +34,8 @@ FAIL_OFF_COURSE = "off_course"
 # A body this far below the floor has fallen off the course's edge.
 FALL_DEPTH = 0.5
 SPAWN_CLEARANCE = 0.03
+# Children per compound terrain body: PyBullet silently drops shapes past 16 in one array.
+BOXES_PER_BODY = 16
 
 
 @dataclass(frozen=True)
@@ -97,7 +103,8 @@ class Evaluator:
         self.robot_config = robot
         self.sim = sim
         self.controller = controller
-        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        with quiet_c_output():
+            self.client = BulletClient(connection_mode=pybullet.DIRECT)
         self.client.setGravity(0, 0, -9.81)
         self.client.setTimeStep(sim.control_dt / sim.physics_substeps)
         self.client.setPhysicsEngineParameter(numSolverIterations=sim.solver_iterations)
@@ -123,6 +130,11 @@ class Evaluator:
         self.close()
 
     # -- terrain -------------------------------------------------------------------------
+    @property
+    def terrain_bodies(self) -> tuple[int, ...]:
+        """PyBullet ids of the floor and the terrain geometry."""
+        return tuple(self._terrain_bodies)
+
     def set_terrain(self, height_map: HeightMap) -> None:
         """Build collision geometry for a height map, unless it is the one already built."""
         key = height_map.key()
@@ -160,14 +172,19 @@ class Evaluator:
         return body
 
     def _build_boxes(self, height_map: HeightMap) -> None:
+        # One static body holding every block as a child of a compound shape: hundreds of
+        # separate static bodies would each cost a multibody update per physics step.
         boxes, _ = height_map_to_boxes(height_map)
-        for box in boxes:
-            self._terrain_bodies.append(
-                self._static_box(
-                    (box.x, box.y, (box.z0 + box.z1) / 2),
-                    (box.size_x / 2, box.size_y / 2, (box.z1 - box.z0) / 2),
-                )
+        for start in range(0, len(boxes), BOXES_PER_BODY):
+            chunk = boxes[start : start + BOXES_PER_BODY]
+            shape = self.client.createCollisionShapeArray(
+                [pybullet.GEOM_BOX] * len(chunk),
+                halfExtents=[
+                    (b.size_x / 2, b.size_y / 2, (b.z1 - b.z0) / 2) for b in chunk
+                ],
+                collisionFramePositions=[(b.x, b.y, (b.z0 + b.z1) / 2) for b in chunk],
             )
+            self._terrain_bodies.append(self.client.createMultiBody(0, shape, -1, (0, 0, 0)))
 
     def _build_heightfield(self, height_map: HeightMap) -> None:
         heights = height_map.heights

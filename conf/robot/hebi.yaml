@@ -18,7 +18,12 @@ leg:
   foot_radius: 0.025
   foot_friction: 1.2
 wheel:
-  arm_length: 0.125
-  wheel_radius: 0.10
+  # Arm + radius = the legs' standing height (stance depth 0.23 + foot 0.025), so mixed
+  # designs stand level. A 6 cm wheel rolls over low blocks but cannot climb a tall step;
+  # the stiff pitch joint keeps the arm from folding back to ride up one.
+  arm_length: 0.195
+  wheel_radius: 0.06
+  pitch_effort: 60.0
   wheel_width: 0.05
   friction: 1.0
+  drive_max_velocity: 15.0

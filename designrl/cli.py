@@ -1,0 +1,183 @@
+"""Command line: ``designrl <command> [hydra overrides ...]``.
+
+This is the only module that sees Hydra or a DictConfig. It composes ``conf/`` with the
+user's overrides, converts the result into the typed ``AppConfig`` (which validates every
+key and type), runs the command, and turns every ``UsageError`` or config error into one
+line on stderr with exit code 2. Quick commands use Hydra's compose API, so they create no
+output folders.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from designrl.errors import UsageError
+
+CONF_DIR = Path(os.environ.get("DESIGNRL_CONF", Path(__file__).resolve().parent.parent / "conf"))
+USAGE = """usage: designrl <command> [key=value ...]
+
+commands:
+  simulate   simulate one design: design=lwl terrain=low terrain.seed=3 [output=json]
+  rank       simulate every valid design on a terrain and rank them [output=json]
+  bench sim  time the simulator against bare PyBullet (prints JSON)
+
+Overrides are Hydra's: terrain=<flat|low|mid|high|random>, terrain.file=PATH, trials=N, ...
+"""
+
+
+def _group_options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+
+
+def _one_line(error: BaseException) -> str:
+    """Hydra and OmegaConf errors span several lines; keep the lines that name the problem."""
+    message = str(error)
+    if error.__cause__ is not None and str(error.__cause__) not in message:
+        message += "\n" + str(error.__cause__)
+    keep = []
+    for line in message.splitlines():
+        line = line.strip()
+        if not line or line.startswith(("object_type", "reference_type", "To append", "    ")):
+            continue
+        if line not in keep:
+            keep.append(line)
+    return "; ".join(keep)
+
+
+def load_config(overrides: Sequence[str]) -> Any:
+    """Compose ``conf/`` with overrides and return the validated ``AppConfig``."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException, MissingConfigException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from designrl.config import register_configs
+
+    register_configs()
+    for override in overrides:
+        if "=" not in override:
+            raise UsageError(f"argument {override!r} is not a key=value override")
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            config = compose("config", overrides=list(overrides))
+        return OmegaConf.to_object(config)
+    except MissingConfigException as error:
+        text = str(error)
+        for group in ("design_space", "robot", "terrain", "sim", "controller"):
+            if f"'{group}/" in text:
+                bad = text.split(f"'{group}/", 1)[1].split("'", 1)[0]
+                allowed = ", ".join(_group_options(group))
+                raise UsageError(f"unknown {group} preset {bad!r} (allowed: {allowed})") from None
+        raise UsageError(_one_line(error)) from None
+    except (HydraException, OmegaConfBaseException, ValueError) as error:
+        raise UsageError(f"bad config: {_one_line(error)}") from None
+
+
+def _trials(config: Any) -> int:
+    trials = config.trials if config.trials is not None else config.sim.trials
+    if not 1 <= trials <= 1000:
+        raise UsageError(f"trials={trials}: must be between 1 and 1000")
+    return int(trials)
+
+
+def _output(config: Any) -> str:
+    if config.output not in ("table", "json"):
+        raise UsageError(f"output={config.output!r}: allowed: table, json")
+    return str(config.output)
+
+
+def run_simulate(overrides: Sequence[str]) -> int:
+    from designrl.evaluation_io import terrain_summary
+    from designrl.factory import make_design_space, make_evaluator
+    from designrl.terrain import make_height_map
+
+    config = load_config(overrides)
+    output, trials = _output(config), _trials(config)
+    space = make_design_space(config)
+    design = space.parse(str(config.design))
+    height_map = make_height_map(config.terrain)
+    with make_evaluator(config, space) as evaluator:
+        result = evaluator.evaluate(design, height_map, trials, config.seed)
+    if output == "json":
+        print(json.dumps({
+            "design": result.design,
+            "terrain": terrain_summary(config.terrain, height_map),
+            "trials": [round(d, 4) for d in result.distances],
+            "mean": round(result.mean, 4),
+            "min": round(result.min, 4),
+            "max": round(result.max, 4),
+            "failed": result.failed,
+        }))
+    else:
+        print(f"design {result.design} on {terrain_summary(config.terrain, height_map)['label']}")
+        for i, trial in enumerate(result.trials):
+            note = f"  (failed: {trial.failure})" if trial.failure else ""
+            print(f"  trial {i + 1}: {trial.distance:6.2f} m{note}")
+        print(f"  mean {result.mean:.2f} m, min {result.min:.2f}, max {result.max:.2f}")
+    return 0
+
+
+def run_rank(overrides: Sequence[str]) -> int:
+    from designrl.evaluation_io import format_ranking, ranking_json, terrain_summary
+    from designrl.factory import make_design_space, make_evaluator
+    from designrl.ranking import rank_designs
+    from designrl.terrain import make_height_map
+
+    config = load_config(overrides)
+    output, trials = _output(config), _trials(config)
+    space = make_design_space(config)
+    height_map = make_height_map(config.terrain)
+    with make_evaluator(config, space) as evaluator:
+        results = rank_designs(evaluator, space.valid_designs(), height_map, trials, config.seed,
+                               progress=True)
+    summary = terrain_summary(config.terrain, height_map)
+    if output == "json":
+        print(json.dumps(ranking_json(summary, results)))
+    else:
+        print(format_ranking(summary, results))
+    return 0
+
+
+def run_bench(argv: Sequence[str]) -> int:
+    from designrl import bench
+
+    benches: dict[str, Callable[[Any], dict[str, Any]]] = {"sim": bench.bench_sim}
+    if not argv or argv[0] not in benches:
+        given = argv[0] if argv else "(none)"
+        raise UsageError(f"unknown benchmark {given!r} (allowed: {', '.join(benches)})")
+    config = load_config(argv[1:])
+    print(json.dumps(benches[argv[0]](config), indent=2))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``designrl`` console script."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    commands: dict[str, Callable[[Sequence[str]], int]] = {
+        "simulate": run_simulate,
+        "rank": run_rank,
+        "bench": run_bench,
+    }
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(USAGE)
+        return 0 if args else 2
+    command = commands.get(args[0])
+    try:
+        if command is None:
+            raise UsageError(f"unknown command {args[0]!r} (allowed: {', '.join(commands)})")
+        return command(args[1:])
+    except UsageError as error:
+        print(f"designrl: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("designrl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

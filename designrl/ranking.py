@@ -1,0 +1,30 @@
+"""Exhaustive simulation: every design of a list on one terrain, ranked by mean distance."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from tqdm import tqdm
+
+from designrl.design import Design
+from designrl.sim import EvaluationResult, Evaluator
+from designrl.terrain import HeightMap
+
+
+def rank_designs(
+    evaluator: Evaluator,
+    designs: Sequence[Design],
+    height_map: HeightMap,
+    trials: int,
+    seed: int,
+    progress: bool = False,
+) -> list[EvaluationResult]:
+    """Simulate each design (same trial seed for all, so they face the same perturbations)
+    and return the results best first; ties keep the input order."""
+    results = []
+    bar = tqdm(designs, desc="simulating designs", unit="design", disable=not progress,
+               leave=False)
+    for design in bar:
+        bar.set_postfix_str(str(design))
+        results.append(evaluator.evaluate(design, height_map, trials, seed))
+    return sorted(results, key=lambda r: -r.mean)

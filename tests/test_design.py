@@ -1,0 +1,75 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from designrl.cli import load_config
+from designrl.design import Design, DesignSpace
+from designrl.errors import UsageError
+
+PAPER_VALID = "lll llw lwl lww wll wlw wwl www lnl lnw wnl wnw".split()
+
+
+def test_symmetric_space_has_the_papers_twelve_valid_designs(space: DesignSpace) -> None:
+    assert sorted(str(d) for d in space.valid_designs()) == sorted(PAPER_VALID)
+    assert len(space.all_designs()) == 27
+
+
+def test_asymmetric_space_is_a_config_change_with_144_valid_designs() -> None:
+    space = DesignSpace.from_config(load_config(["design_space=asymmetric"]).design_space)
+    assert space.n_slots == 6
+    assert len(space.valid_designs()) == 144
+    assert str(space.parse("lwlwnw")) == "lwlwnw"
+
+
+def test_parse_round_trips_and_maps_mounts(space: DesignSpace) -> None:
+    design = space.parse("lwl")
+    assert design == Design(("l", "w", "l"))
+    assert space.mount_kinds(design) == {
+        "front_left": "leg", "front_right": "leg",
+        "middle_left": "wheel", "middle_right": "wheel",
+        "back_left": "leg", "back_right": "leg",
+    }
+    assert "middle_left" not in space.mount_kinds(space.parse("lnl"))
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("lxl", "unknown module 'x' at position 2 (allowed: l, w, n)"),
+        ("lw", "has 2 modules; this design space needs 3"),
+        ("lwlw", "has 4 modules"),
+        ("nln", "slot front must hold a module"),
+        ("lnn", "slot back must hold a module"),
+        ("", "has 0 modules"),
+    ],
+)
+def test_bad_designs_are_refused_with_the_reason(space: DesignSpace, text: str,
+                                                 fragment: str) -> None:
+    with pytest.raises(UsageError, match=None) as error:
+        space.parse(text)
+    assert fragment in str(error.value)
+    assert repr(text) in str(error.value)
+
+
+def test_encoding_follows_section_3_1(space: DesignSpace) -> None:
+    empty = space.encode([])
+    assert empty.shape == (space.state_size,) == (12,)
+    assert empty.tolist() == [0] * 9 + [1, 0, 0]
+    partial = space.encode([space.modules.index("w")])
+    assert partial.tolist() == [0, 1, 0] + [0] * 6 + [0, 1, 0]
+    full = space.encode(list(space.to_actions(space.parse("lwn"))))
+    assert full.tolist() == [1, 0, 0, 0, 1, 0, 0, 0, 1] + [0, 0, 0]
+    assert np.all((full == 0) | (full == 1))
+
+
+def test_actions_and_designs_convert_both_ways(space: DesignSpace) -> None:
+    for design in space.all_designs():
+        assert space.from_actions(space.to_actions(design)) == design
+
+
+def test_design_space_config_errors_name_the_entry() -> None:
+    config = load_config([]).design_space
+    config.required = ["nose"]
+    with pytest.raises(ValueError, match="unknown slots"):
+        DesignSpace.from_config(config)
