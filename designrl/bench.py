@@ -7,12 +7,11 @@ import time
 from typing import Any
 
 import numpy as np
-import pybullet
 
 from designrl.config import AppConfig
 from designrl.control import JointCommands
 from designrl.factory import make_design_space, make_evaluator
-from designrl.sim import Evaluator
+from designrl.sim import Evaluator, pybullet
 from designrl.terrain import HeightMap, make_height_map
 
 SIM_DESIGNS = ("lll", "lwl", "wll", "www", "wnw", "lnw")
@@ -40,8 +39,9 @@ class _Recorder:
         return command
 
 
-def _bare_replay(evaluator: Evaluator, design_text: str, commands: list[JointCommands],
-                 seed: int) -> float:
+def _bare_replay(
+    evaluator: Evaluator, design_text: str, commands: list[JointCommands], seed: int
+) -> float:
     """The physical limit: same robot, terrain, start state and commands, no controller,
     no state reads or checks; seconds for one trial."""
     space = evaluator.space
@@ -54,14 +54,21 @@ def _bare_replay(evaluator: Evaluator, design_text: str, commands: list[JointCom
         if robot.position_joints:
             n = len(robot.position_joints)
             client.setJointMotorControlArray(
-                robot.body, robot.position_joints, pybullet.POSITION_CONTROL,
-                targetPositions=command.positions, forces=robot.position_forces,
-                positionGains=[sim.position_gain] * n, velocityGains=[sim.velocity_gain] * n,
+                robot.body,
+                robot.position_joints,
+                pybullet.POSITION_CONTROL,
+                targetPositions=command.positions,
+                forces=robot.position_forces,
+                positionGains=[sim.position_gain] * n,
+                velocityGains=[sim.velocity_gain] * n,
             )
         if robot.velocity_joints:
             client.setJointMotorControlArray(
-                robot.body, robot.velocity_joints, pybullet.VELOCITY_CONTROL,
-                targetVelocities=command.velocities, forces=robot.velocity_forces,
+                robot.body,
+                robot.velocity_joints,
+                pybullet.VELOCITY_CONTROL,
+                targetVelocities=command.velocities,
+                forces=robot.velocity_forces,
             )
         for _ in range(sim.physics_substeps):
             client.stepSimulation()

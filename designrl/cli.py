@@ -25,6 +25,7 @@ commands:
   simulate   simulate one design: design=lwl terrain=low terrain.seed=3 [output=json]
   rank       simulate every valid design on a terrain and rank them [output=json]
   bench sim  time the simulator against bare PyBullet (prints JSON)
+  urdf [DIR] write the URDF of every valid design (default: urdf/)
 
 Overrides are Hydra's: terrain=<flat|low|mid|high|random>, terrain.file=PATH, trials=N, ...
 """
@@ -104,15 +105,19 @@ def run_simulate(overrides: Sequence[str]) -> int:
     with make_evaluator(config, space) as evaluator:
         result = evaluator.evaluate(design, height_map, trials, config.seed)
     if output == "json":
-        print(json.dumps({
-            "design": result.design,
-            "terrain": terrain_summary(config.terrain, height_map),
-            "trials": [round(d, 4) for d in result.distances],
-            "mean": round(result.mean, 4),
-            "min": round(result.min, 4),
-            "max": round(result.max, 4),
-            "failed": result.failed,
-        }))
+        print(
+            json.dumps(
+                {
+                    "design": result.design,
+                    "terrain": terrain_summary(config.terrain, height_map),
+                    "trials": [round(d, 4) for d in result.distances],
+                    "mean": round(result.mean, 4),
+                    "min": round(result.min, 4),
+                    "max": round(result.max, 4),
+                    "failed": result.failed,
+                }
+            )
+        )
     else:
         print(f"design {result.design} on {terrain_summary(config.terrain, height_map)['label']}")
         for i, trial in enumerate(result.trials):
@@ -133,8 +138,9 @@ def run_rank(overrides: Sequence[str]) -> int:
     space = make_design_space(config)
     height_map = make_height_map(config.terrain)
     with make_evaluator(config, space) as evaluator:
-        results = rank_designs(evaluator, space.valid_designs(), height_map, trials, config.seed,
-                               progress=True)
+        results = rank_designs(
+            evaluator, space.valid_designs(), height_map, trials, config.seed, progress=True
+        )
     summary = terrain_summary(config.terrain, height_map)
     if output == "json":
         print(json.dumps(ranking_json(summary, results)))
@@ -155,6 +161,18 @@ def run_bench(argv: Sequence[str]) -> int:
     return 0
 
 
+def run_urdf(argv: Sequence[str]) -> int:
+    """Write the URDF of every valid design: ``designrl urdf [DIR] [key=value ...]``."""
+    from designrl.factory import make_design_space
+    from designrl.robot import write_urdfs
+
+    directory = Path(argv[0]) if argv and "=" not in argv[0] else Path("urdf")
+    config = load_config([a for a in argv if "=" in a])
+    for path in write_urdfs(make_design_space(config), config.robot, directory):
+        print(path)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``designrl`` console script."""
     args = list(sys.argv[1:] if argv is None else argv)
@@ -162,6 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "simulate": run_simulate,
         "rank": run_rank,
         "bench": run_bench,
+        "urdf": run_urdf,
     }
     if not args or args[0] in ("-h", "--help", "help"):
         print(USAGE)

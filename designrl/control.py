@@ -87,8 +87,9 @@ class ScriptedController:
         self._legs: list[_Leg] = []
         self._modules: list[ModuleLayout] = []
         self._wheel_speed = config.wheel_speed
-        self._stance = leg_ik(config.stance_radius, config.stance_depth, leg.femur_length,
-                              leg.tibia_length)
+        self._stance = leg_ik(
+            config.stance_radius, config.stance_depth, leg.femur_length, leg.tibia_length
+        )
 
     def reset(self, modules: Sequence[ModuleLayout]) -> None:
         self._modules = list(modules)

@@ -24,8 +24,10 @@ def terrain_summary(config: TerrainConfig, height_map: HeightMap) -> dict[str, A
         "seed": None if config.file else config.seed,
         "file": config.file,
         "max_height_m": round(height_map.max_height, 4),
-        "size_m": [round(height_map.x_range[1] - height_map.x_range[0], 3),
-                   round(height_map.y_range[1] - height_map.y_range[0], 3)],
+        "size_m": [
+            round(height_map.x_range[1] - height_map.x_range[0], 3),
+            round(height_map.y_range[1] - height_map.y_range[0], 3),
+        ],
     }
 
 

@@ -22,8 +22,7 @@ def rank_designs(
     """Simulate each design (same trial seed for all, so they face the same perturbations)
     and return the results best first; ties keep the input order."""
     results = []
-    bar = tqdm(designs, desc="simulating designs", unit="design", disable=not progress,
-               leave=False)
+    bar = tqdm(designs, desc="simulating designs", unit="design", disable=not progress, leave=False)
     for design in bar:
         bar.set_postfix_str(str(design))
         results.append(evaluator.evaluate(design, height_map, trials, seed))

@@ -139,37 +139,76 @@ def _leg(mount: str, x: float, y: float, yaw: float, leg: LegConfig) -> tuple[li
     hip, femur, tibia = f"{mount}_hip", f"{mount}_femur", f"{mount}_tibia"
     parts = [
         _joint(
-            f"{mount}_hip_yaw", "revolute", "chassis", hip, _vec(x, y, 0), _vec(0, 0, yaw),
-            "0 0 1", (-leg.hip_limit, leg.hip_limit, leg.hip_effort, leg.max_velocity),
+            f"{mount}_hip_yaw",
+            "revolute",
+            "chassis",
+            hip,
+            _vec(x, y, 0),
+            _vec(0, 0, yaw),
+            "0 0 1",
+            (-leg.hip_limit, leg.hip_limit, leg.hip_effort, leg.max_velocity),
         ),
         _link(
-            hip, leg.hip_mass, _box_inertia(leg.hip_mass, leg.hip_offset, 0.07, w),
-            [(f'<box size="{_vec(leg.hip_offset, 0.07, w)}"/>', _vec(leg.hip_offset / 2, 0, 0),
-              "0 0 0")],
+            hip,
+            leg.hip_mass,
+            _box_inertia(leg.hip_mass, leg.hip_offset, 0.07, w),
+            [
+                (
+                    f'<box size="{_vec(leg.hip_offset, 0.07, w)}"/>',
+                    _vec(leg.hip_offset / 2, 0, 0),
+                    "0 0 0",
+                )
+            ],
             (leg.hip_offset / 2, 0, 0),
         ),
         _joint(
-            f"{mount}_shoulder", "revolute", hip, femur, _vec(leg.hip_offset, 0, 0), "0 0 0",
-            "0 1 0", (-leg.shoulder_limit, leg.shoulder_limit, leg.shoulder_effort,
-                      leg.max_velocity),
+            f"{mount}_shoulder",
+            "revolute",
+            hip,
+            femur,
+            _vec(leg.hip_offset, 0, 0),
+            "0 0 0",
+            "0 1 0",
+            (-leg.shoulder_limit, leg.shoulder_limit, leg.shoulder_effort, leg.max_velocity),
         ),
         _link(
-            femur, leg.femur_mass, _box_inertia(leg.femur_mass, leg.femur_length, w, w),
-            [(f'<box size="{_vec(leg.femur_length, w, w)}"/>',
-              _vec(leg.femur_length / 2, 0, 0), "0 0 0")],
+            femur,
+            leg.femur_mass,
+            _box_inertia(leg.femur_mass, leg.femur_length, w, w),
+            [
+                (
+                    f'<box size="{_vec(leg.femur_length, w, w)}"/>',
+                    _vec(leg.femur_length / 2, 0, 0),
+                    "0 0 0",
+                )
+            ],
             (leg.femur_length / 2, 0, 0),
         ),
         _joint(
-            f"{mount}_knee", "revolute", femur, tibia, _vec(leg.femur_length, 0, 0), "0 0 0",
-            "0 1 0", (-leg.knee_limit, leg.knee_limit, leg.knee_effort, leg.max_velocity),
+            f"{mount}_knee",
+            "revolute",
+            femur,
+            tibia,
+            _vec(leg.femur_length, 0, 0),
+            "0 0 0",
+            "0 1 0",
+            (-leg.knee_limit, leg.knee_limit, leg.knee_effort, leg.max_velocity),
         ),
         _link(
-            tibia, leg.tibia_mass, _box_inertia(leg.tibia_mass, leg.tibia_length, w * 0.6, w * 0.6),
+            tibia,
+            leg.tibia_mass,
+            _box_inertia(leg.tibia_mass, leg.tibia_length, w * 0.6, w * 0.6),
             [
-                (f'<box size="{_vec(leg.tibia_length - leg.foot_radius, w * 0.6, w * 0.6)}"/>',
-                 _vec((leg.tibia_length - leg.foot_radius) / 2, 0, 0), "0 0 0"),
-                (f'<sphere radius="{_f(leg.foot_radius)}"/>', _vec(leg.tibia_length, 0, 0),
-                 "0 0 0"),
+                (
+                    f'<box size="{_vec(leg.tibia_length - leg.foot_radius, w * 0.6, w * 0.6)}"/>',
+                    _vec((leg.tibia_length - leg.foot_radius) / 2, 0, 0),
+                    "0 0 0",
+                ),
+                (
+                    f'<sphere radius="{_f(leg.foot_radius)}"/>',
+                    _vec(leg.tibia_length, 0, 0),
+                    "0 0 0",
+                ),
             ],
             (leg.tibia_length / 2, 0, 0),
         ),
@@ -178,8 +217,9 @@ def _leg(mount: str, x: float, y: float, yaw: float, leg: LegConfig) -> tuple[li
     return parts, joints
 
 
-def _wheel(mount: str, x: float, y: float, yaw: float, side: int, wheel: WheelConfig
-           ) -> tuple[list[str], tuple]:
+def _wheel(
+    mount: str, x: float, y: float, yaw: float, side: int, wheel: WheelConfig
+) -> tuple[list[str], tuple]:
     """Pitch joint (axis: body y) just outside the mount holding a downward arm; the wheel
     drive at the arm's end, axle along body y, so positive drive speed rolls toward +x."""
     arm, disc = f"{mount}_wheel_arm", f"{mount}_wheel"
@@ -190,25 +230,50 @@ def _wheel(mount: str, x: float, y: float, yaw: float, side: int, wheel: WheelCo
     wheel_ixx = wheel.wheel_mass * (3 * r * r + width * width) / 12
     parts = [
         _joint(
-            f"{mount}_wheel_pitch", "revolute", "chassis", arm, _vec(px, py, 0), "0 0 0",
-            "0 1 0", (-wheel.pitch_limit, wheel.pitch_limit, wheel.pitch_effort, 9.0),
+            f"{mount}_wheel_pitch",
+            "revolute",
+            "chassis",
+            arm,
+            _vec(px, py, 0),
+            "0 0 0",
+            "0 1 0",
+            (-wheel.pitch_limit, wheel.pitch_limit, wheel.pitch_effort, 9.0),
         ),
         _link(
-            arm, wheel.arm_mass, _box_inertia(wheel.arm_mass, 0.05, 0.05, wheel.arm_length),
-            [(f'<box size="{_vec(0.05, 0.05, wheel.arm_length)}"/>',
-              _vec(0, 0, -wheel.arm_length / 2), "0 0 0")],
+            arm,
+            wheel.arm_mass,
+            _box_inertia(wheel.arm_mass, 0.05, 0.05, wheel.arm_length),
+            [
+                (
+                    f'<box size="{_vec(0.05, 0.05, wheel.arm_length)}"/>',
+                    _vec(0, 0, -wheel.arm_length / 2),
+                    "0 0 0",
+                )
+            ],
             (0, 0, -wheel.arm_length / 2),
         ),
         _joint(
-            f"{mount}_wheel_drive", "continuous", arm, disc,
-            _vec(0, side * wheel.lateral_offset, -wheel.arm_length), "0 0 0", "0 1 0",
+            f"{mount}_wheel_drive",
+            "continuous",
+            arm,
+            disc,
+            _vec(0, side * wheel.lateral_offset, -wheel.arm_length),
+            "0 0 0",
+            "0 1 0",
             (0.0, 0.0, wheel.drive_effort, wheel.drive_max_velocity),
         ),
         # URDF cylinders run along z; roll pi/2 turns the axle onto the drive axis (y).
         _link(
-            disc, wheel.wheel_mass, (wheel_ixx, wheel_izz, wheel_ixx),
-            [(f'<cylinder radius="{_f(r)}" length="{_f(width)}"/>', "0 0 0",
-              _vec(math.pi / 2, 0, 0))],
+            disc,
+            wheel.wheel_mass,
+            (wheel_ixx, wheel_izz, wheel_ixx),
+            [
+                (
+                    f'<cylinder radius="{_f(r)}" length="{_f(width)}"/>',
+                    "0 0 0",
+                    _vec(math.pi / 2, 0, 0),
+                )
+            ],
         ),
     ]
     return parts, (f"{mount}_wheel_pitch", f"{mount}_wheel_drive")
@@ -224,8 +289,12 @@ def describe_robot(design: Design, space: DesignSpace, config: RobotConfig) -> R
     sx, sy, sz = chassis.size
     parts = [
         f'<?xml version="1.0"?>\n<robot name="designrl_{design}">',
-        _link("chassis", chassis.mass, _box_inertia(chassis.mass, sx, sy, sz),
-              [(f'<box size="{_vec(sx, sy, sz)}"/>', "0 0 0", "0 0 0")]),
+        _link(
+            "chassis",
+            chassis.mass,
+            _box_inertia(chassis.mass, sx, sy, sz),
+            [(f'<box size="{_vec(sx, sy, sz)}"/>', "0 0 0", "0 0 0")],
+        ),
     ]
     modules: list[ModuleLayout] = []
     # Mounts in config order so the joint order (and the URDF bytes) never depend on dict hashing.

@@ -8,6 +8,7 @@ per design into a private cache folder), so repeated evaluations pay only for ph
 
 from __future__ import annotations
 
+import contextlib
 import math
 import shutil
 import tempfile
@@ -19,7 +20,7 @@ import numpy as np
 from designrl.quiet import quiet_c_output
 
 with quiet_c_output():
-    import pybullet
+    import pybullet as pybullet  # re-exported: import it from here to stay quiet
     from pybullet_utils.bullet_client import BulletClient
 
 from designrl.config import RobotConfig, SimConfig
@@ -105,22 +106,20 @@ class Evaluator:
         self.controller = controller
         with quiet_c_output():
             self.client = BulletClient(connection_mode=pybullet.DIRECT)
-        self.client.setGravity(0, 0, -9.81)
-        self.client.setTimeStep(sim.control_dt / sim.physics_substeps)
-        self.client.setPhysicsEngineParameter(numSolverIterations=sim.solver_iterations)
+        self._configure_physics()
         self._cache = Path(tempfile.mkdtemp(prefix="designrl-urdf-"))
         self._terrain_key: str | None = None
         self._terrain_bodies: list[int] = []
         self._course: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._floor = 0.0
         self._robot: _LoadedRobot | None = None
+        # Saved world (terrain + robot at rest) that every trial starts from; see evaluate().
+        self._world_state: int | None = None
 
     def close(self) -> None:
         """Disconnect the client and remove the URDF cache."""
-        try:
+        with contextlib.suppress(pybullet.error):
             self.client.disconnect()
-        except pybullet.error:
-            pass
         shutil.rmtree(self._cache, ignore_errors=True)
 
     def __enter__(self) -> Evaluator:
@@ -128,6 +127,15 @@ class Evaluator:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def _configure_physics(self) -> None:
+        sim = self.sim
+        self.client.setGravity(0, 0, -9.81)
+        self.client.setTimeStep(sim.control_dt / sim.physics_substeps)
+        # Sorted contact pairs make a trial's result independent of what the client ran before.
+        self.client.setPhysicsEngineParameter(
+            numSolverIterations=sim.solver_iterations, deterministicOverlappingPairs=1
+        )
 
     # -- terrain -------------------------------------------------------------------------
     @property
@@ -140,8 +148,13 @@ class Evaluator:
         key = height_map.key()
         if key == self._terrain_key:
             return
-        for body in self._terrain_bodies:
-            self.client.removeBody(body)
+        # A fresh world for each terrain: it frees the old collision shapes (PyBullet will not
+        # remove a shape once used) and makes bodies enter in the same order every time, which
+        # the solver's results depend on. The robot is reloaded after the terrain.
+        self.client.resetSimulation()
+        self._configure_physics()
+        self._robot = None
+        self._world_state = None
         self._terrain_bodies = []
         x0, x1 = height_map.x_range
         y0, y1 = height_map.y_range
@@ -155,8 +168,9 @@ class Evaluator:
         self._terrain_bodies.insert(0, self._build_floor(height_map))
         self._terrain_key = key
 
-    def _static_box(self, centre: tuple[float, float, float], half: tuple[float, float, float]
-                    ) -> int:
+    def _static_box(
+        self, centre: tuple[float, float, float], half: tuple[float, float, float]
+    ) -> int:
         shape = self.client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
         return self.client.createMultiBody(0, shape, -1, centre)
 
@@ -179,9 +193,7 @@ class Evaluator:
             chunk = boxes[start : start + BOXES_PER_BODY]
             shape = self.client.createCollisionShapeArray(
                 [pybullet.GEOM_BOX] * len(chunk),
-                halfExtents=[
-                    (b.size_x / 2, b.size_y / 2, (b.z1 - b.z0) / 2) for b in chunk
-                ],
+                halfExtents=[(b.size_x / 2, b.size_y / 2, (b.z1 - b.z0) / 2) for b in chunk],
                 collisionFramePositions=[(b.x, b.y, (b.z0 + b.z1) / 2) for b in chunk],
             )
             self._terrain_bodies.append(self.client.createMultiBody(0, shape, -1, (0, 0, 0)))
@@ -210,9 +222,9 @@ class Evaluator:
         """Load a design, unless it is the one already loaded."""
         if self._robot is not None and self._robot.description.design == design:
             return self._robot
-        if self._robot is not None:
-            self.client.removeBody(self._robot.body)
-            self._robot = None
+        # A saved state pins the bodies it holds: drop it before removing any of them.
+        self._forget_world_state()
+        self._unload_robot()
         description = describe_robot(design, self.space, self.robot_config)
         path = self._cache / f"{design}.urdf"
         if not path.exists():
@@ -228,7 +240,9 @@ class Evaluator:
                 self.client.changeDynamics(body, j, lateralFriction=leg.foot_friction)
             elif name.endswith("_wheel_drive"):
                 self.client.changeDynamics(
-                    body, j, lateralFriction=wheel.friction,
+                    body,
+                    j,
+                    lateralFriction=wheel.friction,
                     anisotropicFriction=[1.0, wheel.lateral_friction_ratio, 1.0],
                 )
         efforts = {j: self.client.getJointInfo(body, j)[10] for j in index.values()}
@@ -244,20 +258,36 @@ class Evaluator:
         )
         return self._robot
 
+    def _unload_robot(self) -> None:
+        if self._robot is not None:
+            self.client.removeBody(self._robot.body)
+            self._robot = None
+
+    def _forget_world_state(self) -> None:
+        if self._world_state is not None:
+            self.client.removeState(self._world_state)
+            self._world_state = None
+
     def _command(self, robot: _LoadedRobot, commands: JointCommands) -> None:
         client = self.client
         if robot.position_joints:
             n = len(robot.position_joints)
             client.setJointMotorControlArray(
-                robot.body, robot.position_joints, pybullet.POSITION_CONTROL,
-                targetPositions=commands.positions, forces=robot.position_forces,
+                robot.body,
+                robot.position_joints,
+                pybullet.POSITION_CONTROL,
+                targetPositions=commands.positions,
+                forces=robot.position_forces,
                 positionGains=[self.sim.position_gain] * n,
                 velocityGains=[self.sim.velocity_gain] * n,
             )
         if robot.velocity_joints:
             client.setJointMotorControlArray(
-                robot.body, robot.velocity_joints, pybullet.VELOCITY_CONTROL,
-                targetVelocities=commands.velocities, forces=robot.velocity_forces,
+                robot.body,
+                robot.velocity_joints,
+                pybullet.VELOCITY_CONTROL,
+                targetVelocities=commands.velocities,
+                forces=robot.velocity_forces,
             )
 
     # -- trials --------------------------------------------------------------------------
@@ -269,29 +299,35 @@ class Evaluator:
             raise ValueError(f"trials={trials}: must be at least 1")
         self.set_terrain(height_map)
         robot = self.load_robot(design)
+        # Every trial starts from the same saved world (contact caches included), so a result
+        # depends only on (design, terrain, seed), never on what this client ran before.
+        if self._world_state is None:
+            self._world_state = self.client.saveState()
         rng = np.random.default_rng(seed)
-        return EvaluationResult(
-            str(design), tuple(self._trial(robot, rng) for _ in range(trials))
-        )
+        return EvaluationResult(str(design), tuple(self._trial(robot, rng) for _ in range(trials)))
 
     def _reset(self, robot: _LoadedRobot, rng: np.random.Generator) -> None:
         """Place the robot at a perturbed start and let it settle in its nominal pose."""
         p = self.sim.perturbation
         client = self.client
+        if self._world_state is not None:
+            client.restoreState(stateId=self._world_state)
         dx, dy = rng.uniform(-p.position, p.position, size=2)
         yaw = rng.uniform(-p.yaw, p.yaw)
         self.controller.reset(robot.description.modules)
         # Spawned a little above its standing height so that no part starts in the floor.
         spawn_z = self._floor + self.controller.standing_height() + SPAWN_CLEARANCE
         client.resetBasePositionAndOrientation(
-            robot.body, (dx, dy, spawn_z),
+            robot.body,
+            (dx, dy, spawn_z),
             client.getQuaternionFromEuler((0.0, 0.0, yaw)),
         )
         client.resetBaseVelocity(robot.body, (0, 0, 0), (0, 0, 0))
         nominal = self.controller.nominal()
         offsets = rng.uniform(-p.joint, p.joint, size=len(robot.position_joints))
-        for joint, angle, offset in zip(robot.position_joints, nominal.positions, offsets,
-                                        strict=True):
+        for joint, angle, offset in zip(
+            robot.position_joints, nominal.positions, offsets, strict=True
+        ):
             client.resetJointState(robot.body, joint, angle + offset, 0.0)
         for joint in robot.velocity_joints:
             client.resetJointState(robot.body, joint, 0.0, 0.0)
@@ -302,13 +338,14 @@ class Evaluator:
     def _trial(self, robot: _LoadedRobot, rng: np.random.Generator) -> TrialResult:
         self._reset(robot, rng)
         client, sim, body = self.client, self.sim, robot.body
-        x_min, x_max, y_min, y_max = self._course
+        _, x_max, y_min, y_max = self._course
         (x, y, z), _ = client.getBasePositionAndOrientation(body)
         start_x = last_x = x
         for step in range(sim.control_steps):
             (x, y, z), (qx, qy, qz, qw) = client.getBasePositionAndOrientation(body)
-            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
-                    and math.isfinite(qw)):
+            if not (
+                math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(qw)
+            ):
                 return TrialResult(last_x - start_x, FAIL_NON_FINITE)
             last_x = x
             # z component of the body's up axis, from the quaternion.

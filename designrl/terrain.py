@@ -9,6 +9,7 @@ the network sees a max-pooled grid of it.
 from __future__ import annotations
 
 import hashlib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -129,8 +130,8 @@ def generate_height_map(config: TerrainConfig) -> HeightMap:
     f_low, f_high = _check_range("block_height_fraction", config.block_height_fraction, 0.0, 1.0)
     if config.cell_size <= 0 or config.length <= 0 or config.width <= 0:
         raise UsageError("terrain.cell_size, length and width must be positive")
-    nx = int(round(config.length / config.cell_size))
-    ny = int(round(config.width / config.cell_size))
+    nx = round(config.length / config.cell_size)
+    ny = round(config.width / config.cell_size)
     origin = (config.x_start, -ny * config.cell_size / 2)
     heights = np.zeros((nx, ny), dtype=np.float32)
     rng = np.random.default_rng(config.seed)
@@ -164,7 +165,9 @@ def _read_grid(path: Path, height_scale: float) -> np.ndarray:
         try:
             grid = np.load(path, allow_pickle=False)
         except ValueError as error:
-            raise UsageError(f"terrain file {path}: not a plain numeric .npy array ({error})") from None
+            raise UsageError(
+                f"terrain file {path}: not a plain numeric .npy array ({error})"
+            ) from None
         if grid.dtype.kind not in "fiub":
             raise UsageError(f"terrain file {path}: dtype {grid.dtype} is not numeric")
         return grid.astype(np.float64) * height_scale
@@ -185,7 +188,9 @@ def _read_grid(path: Path, height_scale: float) -> np.ndarray:
     text = path.read_text(errors="replace")
     delimiter = "," if suffix == ".csv" or ("," in text) else None
     try:
-        grid = np.loadtxt(path, delimiter=delimiter, dtype=np.float64, ndmin=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an empty file: reported below as no grid
+            grid = np.loadtxt(path, delimiter=delimiter, dtype=np.float64, ndmin=2)
     except ValueError as error:
         raise UsageError(f"terrain file {path}: not a numeric grid ({error})") from None
     return grid * height_scale
@@ -197,7 +202,8 @@ def load_height_map(config: TerrainConfig) -> HeightMap:
     path = Path(config.file).expanduser()
     if path.suffix.lower() not in FILE_SUFFIXES:
         raise UsageError(
-            f"terrain file {path}: unknown format {path.suffix!r} (allowed: {', '.join(FILE_SUFFIXES)})"
+            f"terrain file {path}: unknown format {path.suffix!r} "
+            f"(allowed: {', '.join(FILE_SUFFIXES)})"
         )
     if not path.is_file():
         raise UsageError(f"terrain file {path}: no such file")

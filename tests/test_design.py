@@ -26,9 +26,12 @@ def test_parse_round_trips_and_maps_mounts(space: DesignSpace) -> None:
     design = space.parse("lwl")
     assert design == Design(("l", "w", "l"))
     assert space.mount_kinds(design) == {
-        "front_left": "leg", "front_right": "leg",
-        "middle_left": "wheel", "middle_right": "wheel",
-        "back_left": "leg", "back_right": "leg",
+        "front_left": "leg",
+        "front_right": "leg",
+        "middle_left": "wheel",
+        "middle_right": "wheel",
+        "back_left": "leg",
+        "back_right": "leg",
     }
     assert "middle_left" not in space.mount_kinds(space.parse("lnl"))
 
@@ -44,8 +47,9 @@ def test_parse_round_trips_and_maps_mounts(space: DesignSpace) -> None:
         ("", "has 0 modules"),
     ],
 )
-def test_bad_designs_are_refused_with_the_reason(space: DesignSpace, text: str,
-                                                 fragment: str) -> None:
+def test_bad_designs_are_refused_with_the_reason(
+    space: DesignSpace, text: str, fragment: str
+) -> None:
     with pytest.raises(UsageError, match=None) as error:
         space.parse(text)
     assert fragment in str(error.value)
@@ -58,8 +62,8 @@ def test_encoding_follows_section_3_1(space: DesignSpace) -> None:
     assert empty.tolist() == [0] * 9 + [1, 0, 0]
     partial = space.encode([space.modules.index("w")])
     assert partial.tolist() == [0, 1, 0] + [0] * 6 + [0, 1, 0]
-    full = space.encode(list(space.to_actions(space.parse("lwn"))))
-    assert full.tolist() == [1, 0, 0, 0, 1, 0, 0, 0, 1] + [0, 0, 0]
+    full = space.encode(list(space.to_actions(Design(("l", "w", "n")))))
+    assert full.tolist() == [1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0]
     assert np.all((full == 0) | (full == 1))
 
 

@@ -20,17 +20,16 @@ def test_urdf_generation_is_deterministic(space: DesignSpace, app_config: AppCon
         assert first == describe_robot(design, space, app_config.robot).urdf
 
 
-def test_checked_in_urdfs_equal_the_generator(space: DesignSpace, app_config: AppConfig,
-                                              tmp_path: Path) -> None:
+def test_checked_in_urdfs_equal_the_generator(
+    space: DesignSpace, app_config: AppConfig, tmp_path: Path
+) -> None:
     written = write_urdfs(space, app_config.robot, tmp_path)
     assert len(written) == 12
     for path in written:
         checked_in = REPO / "urdf" / path.name
         assert checked_in.is_file(), f"{checked_in} missing: run `designrl urdf urdf`"
         assert checked_in.read_text() == path.read_text(), f"{path.name} differs from generator"
-    assert sorted(p.name for p in (REPO / "urdf").glob("*.urdf")) == sorted(
-        p.name for p in written
-    )
+    assert sorted(p.name for p in (REPO / "urdf").glob("*.urdf")) == sorted(p.name for p in written)
 
 
 def test_urdf_uses_primitive_shapes_only(space: DesignSpace, app_config: AppConfig) -> None:
@@ -51,11 +50,14 @@ def test_every_design_loads_with_the_joint_count_its_modules_imply(
     robot = evaluator.load_robot(design)
     client = evaluator.client
     movable = [
-        j for j in range(client.getNumJoints(robot.body))
+        j
+        for j in range(client.getNumJoints(robot.body))
         if client.getJointInfo(robot.body, j)[2] != pybullet.JOINT_FIXED
     ]
     assert len(movable) == expected
     assert len(robot.position_joints) + len(robot.velocity_joints) == expected
-    total_mass = sum(client.getDynamicsInfo(robot.body, link)[0]
-                     for link in range(-1, client.getNumJoints(robot.body)))
+    total_mass = sum(
+        client.getDynamicsInfo(robot.body, link)[0]
+        for link in range(-1, client.getNumJoints(robot.body))
+    )
     assert 3.4 < total_mass < 12.0

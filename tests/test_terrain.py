@@ -101,8 +101,9 @@ def _expected(grid: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("suffix", [".npy", ".txt", ".csv", ".png"])
-def test_each_file_format_loads_with_rows_as_y_and_columns_as_x(tmp_path: Path,
-                                                               suffix: str) -> None:
+def test_each_file_format_loads_with_rows_as_y_and_columns_as_x(
+    tmp_path: Path, suffix: str
+) -> None:
     grid = _grid()
     path = tmp_path / f"terrain{suffix}"
     scale = 1.0
@@ -147,14 +148,18 @@ def _write(path: Path, content: bytes | str) -> Path:
         ("words.csv", "a,b\nc,d\n", "not a numeric grid"),
         ("ragged.txt", "0 0 0\n0 0\n", "not a numeric grid"),
         ("huge.npy", lambda p: np.save(p, np.full((4, 4), 100.0)), "heights up to 100"),
-        ("object.npy", lambda p: np.save(p, np.array([{"a": 1}] * 4, dtype=object)),
-         "not a plain numeric"),
+        (
+            "object.npy",
+            lambda p: np.save(p, np.array([{"a": 1}] * 4, dtype=object)),
+            "not a plain numeric",
+        ),
         ("broken.png", b"\x89PNG\r\n\x1a\nbroken", "not a readable PNG"),
         ("binary.txt", b"\xff\xfe\x00\x01" * 20, "not a"),
     ],
 )
-def test_bad_terrain_files_are_refused_with_the_reason(tmp_path: Path, name: str, make: object,
-                                                       fragment: str) -> None:
+def test_bad_terrain_files_are_refused_with_the_reason(
+    tmp_path: Path, name: str, make: object, fragment: str
+) -> None:
     path = tmp_path / name
     if callable(make):
         make(path)

@@ -1,0 +1,147 @@
+"""The command line, run as a user runs it: a subprocess of the installed console script."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DESIGNRL = [sys.executable, "-m", "designrl.cli"]
+
+
+def run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.run(
+        DESIGNRL + args, cwd=cwd, capture_output=True, text=True, env=env, timeout=600
+    )
+
+
+def test_simulate_prints_one_json_object_and_leaves_no_output_folders(tmp_path: Path) -> None:
+    result = run(
+        [
+            "simulate",
+            "design=lwl",
+            "terrain=low",
+            "terrain.seed=3",
+            "output=json",
+            "trials=2",
+            "sim.control_steps=30",
+        ],
+        tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    record = json.loads(result.stdout)
+    assert set(record) == {"design", "terrain", "trials", "mean", "min", "max", "failed"}
+    assert record["design"] == "lwl"
+    assert record["terrain"]["preset"] == "low" and record["terrain"]["seed"] == 3
+    assert len(record["trials"]) == 2 and record["failed"] == [False, False]
+    assert record["min"] <= record["mean"] <= record["max"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_table_output(tmp_path: Path) -> None:
+    result = run(
+        ["simulate", "design=www", "terrain=flat", "trials=1", "sim.control_steps=30"], tmp_path
+    )
+    assert result.returncode == 0, result.stderr
+    assert "design www on flat terrain (seed 0)" in result.stdout
+    assert "trial 1:" in result.stdout and "mean" in result.stdout
+
+
+def test_rank_json_is_sorted_best_first_and_covers_every_valid_design(tmp_path: Path) -> None:
+    result = run(
+        [
+            "rank",
+            "terrain=high",
+            "terrain.seed=3",
+            "output=json",
+            "trials=1",
+            "sim.control_steps=24",
+        ],
+        tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    record = json.loads(result.stdout)
+    assert set(record) == {"terrain", "designs"}
+    designs = record["designs"]
+    assert sorted(d["design"] for d in designs) == sorted(
+        "lll llw lwl lww wll wlw wwl www lnl lnw wnl wnw".split()
+    )
+    means = [d["mean"] for d in designs]
+    assert means == sorted(means, reverse=True)
+    assert set(designs[0]) == {"design", "mean", "min", "max", "failed"}
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_rank_takes_a_terrain_file(tmp_path: Path) -> None:
+    grid = np.zeros((40, 200))
+    grid[:, 60:70] = 0.05
+    np.save(tmp_path / "course.npy", grid)
+    result = run(
+        [
+            "rank",
+            f"terrain.file={tmp_path / 'course.npy'}",
+            "terrain.file_cell_size=0.1",
+            "trials=1",
+            "sim.control_steps=12",
+        ],
+        tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "ranking on file" in result.stdout and "max" not in result.stderr.lower()
+    assert "tallest block 0.050 m" in result.stdout
+
+
+def _bad_files(tmp_path: Path) -> dict[str, Path]:
+    np.save(tmp_path / "nan.npy", np.full((10, 10), np.nan))
+    np.save(tmp_path / "line.npy", np.zeros(10))
+    (tmp_path / "text.txt").write_text("1 2\nx y\n")
+    (tmp_path / "folder.npy").mkdir()
+    return {
+        "nan": tmp_path / "nan.npy",
+        "line": tmp_path / "line.npy",
+        "text": tmp_path / "text.txt",
+        "folder": tmp_path / "folder.npy",
+    }
+
+
+BAD_INPUTS = [
+    (["simulate", "design=lxl"], "unknown module 'x'"),
+    (["simulate", "design=lwlw"], "has 4 modules"),
+    (["simulate", "design=nln"], "'nln' is invalid"),
+    (["simulate", "terrain=bumpy"], "unknown terrain preset 'bumpy' (allowed: flat, high, low"),
+    (["rank", "terrain=bumpy"], "unknown terrain preset 'bumpy'"),
+    (["simulate", "terrain.file=/no/such/file.npy"], "no such file"),
+    (["simulate", "terrain.file={nan}"], "non-finite"),
+    (["simulate", "terrain.file={folder}"], "no such file"),
+    (["simulate", "terrain.file={line}"], "is not a 2-D grid"),
+    (["rank", "terrain.file={text}"], "not a numeric grid"),
+    (["simulate", "terrain.wobble=1"], "Key 'wobble' not in 'TerrainConfig'"),
+    (["simulate", "terrain.seed=abc"], "Value 'abc'"),
+    (["simulate", "output=xml"], "output='xml': allowed: table, json"),
+    (["simulate", "trials=0"], "trials=0: must be between 1 and 1000"),
+    (["simulate", "sim.collision=mesh"], "sim.collision='mesh'"),
+    (["simulate", "design"], "not a key=value override"),
+    (["fly"], "unknown command 'fly'"),
+    (["bench", "warp"], "unknown benchmark 'warp'"),
+]
+
+
+@pytest.mark.parametrize(("args", "fragment"), BAD_INPUTS, ids=[" ".join(a) for a, _ in BAD_INPUTS])
+def test_bad_input_gives_one_line_and_exit_code_2(
+    tmp_path: Path, args: list[str], fragment: str
+) -> None:
+    files = _bad_files(tmp_path)
+    args = [a.format(**files) for a in args]
+    result = run(args, tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert fragment in lines[0]
+    assert "Traceback" not in result.stderr
+    assert result.stdout == ""

@@ -1,0 +1,97 @@
+"""The physics must make selection worth doing (issue: simulation core, item 7).
+
+Fixed seeds, real PyBullet, every valid design: wheels win on flat and low ground, designs
+with legs on at least two port pairs win on high ground, and the winner changes at least
+twice as the tallest block grows from flat to high. Two worker processes share the load.
+"""
+
+from __future__ import annotations
+
+import itertools
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from designrl.cli import load_config
+from designrl.factory import make_design_space, make_evaluator
+from designrl.terrain import generate_height_map
+
+SEEDS = (0, 1, 2)
+TRIALS = 3
+SWEEP = (0.0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15)
+
+_worker = {}
+
+
+def _init(overrides: tuple[str, ...]) -> None:
+    config = load_config(list(overrides))
+    space = make_design_space(config)
+    _worker.update(config=config, space=space, evaluator=make_evaluator(config, space))
+
+
+def _mean_distances(job: tuple[str, float | None, int]) -> dict[str, float]:
+    """Mean distance of every valid design on one course (a preset, or a fixed block height)."""
+    preset, height, seed = job
+    config, space, evaluator = _worker["config"], _worker["space"], _worker["evaluator"]
+    terrain = replace(load_config([f"terrain={preset}"]).terrain, seed=seed)
+    if height is not None:
+        terrain = replace(terrain, max_block_height=[height, height])
+    height_map = generate_height_map(terrain)
+    return {
+        str(d): evaluator.evaluate(d, height_map, TRIALS, config.seed).mean
+        for d in space.valid_designs()
+    }
+
+
+def average(
+    pool: ProcessPoolExecutor, jobs: list[tuple[str, float | None, int]]
+) -> dict[str, float]:
+    results = list(pool.map(_mean_distances, jobs))
+    return {d: float(np.mean([r[d] for r in results])) for d in results[0]}
+
+
+def legged_pairs(design: str) -> int:
+    return design.count("l")
+
+
+@pytest.fixture(scope="module")
+def pool() -> ProcessPoolExecutor:
+    with ProcessPoolExecutor(2, initializer=_init, initargs=((),)) as executor:
+        yield executor
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["flat", "low"])
+def test_wheels_win_on_flat_and_low_ground(pool: ProcessPoolExecutor, preset: str) -> None:
+    means = average(pool, [(preset, None, s) for s in SEEDS])
+    best = max(means, key=means.__getitem__)
+    print(preset, sorted(means.items(), key=lambda kv: -kv[1]))
+    assert "w" in best
+    assert means[best] > means["lll"] + 1.0
+
+
+@pytest.mark.slow
+def test_legs_win_on_high_ground(pool: ProcessPoolExecutor) -> None:
+    means = average(pool, [("high", None, s) for s in SEEDS])
+    best = max(means, key=means.__getitem__)
+    print("high", sorted(means.items(), key=lambda kv: -kv[1]))
+    assert legged_pairs(best) >= 2
+    assert means[best] > means["www"] + 1.0
+
+
+@pytest.mark.slow
+def test_the_best_design_changes_at_least_twice_from_flat_to_high(
+    pool: ProcessPoolExecutor,
+) -> None:
+    winners = []
+    for height in SWEEP:
+        means = average(pool, [("random", height, s) for s in SEEDS])
+        winners.append(max(means, key=means.__getitem__))
+        print(f"max block height {height:.3f} m: best {winners[-1]} {means[winners[-1]]:.2f} m")
+    changes = sum(a != b for a, b in itertools.pairwise(winners))
+    assert changes >= 2, winners
+    # The changes follow the terrain, not noise: no legs on flat, mostly legs at the top.
+    assert legged_pairs(winners[0]) == 0
+    assert legged_pairs(winners[-1]) >= 2

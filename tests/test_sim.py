@@ -1,0 +1,116 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from designrl.cli import load_config
+from designrl.factory import make_design_space, make_evaluator
+from designrl.sim import FAIL_FLIPPED, FAIL_OFF_COURSE, Evaluator
+from designrl.terrain import HeightMap, generate_height_map
+
+VALID = "lll llw lwl lww wll wlw wwl www lnl lnw wnl wnw".split()
+
+
+def _flat(length: float = 16.0, width: float = 4.0) -> HeightMap:
+    cells = (round(length / 0.05), round(width / 0.05))
+    return HeightMap(np.zeros(cells, dtype=np.float32), 0.05, (-1.0, -width / 2))
+
+
+@pytest.fixture(scope="module")
+def short_evaluator() -> Evaluator:
+    config = load_config(["sim.control_steps=36"])
+    evaluator = make_evaluator(config, make_design_space(config))
+    yield evaluator
+    evaluator.close()
+
+
+@pytest.mark.parametrize("design_text", VALID)
+def test_every_valid_design_moves_forward_on_flat(
+    short_evaluator: Evaluator, design_text: str
+) -> None:
+    design = short_evaluator.space.parse(design_text)
+    result = short_evaluator.evaluate(design, _flat(), trials=2, seed=0)
+    assert result.design == design_text
+    assert len(result.trials) == 2
+    assert all(math.isfinite(d) for d in result.distances)
+    assert not any(result.failed)
+    # 36 control steps = 3 s: every design makes headway along +x.
+    assert result.min > 0.2, result.distances
+    assert result.min <= result.mean <= result.max
+
+
+def test_results_are_deterministic_in_the_seed(short_evaluator: Evaluator) -> None:
+    design = short_evaluator.space.parse("lwl")
+    terrain = generate_height_map(load_config(["terrain=mid"]).terrain)
+    first = short_evaluator.evaluate(design, terrain, 2, seed=7)
+    short_evaluator.evaluate(short_evaluator.space.parse("www"), _flat(), 1, seed=0)
+    again = short_evaluator.evaluate(design, terrain, 2, seed=7)
+    short_evaluator.evaluate(short_evaluator.space.parse("lnl"), terrain, 1, seed=0)
+    assert short_evaluator.evaluate(design, terrain, 2, seed=7).distances == first.distances
+    assert short_evaluator.evaluate(design, terrain, 2, seed=7).distances == first.distances
+    other = short_evaluator.evaluate(design, terrain, 2, seed=8)
+    assert first.distances == again.distances
+    assert first.distances != other.distances
+    # Trials within one evaluation start from different perturbations.
+    assert first.distances[0] != first.distances[1]
+
+
+def test_terrain_and_robot_are_reused_until_they_change(short_evaluator: Evaluator) -> None:
+    terrain = generate_height_map(load_config(["terrain=low"]).terrain)
+    short_evaluator.set_terrain(terrain)
+    bodies = short_evaluator.terrain_bodies
+    short_evaluator.set_terrain(generate_height_map(load_config(["terrain=low"]).terrain))
+    assert short_evaluator.terrain_bodies == bodies
+    short_evaluator.set_terrain(generate_height_map(load_config(["terrain=high"]).terrain))
+    assert short_evaluator.terrain_bodies != bodies
+    robot = short_evaluator.load_robot(short_evaluator.space.parse("lll"))
+    assert short_evaluator.load_robot(short_evaluator.space.parse("lll")) is robot
+    assert short_evaluator.load_robot(short_evaluator.space.parse("www")) is not robot
+
+
+def test_terrain_collision_matches_the_height_map(short_evaluator: Evaluator) -> None:
+    terrain = generate_height_map(load_config(["terrain=high", "terrain.seed=2"]).terrain)
+    short_evaluator.set_terrain(terrain)
+    rng = np.random.default_rng(0)
+    ii = rng.integers(0, terrain.shape[0], 500)
+    jj = rng.integers(0, terrain.shape[1], 500)
+    xs = terrain.origin[0] + (ii + 0.5) * terrain.cell_size
+    ys = terrain.origin[1] + (jj + 0.5) * terrain.cell_size
+    hits = short_evaluator.client.rayTestBatch(
+        [(x, y, 1.0) for x, y in zip(xs, ys, strict=True)],
+        [(x, y, -1.0) for x, y in zip(xs, ys, strict=True)],
+    )
+    ground = set(short_evaluator.terrain_bodies)
+    errors = [
+        abs(h[3][2] - terrain.heights[i, j])
+        for h, i, j in zip(hits, ii, jj, strict=True)
+        if h[0] in ground
+    ]
+    assert len(errors) > 450
+    assert max(errors) < 1e-4
+
+
+def test_leaving_the_side_of_the_course_fails_the_trial() -> None:
+    # A controller told to steer away from the x-axis on a 1 m wide course drives off it.
+    config = load_config(["controller.lateral_gain=-20", "controller.max_heading=1.5"])
+    with make_evaluator(config, make_design_space(config)) as evaluator:
+        result = evaluator.evaluate(evaluator.space.parse("www"), _flat(width=1.0), 2, seed=1)
+    assert result.failed == [True, True]
+    assert {t.failure for t in result.trials} == {FAIL_OFF_COURSE}
+    assert all(math.isfinite(d) for d in result.distances)
+
+
+def test_a_flipped_body_fails_the_trial() -> None:
+    # flip_cos above 1 makes any attitude count as flipped: the check runs every step.
+    config = load_config(["sim.flip_cos=1.5"])
+    with make_evaluator(config, make_design_space(config)) as evaluator:
+        result = evaluator.evaluate(evaluator.space.parse("lll"), _flat(), 1, seed=0)
+    assert result.trials[0].failure == FAIL_FLIPPED
+    assert math.isfinite(result.trials[0].distance)
+
+
+def test_bad_trial_counts_are_refused(short_evaluator: Evaluator) -> None:
+    with pytest.raises(ValueError, match="trials=0"):
+        short_evaluator.evaluate(short_evaluator.space.parse("lll"), _flat(), 0, 0)

@@ -1,0 +1,342 @@
+<?xml version="1.0"?>
+<robot name="designrl_wlw">
+  <link name="chassis">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="3.4"/>
+      <inertia ixx="0.036522" ixy="0" ixz="0" iyy="0.027313" iyz="0" izz="0.060208"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.3 0.35 0.08"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.3 0.35 0.08"/></geometry>
+    </collision>
+  </link>
+  <joint name="front_left_wheel_pitch" type="revolute">
+    <parent link="chassis"/>
+    <child link="front_left_wheel_arm"/>
+    <origin xyz="0.221282 0.128 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-1.5" upper="1.5" effort="60" velocity="9"/>
+  </joint>
+  <link name="front_left_wheel_arm">
+    <inertial>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <mass value="0.45"/>
+      <inertia ixx="0.00152" ixy="0" ixz="0" iyy="0.00152" iyz="0" izz="0.000188"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.05 0.195"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.05 0.195"/></geometry>
+    </collision>
+  </link>
+  <joint name="front_left_wheel_drive" type="continuous">
+    <parent link="front_left_wheel_arm"/>
+    <child link="front_left_wheel"/>
+    <origin xyz="0 0.045 -0.195" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="0" upper="0" effort="9" velocity="15"/>
+  </joint>
+  <link name="front_left_wheel">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.5"/>
+      <inertia ixx="0.000554" ixy="0" ixz="0" iyy="0.0009" iyz="0" izz="0.000554"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.05"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="middle_left_hip_yaw" type="revolute">
+    <parent link="chassis"/>
+    <child link="middle_left_hip"/>
+    <origin xyz="0 0.176 0" rpy="0 0 1.570796"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-1.2" upper="1.2" effort="15" velocity="9"/>
+  </joint>
+  <link name="middle_left_hip">
+    <inertial>
+      <origin xyz="0.045 0 0" rpy="0 0 0"/>
+      <mass value="0.45"/>
+      <inertia ixx="0.000278" ixy="0" ixz="0" iyy="0.000398" iyz="0" izz="0.000488"/>
+    </inertial>
+    <visual>
+      <origin xyz="0.045 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.09 0.07 0.05"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.045 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.09 0.07 0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="middle_left_shoulder" type="revolute">
+    <parent link="middle_left_hip"/>
+    <child link="middle_left_femur"/>
+    <origin xyz="0.09 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-1.8" upper="1.8" effort="25" velocity="9"/>
+  </joint>
+  <link name="middle_left_femur">
+    <inertial>
+      <origin xyz="0.125 0 0" rpy="0 0 0"/>
+      <mass value="0.45"/>
+      <inertia ixx="0.000188" ixy="0" ixz="0" iyy="0.002437" iyz="0" izz="0.002437"/>
+    </inertial>
+    <visual>
+      <origin xyz="0.125 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.25 0.05 0.05"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.125 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.25 0.05 0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="middle_left_knee" type="revolute">
+    <parent link="middle_left_femur"/>
+    <child link="middle_left_tibia"/>
+    <origin xyz="0.25 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-2.6" upper="2.6" effort="25" velocity="9"/>
+  </joint>
+  <link name="middle_left_tibia">
+    <inertial>
+      <origin xyz="0.15 0 0" rpy="0 0 0"/>
+      <mass value="0.2"/>
+      <inertia ixx="0.00003" ixy="0" ixz="0" iyy="0.001515" iyz="0" izz="0.001515"/>
+    </inertial>
+    <visual>
+      <origin xyz="0.1375 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.275 0.03 0.03"/></geometry>
+    </visual>
+    <visual>
+      <origin xyz="0.3 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.025"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.1375 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.275 0.03 0.03"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0.3 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.025"/></geometry>
+    </collision>
+  </link>
+  <joint name="back_left_wheel_pitch" type="revolute">
+    <parent link="chassis"/>
+    <child link="back_left_wheel_arm"/>
+    <origin xyz="-0.221282 0.128 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-1.5" upper="1.5" effort="60" velocity="9"/>
+  </joint>
+  <link name="back_left_wheel_arm">
+    <inertial>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <mass value="0.45"/>
+      <inertia ixx="0.00152" ixy="0" ixz="0" iyy="0.00152" iyz="0" izz="0.000188"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.05 0.195"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.05 0.195"/></geometry>
+    </collision>
+  </link>
+  <joint name="back_left_wheel_drive" type="continuous">
+    <parent link="back_left_wheel_arm"/>
+    <child link="back_left_wheel"/>
+    <origin xyz="0 0.045 -0.195" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="0" upper="0" effort="9" velocity="15"/>
+  </joint>
+  <link name="back_left_wheel">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.5"/>
+      <inertia ixx="0.000554" ixy="0" ixz="0" iyy="0.0009" iyz="0" izz="0.000554"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.05"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="front_right_wheel_pitch" type="revolute">
+    <parent link="chassis"/>
+    <child link="front_right_wheel_arm"/>
+    <origin xyz="0.221282 -0.128 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-1.5" upper="1.5" effort="60" velocity="9"/>
+  </joint>
+  <link name="front_right_wheel_arm">
+    <inertial>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <mass value="0.45"/>
+      <inertia ixx="0.00152" ixy="0" ixz="0" iyy="0.00152" iyz="0" izz="0.000188"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.05 0.195"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.05 0.195"/></geometry>
+    </collision>
+  </link>
+  <joint name="front_right_wheel_drive" type="continuous">
+    <parent link="front_right_wheel_arm"/>
+    <child link="front_right_wheel"/>
+    <origin xyz="0 -0.045 -0.195" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="0" upper="0" effort="9" velocity="15"/>
+  </joint>
+  <link name="front_right_wheel">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.5"/>
+      <inertia ixx="0.000554" ixy="0" ixz="0" iyy="0.0009" iyz="0" izz="0.000554"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.05"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="middle_right_hip_yaw" type="revolute">
+    <parent link="chassis"/>
+    <child link="middle_right_hip"/>
+    <origin xyz="0 -0.176 0" rpy="0 0 -1.570796"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-1.2" upper="1.2" effort="15" velocity="9"/>
+  </joint>
+  <link name="middle_right_hip">
+    <inertial>
+      <origin xyz="0.045 0 0" rpy="0 0 0"/>
+      <mass value="0.45"/>
+      <inertia ixx="0.000278" ixy="0" ixz="0" iyy="0.000398" iyz="0" izz="0.000488"/>
+    </inertial>
+    <visual>
+      <origin xyz="0.045 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.09 0.07 0.05"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.045 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.09 0.07 0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="middle_right_shoulder" type="revolute">
+    <parent link="middle_right_hip"/>
+    <child link="middle_right_femur"/>
+    <origin xyz="0.09 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-1.8" upper="1.8" effort="25" velocity="9"/>
+  </joint>
+  <link name="middle_right_femur">
+    <inertial>
+      <origin xyz="0.125 0 0" rpy="0 0 0"/>
+      <mass value="0.45"/>
+      <inertia ixx="0.000188" ixy="0" ixz="0" iyy="0.002437" iyz="0" izz="0.002437"/>
+    </inertial>
+    <visual>
+      <origin xyz="0.125 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.25 0.05 0.05"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.125 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.25 0.05 0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="middle_right_knee" type="revolute">
+    <parent link="middle_right_femur"/>
+    <child link="middle_right_tibia"/>
+    <origin xyz="0.25 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-2.6" upper="2.6" effort="25" velocity="9"/>
+  </joint>
+  <link name="middle_right_tibia">
+    <inertial>
+      <origin xyz="0.15 0 0" rpy="0 0 0"/>
+      <mass value="0.2"/>
+      <inertia ixx="0.00003" ixy="0" ixz="0" iyy="0.001515" iyz="0" izz="0.001515"/>
+    </inertial>
+    <visual>
+      <origin xyz="0.1375 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.275 0.03 0.03"/></geometry>
+    </visual>
+    <visual>
+      <origin xyz="0.3 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.025"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.1375 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.275 0.03 0.03"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0.3 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.025"/></geometry>
+    </collision>
+  </link>
+  <joint name="back_right_wheel_pitch" type="revolute">
+    <parent link="chassis"/>
+    <child link="back_right_wheel_arm"/>
+    <origin xyz="-0.221282 -0.128 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-1.5" upper="1.5" effort="60" velocity="9"/>
+  </joint>
+  <link name="back_right_wheel_arm">
+    <inertial>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <mass value="0.45"/>
+      <inertia ixx="0.00152" ixy="0" ixz="0" iyy="0.00152" iyz="0" izz="0.000188"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.05 0.195"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0 0 -0.0975" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.05 0.195"/></geometry>
+    </collision>
+  </link>
+  <joint name="back_right_wheel_drive" type="continuous">
+    <parent link="back_right_wheel_arm"/>
+    <child link="back_right_wheel"/>
+    <origin xyz="0 -0.045 -0.195" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="0" upper="0" effort="9" velocity="15"/>
+  </joint>
+  <link name="back_right_wheel">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.5"/>
+      <inertia ixx="0.000554" ixy="0" ixz="0" iyy="0.0009" iyz="0" izz="0.000554"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.05"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.05"/></geometry>
+    </collision>
+  </link>
+</robot>
