@@ -109,6 +109,7 @@ class Evaluator:
         self._configure_physics()
         self._cache = Path(tempfile.mkdtemp(prefix="designrl-urdf-"))
         self._terrain_key: str | None = None
+        self.terrain_builds = 0  # how often collision geometry was built: reuse is visible
         self._terrain_bodies: list[int] = []
         self._course: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._floor = 0.0
@@ -156,6 +157,7 @@ class Evaluator:
         self._robot = None
         self._world_state = None
         self._terrain_bodies = []
+        self.terrain_builds += 1
         x0, x1 = height_map.x_range
         y0, y1 = height_map.y_range
         self._course = (x0, x1, y0, y1)

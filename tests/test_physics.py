@@ -95,3 +95,29 @@ def test_the_best_design_changes_at_least_twice_from_flat_to_high(
     # The changes follow the terrain, not noise: no legs on flat, mostly legs at the top.
     assert legged_pairs(winners[0]) == 0
     assert legged_pairs(winners[-1]) >= 2
+
+
+def _spearman(a: list[float], b: list[float]) -> float:
+    rank_a = np.argsort(np.argsort(a))
+    rank_b = np.argsort(np.argsort(b))
+    return float(np.corrcoef(rank_a, rank_b)[0, 1])
+
+
+@pytest.mark.slow
+def test_the_coarse_default_physics_ranks_designs_like_the_authors_fine_physics() -> None:
+    """The default steps physics at 1/120 s with 10 solver iterations; the authors used
+    1/240 s and 50. On low, mid and high courses the two rank the designs alike and agree on
+    what wins."""
+    jobs = [(preset, None, 0) for preset in ("low", "mid", "high")]
+    with ProcessPoolExecutor(2, initializer=_init, initargs=(("sim=fine",),)) as fine_pool:
+        fine = list(fine_pool.map(_mean_distances, jobs))
+    with ProcessPoolExecutor(2, initializer=_init, initargs=((),)) as coarse_pool:
+        coarse = list(coarse_pool.map(_mean_distances, jobs))
+    for (preset, _, _), f, c in zip(jobs, fine, coarse, strict=True):
+        designs = sorted(f)
+        rho = _spearman([f[d] for d in designs], [c[d] for d in designs])
+        best_coarse = max(c, key=c.__getitem__)
+        top3_fine = sorted(f, key=f.__getitem__, reverse=True)[:3]
+        print(f"{preset}: spearman {rho:.2f}, coarse best {best_coarse}, fine top 3 {top3_fine}")
+        assert rho >= 0.75
+        assert best_coarse in top3_fine

@@ -60,11 +60,12 @@ def test_results_are_deterministic_in_the_seed(short_evaluator: Evaluator) -> No
 def test_terrain_and_robot_are_reused_until_they_change(short_evaluator: Evaluator) -> None:
     terrain = generate_height_map(load_config(["terrain=low"]).terrain)
     short_evaluator.set_terrain(terrain)
-    bodies = short_evaluator.terrain_bodies
+    builds = short_evaluator.terrain_builds
     short_evaluator.set_terrain(generate_height_map(load_config(["terrain=low"]).terrain))
-    assert short_evaluator.terrain_bodies == bodies
+    short_evaluator.evaluate(short_evaluator.space.parse("lll"), terrain, 1, seed=0)
+    assert short_evaluator.terrain_builds == builds
     short_evaluator.set_terrain(generate_height_map(load_config(["terrain=high"]).terrain))
-    assert short_evaluator.terrain_bodies != bodies
+    assert short_evaluator.terrain_builds == builds + 1
     robot = short_evaluator.load_robot(short_evaluator.space.parse("lll"))
     assert short_evaluator.load_robot(short_evaluator.space.parse("lll")) is robot
     assert short_evaluator.load_robot(short_evaluator.space.parse("www")) is not robot
