@@ -13,3 +13,4 @@ design: lwl        # simulate: module letters front to back
 output: table      # table | json
 seed: 0            # seed of the trials' initial-state perturbations
 trials: null       # trials per design; null takes sim.trials
+plot: null         # rank: also write a PNG of the ranking and the height map to this path

@@ -92,6 +92,20 @@ def _output(config: Any) -> str:
     return str(config.output)
 
 
+def _check_writable(path_text: str, key: str, suffix: str) -> None:
+    """Refuse an output path before any work is done, not after."""
+    path = Path(path_text)
+    if path.suffix.lower() != suffix:
+        raise UsageError(f"{key}={path_text!r}: must end in {suffix}")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK) or path.is_dir():
+        raise UsageError(
+            f"{key}={path_text!r}: cannot write there ({folder} is not a writable folder)"
+        )
+
+
 def run_simulate(overrides: Sequence[str]) -> int:
     from designrl.evaluation_io import terrain_summary
     from designrl.factory import make_design_space, make_evaluator
@@ -135,6 +149,8 @@ def run_rank(overrides: Sequence[str]) -> int:
 
     config = load_config(overrides)
     output, trials = _output(config), _trials(config)
+    if config.plot:
+        _check_writable(config.plot, "plot", ".png")
     space = make_design_space(config)
     height_map = make_height_map(config.terrain)
     with make_evaluator(config, space) as evaluator:
@@ -142,10 +158,16 @@ def run_rank(overrides: Sequence[str]) -> int:
             evaluator, space.valid_designs(), height_map, trials, config.seed, progress=True
         )
     summary = terrain_summary(config.terrain, height_map)
+    if config.plot:
+        from designrl.plots import save_ranking_plot
+
+        save_ranking_plot(Path(config.plot), summary["label"], height_map, results)
     if output == "json":
         print(json.dumps(ranking_json(summary, results)))
     else:
         print(format_ranking(summary, results))
+        if config.plot:
+            print(f"plot written to {config.plot}")
     return 0
 
 

@@ -257,6 +257,7 @@ class AppConfig:
         output: ``table`` for people, ``json`` for programs.
         seed: seed of trial perturbations.
         trials: trials per design (``null``: ``sim.trials``).
+        plot: ``rank`` also writes a PNG of the ranking and the height map here.
     """
 
     design_space: DesignSpaceConfig = field(default_factory=DesignSpaceConfig)
@@ -268,6 +269,7 @@ class AppConfig:
     output: str = "table"
     seed: int = 0
     trials: int | None = None
+    plot: str | None = None
 
 
 def register_configs() -> None:

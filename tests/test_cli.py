@@ -145,3 +145,26 @@ def test_bad_input_gives_one_line_and_exit_code_2(
     assert fragment in lines[0]
     assert "Traceback" not in result.stderr
     assert result.stdout == ""
+
+
+def test_rank_writes_a_plot_of_the_ranking_and_the_height_map(tmp_path: Path) -> None:
+    from PIL import Image
+
+    target = tmp_path / "plots" / "ranking.png"
+    result = run(
+        ["rank", "terrain=mid", "trials=1", "sim.control_steps=12", f"plot={target}"], tmp_path
+    )
+    assert result.returncode == 0, result.stderr
+    assert f"plot written to {target}" in result.stdout
+    with Image.open(target) as image:
+        assert image.format == "PNG" and image.width > 500 and image.height > 400
+    assert [p.name for p in target.parent.iterdir()] == ["ranking.png"]
+
+
+def test_an_unwritable_plot_path_is_refused_before_printing(tmp_path: Path) -> None:
+    (tmp_path / "file").write_text("")
+    result = run(
+        ["rank", "trials=1", "sim.control_steps=6", f"plot={tmp_path / 'file' / 'x.png'}"], tmp_path
+    )
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1 and "cannot write there" in result.stderr
