@@ -77,41 +77,53 @@ class Box:
 def poisson_disc(
     rng: np.random.Generator, width: float, height: float, radius: float, attempts: int = 30
 ) -> np.ndarray:
-    """Bridson's Poisson-disc sampling: points in [0, width) x [0, height), pairwise >= radius."""
+    """Bridson's Poisson-disc sampling: points in [0, width) x [0, height), pairwise >= radius.
+
+    The ``attempts`` candidates around an active point are tested together against the
+    5 x 5 grid neighbourhood, which keeps course generation cheap enough to run once per
+    training episode.
+    """
     cell = radius / np.sqrt(2)
     grid_w, grid_h = int(np.ceil(width / cell)), int(np.ceil(height / cell))
-    grid = -np.ones((grid_w, grid_h), dtype=np.int64)
-    points: list[tuple[float, float]] = []
-    active: list[int] = []
-
-    def fits(px: float, py: float) -> bool:
-        gx, gy = int(px / cell), int(py / cell)
-        for ix in range(max(gx - 2, 0), min(gx + 3, grid_w)):
-            for iy in range(max(gy - 2, 0), min(gy + 3, grid_h)):
-                k = grid[ix, iy]
-                if k >= 0 and (points[k][0] - px) ** 2 + (points[k][1] - py) ** 2 < radius**2:
-                    return False
-        return True
+    # Two cells of padding on each side so neighbourhood slices never leave the grid.
+    grid = -np.ones((grid_w + 4, grid_h + 4), dtype=np.int64)
+    points = np.empty((grid_w * grid_h + 1, 2), dtype=np.float64)
+    count = 0
+    offsets = np.arange(-2, 3)
 
     def add(px: float, py: float) -> None:
-        grid[int(px / cell), int(py / cell)] = len(points)
-        active.append(len(points))
-        points.append((px, py))
+        nonlocal count
+        grid[int(px / cell) + 2, int(py / cell) + 2] = count
+        points[count] = px, py
+        active.append(count)
+        count += 1
 
+    active: list[int] = []
     add(rng.uniform(0, width), rng.uniform(0, height))
     while active:
         pick = int(rng.integers(len(active)))
         cx, cy = points[active[pick]]
-        for _ in range(attempts):
-            angle = rng.uniform(0, 2 * np.pi)
-            distance = rng.uniform(radius, 2 * radius)
-            px, py = cx + distance * np.cos(angle), cy + distance * np.sin(angle)
-            if 0 <= px < width and 0 <= py < height and fits(px, py):
-                add(px, py)
-                break
-        else:
-            active.pop(pick)
-    return np.array(points, dtype=np.float64).reshape(-1, 2)
+        angle = rng.uniform(0, 2 * np.pi, attempts)
+        distance = rng.uniform(radius, 2 * radius, attempts)
+        px = cx + distance * np.cos(angle)
+        py = cy + distance * np.sin(angle)
+        inside = (px >= 0) & (px < width) & (py >= 0) & (py < height)
+        px, py = px[inside], py[inside]
+        if px.size:
+            gx = (px / cell).astype(np.int64) + 2
+            gy = (py / cell).astype(np.int64) + 2
+            near = grid[gx[:, None, None] + offsets[None, :, None],
+                        gy[:, None, None] + offsets[None, None, :]].reshape(px.size, -1)
+            taken = near >= 0
+            neighbours = points[np.where(taken, near, 0)]
+            d2 = (neighbours[..., 0] - px[:, None]) ** 2 + (neighbours[..., 1] - py[:, None]) ** 2
+            ok = ~np.any(taken & (d2 < radius * radius), axis=1)
+            if ok.any():
+                first = int(np.argmax(ok))
+                add(float(px[first]), float(py[first]))
+                continue
+        active.pop(pick)
+    return points[:count].copy()
 
 
 def _check_range(name: str, values: list[float], low: float, high: float) -> tuple[float, float]:
@@ -141,8 +153,7 @@ def generate_height_map(config: TerrainConfig) -> HeightMap:
         return HeightMap(heights, config.cell_size, origin)
     centres = poisson_disc(rng, nx * config.cell_size, ny * config.cell_size, min_distance)
     centres += np.array(origin)
-    xs = origin[0] + (np.arange(nx) + 0.5) * config.cell_size
-    ys = origin[1] + (np.arange(ny) + 0.5) * config.cell_size
+    cell = config.cell_size
     for cx, cy in centres:
         size_x, size_y = rng.uniform(s_low, s_high, size=2)
         height = max_height * rng.uniform(f_low, f_high)
@@ -151,10 +162,14 @@ def generate_height_map(config: TerrainConfig) -> HeightMap:
         near_y = max(abs(cy) - size_y / 2, 0.0)
         if near_x**2 + near_y**2 < config.start_clearance**2:
             continue
-        in_x = np.abs(xs - cx) <= size_x / 2
-        in_y = np.abs(ys - cy) <= size_y / 2
-        block = np.outer(in_x, in_y)
-        heights[block] = np.maximum(heights[block], height)
+        # Cells whose centres lie inside the block.
+        i0 = max(int(np.ceil((cx - size_x / 2 - origin[0]) / cell - 0.5)), 0)
+        i1 = min(int(np.floor((cx + size_x / 2 - origin[0]) / cell - 0.5)) + 1, nx)
+        j0 = max(int(np.ceil((cy - size_y / 2 - origin[1]) / cell - 0.5)), 0)
+        j1 = min(int(np.floor((cy + size_y / 2 - origin[1]) / cell - 0.5)) + 1, ny)
+        if i0 < i1 and j0 < j1:
+            block = heights[i0:i1, j0:j1]
+            np.maximum(block, height, out=block)
     return HeightMap(heights, config.cell_size, origin)
 
 
