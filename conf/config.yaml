@@ -5,12 +5,22 @@ defaults:
   - design_space: symmetric
   - robot: hebi
   - terrain: mid
+  - terrain@train.terrain: random
   - sim: default
   - controller: scripted
+  - dqn: default
+  - replay: prioritized
+  - train: default
+  - ray: local
+  - logger: mlflow
   - _self_
+  # Experiment presets (conf/experiment/) override the groups above: experiment=quick.
+  - experiment: null
 
 design: lwl        # simulate: module letters front to back
 output: table      # table | json
-seed: 0            # seed of the trials' initial-state perturbations
+seed: 0            # run seed: trial perturbations, training courses, network init
 trials: null       # trials per design; null takes sim.trials
 plot: null         # rank: also write a PNG of the ranking and the height map to this path
+experiment_name: default
+resume: null       # train: checkpoint path or MLflow run id to continue

@@ -24,6 +24,7 @@ USAGE = """usage: designrl <command> [key=value ...]
 commands:
   simulate   simulate one design: design=lwl terrain=low terrain.seed=3 [output=json]
   rank       simulate every valid design on a terrain and rank them [output=json]
+  train      train the design DQN on Ray rollout actors [experiment=quick|paper] [resume=...]
   bench sim  time the simulator against bare PyBullet (prints JSON)
   urdf [DIR] write the URDF of every valid design (default: urdf/)
 
@@ -171,6 +172,27 @@ def run_rank(overrides: Sequence[str]) -> int:
     return 0
 
 
+def run_train(overrides: Sequence[str]) -> int:
+    from designrl.train_job import train
+
+    config = load_config(overrides)
+    summary = train(config, progress=True)
+    print(
+        f"trained {summary.episodes} episodes, {summary.updates} updates, "
+        f"{summary.evals_per_s:.2f} evaluations/s, actor utilization "
+        f"{summary.actor_utilization:.2f}, actor restarts {summary.restarts}"
+    )
+    for key, value in summary.last_eval.items():
+        print(f"  {key}: {value:.3f}")
+    print(f"checkpoint: {summary.checkpoint}")
+    if summary.run_id:
+        print(
+            f"MLflow run: {summary.run_id} (mlflow ui --backend-store-uri <store>, "
+            f"or designrl train resume={summary.run_id})"
+        )
+    return 0
+
+
 def run_bench(argv: Sequence[str]) -> int:
     from designrl import bench
 
@@ -201,6 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands: dict[str, Callable[[Sequence[str]], int]] = {
         "simulate": run_simulate,
         "rank": run_rank,
+        "train": run_train,
         "bench": run_bench,
         "urdf": run_urdf,
     }

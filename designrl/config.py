@@ -249,6 +249,121 @@ class ControllerConfig:
 
 
 @dataclass
+class DQNConfig:
+    """The Q-network and its optimisation.
+
+    Attributes:
+        conv_channels: output channels of each stride-2 Conv2D layer over the height grid.
+        kernel_size: convolution kernel size.
+        hidden_sizes: widths of the fully connected ReLU layers.
+        height_scale: metres that map to 1.0 at the network input.
+        lr: Adam learning rate.
+        batch_size: transitions per optimizer step.
+        updates_per_episode: optimizer steps per finished episode.
+        target_update_interval: optimizer steps between hard target syncs.
+        polyak_tau: if > 0, Polyak-average the target every step instead.
+        huber_delta: Huber loss threshold (metres).
+        grad_clip: maximum gradient norm.
+        double_q: double-DQN target (online argmax, target value).
+        temperature_start, temperature_end: Boltzmann exploration temperature.
+        temperature_decay_fraction: fraction of training over which it falls linearly.
+    """
+
+    conv_channels: list[int] = field(default_factory=lambda: [16, 32])
+    kernel_size: int = 3
+    hidden_sizes: list[int] = field(default_factory=lambda: [128, 128])
+    height_scale: float = 0.1
+    lr: float = 1e-3
+    batch_size: int = 128
+    updates_per_episode: int = 1
+    target_update_interval: int = 100
+    polyak_tau: float = 0.0
+    huber_delta: float = 1.0
+    grad_clip: float = 10.0
+    double_q: bool = True
+    temperature_start: float = 10.0
+    temperature_end: float = 2.0
+    temperature_decay_fraction: float = 0.8
+
+
+@dataclass
+class ReplayConfig:
+    """Proportional prioritized replay (``alpha = 0``: uniform).
+
+    Attributes:
+        capacity: transitions kept (three per episode).
+        alpha: priority exponent.
+        beta_start: importance-sampling exponent at the start, annealed to 1 at the end.
+        epsilon: added to |TD error| so no transition starves.
+    """
+
+    capacity: int = 15000
+    alpha: float = 0.6
+    beta_start: float = 0.4
+    epsilon: float = 1e-3
+
+
+@dataclass
+class TrainConfig:
+    """The training loop.
+
+    Attributes:
+        episodes: episodes to train (one design on one new random course each).
+        learning_starts: finished episodes before the first optimizer step.
+        in_flight_per_actor: evaluations queued per rollout actor (keeps actors busy).
+        log_interval: episodes between metric points.
+        checkpoint_interval: episodes between checkpoints (metrics are flushed with them).
+        eval_interval: episodes between greedy evaluations on fixed held-out courses.
+        eval_terrains: number of those courses.
+        checkpoint_dir: folder for checkpoints (one subfolder per run).
+        terrain: the training distribution of courses (a terrain preset).
+    """
+
+    episodes: int = 5000
+    learning_starts: int = 100
+    in_flight_per_actor: int = 2
+    log_interval: int = 10
+    checkpoint_interval: int = 250
+    eval_interval: int = 500
+    eval_terrains: int = 4
+    checkpoint_dir: str = "checkpoints"
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+
+
+@dataclass
+class RayConfig:
+    """Where rollout actors run.
+
+    Attributes:
+        address: ``null`` starts an embedded runtime; ``auto`` or ``host:port`` joins a
+            cluster (``RAY_ADDRESS`` is used when this is null and the variable is set).
+        num_cpus: CPUs of the embedded runtime (null: all of this machine's).
+        num_actors: rollout actors (null: one per CPU the runtime has).
+        max_restarts: restarts of a crashed actor (-1: unlimited).
+    """
+
+    address: str | None = None
+    num_cpus: int | None = None
+    num_actors: int | None = None
+    max_restarts: int = -1
+
+
+@dataclass
+class LoggerConfig:
+    """Experiment tracking.
+
+    Attributes:
+        name: ``mlflow`` or ``none``.
+        tracking_uri: null: ``MLFLOW_TRACKING_URI`` if set, else ``sqlite:///<cwd>/mlflow.db``.
+        experiment_name: MLflow experiment.
+    """
+
+    name: str = "mlflow"
+    tracking_uri: str | None = None
+    experiment_name: str = "designrl"
+
+
+@dataclass
 class AppConfig:
     """Root config of every command.
 
@@ -258,6 +373,8 @@ class AppConfig:
         seed: seed of trial perturbations.
         trials: trials per design (``null``: ``sim.trials``).
         plot: ``rank`` also writes a PNG of the ranking and the height map here.
+        experiment_name: set by the ``experiment`` preset; recorded with every run.
+        resume: ``train``: a checkpoint path or an MLflow run id to continue.
     """
 
     design_space: DesignSpaceConfig = field(default_factory=DesignSpaceConfig)
@@ -265,6 +382,13 @@ class AppConfig:
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    dqn: DQNConfig = field(default_factory=DQNConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    ray: RayConfig = field(default_factory=RayConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    experiment_name: str = "default"
+    resume: str | None = None
     design: str = "lwl"
     output: str = "table"
     seed: int = 0

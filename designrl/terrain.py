@@ -112,8 +112,10 @@ def poisson_disc(
         if px.size:
             gx = (px / cell).astype(np.int64) + 2
             gy = (py / cell).astype(np.int64) + 2
-            near = grid[gx[:, None, None] + offsets[None, :, None],
-                        gy[:, None, None] + offsets[None, None, :]].reshape(px.size, -1)
+            near = grid[
+                gx[:, None, None] + offsets[None, :, None],
+                gy[:, None, None] + offsets[None, None, :],
+            ].reshape(px.size, -1)
             taken = near >= 0
             neighbours = points[np.where(taken, near, 0)]
             d2 = (neighbours[..., 0] - px[:, None]) ** 2 + (neighbours[..., 1] - py[:, None]) ** 2

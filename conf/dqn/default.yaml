@@ -1,0 +1,13 @@
+# Q-network (paper Fig. 4) and its optimisation: double DQN, no discount, Huber loss.
+conv_channels: [16, 32]
+kernel_size: 3
+hidden_sizes: [128, 128]
+lr: 0.001
+batch_size: 128
+updates_per_episode: 1
+target_update_interval: 100
+double_q: true
+# Boltzmann exploration, lowered over training (the authors: 10 -> 2).
+temperature_start: 10.0
+temperature_end: 2.0
+temperature_decay_fraction: 0.8

@@ -1,0 +1,4 @@
+# No tracking: metrics go nowhere, checkpoints still go to train.checkpoint_dir.
+name: none
+tracking_uri: null
+experiment_name: designrl

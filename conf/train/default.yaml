@@ -1,0 +1,9 @@
+# The paper replication a newcomer runs: about 30 minutes on 2 cores.
+episodes: 4000
+learning_starts: 100
+in_flight_per_actor: 2
+log_interval: 10
+checkpoint_interval: 250
+eval_interval: 500
+eval_terrains: 4
+checkpoint_dir: checkpoints

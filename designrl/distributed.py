@@ -1,0 +1,148 @@
+"""The Ray layer: the only module that imports ray.
+
+Each rollout actor (one CPU) owns one ``RolloutWorker``, so one PyBullet client, for its
+whole life. ``RayActorPool`` keeps a bounded number of evaluations in flight per actor, takes
+results in completion order with ``ray.wait``, and re-runs an evaluation whose actor died
+(actors restart by themselves, ``max_restarts``), so every episode comes back exactly once.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import ray
+from ray.exceptions import ActorUnavailableError, RayActorError
+
+from designrl.config import AppConfig, RayConfig
+from designrl.rollout import EpisodeRequest, EpisodeResult, RolloutWorker
+
+
+@dataclass(frozen=True)
+class RayRuntime:
+    """The runtime this process is attached to."""
+
+    address: str
+    cpus: int
+    embedded: bool
+
+
+def connect(config: RayConfig) -> RayRuntime:
+    """Start an embedded runtime, or join a cluster; once per process, then reused."""
+    address = config.address or os.environ.get("RAY_ADDRESS") or None
+    if not ray.is_initialized():
+        common: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "configure_logging": True,
+            "logging_level": "ERROR",
+        }
+        if address:
+            ray.init(address=address, **common)
+        else:
+            ray.init(num_cpus=config.num_cpus or os.cpu_count() or 1, **common)
+    cpus = int(ray.cluster_resources().get("CPU", 1))
+    context = ray.get_runtime_context()
+    return RayRuntime(str(context.gcs_address), cpus, embedded=not address)
+
+
+class _Actor:
+    """Thin remote wrapper around the plain worker."""
+
+    def __init__(self, config: AppConfig, index: int) -> None:
+        self.worker = RolloutWorker(config, index)
+
+    def run(self, request: EpisodeRequest) -> EpisodeResult:
+        return self.worker.run(request)
+
+    def where(self) -> str:
+        return f"{ray.get_runtime_context().get_node_id()}:{os.getpid()}"
+
+
+class RayActorPool:
+    """Rollout actors with evaluations in flight and lost ones re-run."""
+
+    def __init__(self, config: AppConfig, num_actors: int, in_flight_per_actor: int) -> None:
+        if num_actors < 1 or in_flight_per_actor < 1:
+            raise ValueError("need at least one actor and one evaluation in flight per actor")
+        remote = ray.remote(num_cpus=1, max_restarts=config.ray.max_restarts)(_Actor)
+        # The config goes by value: a restarted actor must not depend on an object-store copy.
+        self._actors: list[Any] = [remote.remote(config, i) for i in range(num_actors)]
+        self._limit = in_flight_per_actor
+        self._in_flight: dict[Any, tuple[EpisodeRequest, int]] = {}
+        self._load = [0] * num_actors
+        self._queue: list[EpisodeRequest] = []
+        self._restarts = 0
+        self._resubmitted = 0
+        self._failed_since_success = [False] * num_actors
+
+    @property
+    def num_workers(self) -> int:
+        return len(self._actors)
+
+    @property
+    def restarts(self) -> int:
+        return self._restarts
+
+    @property
+    def resubmitted(self) -> int:
+        return self._resubmitted
+
+    def submit(self, request: EpisodeRequest) -> None:
+        self._queue.append(request)
+        self._dispatch()
+
+    def _dispatch(self) -> None:
+        while self._queue:
+            index = min(range(len(self._actors)), key=self._load.__getitem__)
+            if self._load[index] >= self._limit:
+                return
+            request = self._queue.pop(0)
+            ref = self._actors[index].run.remote(request)
+            self._in_flight[ref] = (request, index)
+            self._load[index] += 1
+
+    def wait(self, timeout: float) -> list[EpisodeResult]:
+        if not self._in_flight:
+            return []
+        ready, _ = ray.wait(list(self._in_flight), num_returns=1, timeout=timeout)
+        # Take everything else that is already done too, without waiting again.
+        if ready:
+            more, _ = ray.wait(list(self._in_flight), num_returns=len(self._in_flight), timeout=0)
+            ready = list(dict.fromkeys([*ready, *more]))
+        results = []
+        for ref in ready:
+            request, index = self._in_flight.pop(ref)
+            self._load[index] -= 1
+            try:
+                results.append(ray.get(ref))
+                self._failed_since_success[index] = False
+            except (RayActorError, ActorUnavailableError):
+                # The actor died with this evaluation; Ray restarts it. Run it again.
+                if not self._failed_since_success[index]:
+                    self._restarts += 1
+                    self._failed_since_success[index] = True
+                self._resubmitted += 1
+                self._queue.insert(0, request)
+        self._dispatch()
+        return results
+
+    def workers(self) -> list[str]:
+        return list(ray.get([actor.where.remote() for actor in self._actors]))
+
+    def actor_handles(self) -> list[Any]:
+        return list(self._actors)
+
+    def close(self) -> None:
+        for actor in self._actors:
+            ray.kill(actor, no_restart=True)
+        self._actors = []
+        self._in_flight = {}
+
+
+def make_pool(config: AppConfig) -> tuple[RayActorPool, RayRuntime]:
+    """Connect to Ray and start one rollout actor per CPU (or ``ray.num_actors``)."""
+    runtime = connect(config.ray)
+    actors = config.ray.num_actors or runtime.cpus
+    return RayActorPool(config, actors, config.train.in_flight_per_actor), runtime

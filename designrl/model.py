@@ -1,0 +1,63 @@
+"""The terrain-conditioned Q-network of the paper's Fig. 4.
+
+The height grid goes through Conv2D layers and is flattened, the design state (one-hot per
+slot plus the one-hot of the slot being filled) is appended, and fully connected ReLU layers
+give one Q-value per module type.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+
+class QNetwork(nn.Module):
+    """Q(terrain, partial design, module) for every module type at once."""
+
+    def __init__(
+        self,
+        grid_shape: Sequence[int],
+        state_size: int,
+        n_actions: int,
+        conv_channels: Sequence[int] = (16, 32),
+        kernel_size: int = 3,
+        hidden_sizes: Sequence[int] = (128, 128),
+        height_scale: float = 0.1,
+    ) -> None:
+        super().__init__()
+        if len(grid_shape) != 2 or min(grid_shape) < 1:
+            raise ValueError(f"grid_shape must be (rows, cols), got {tuple(grid_shape)}")
+        if height_scale <= 0:
+            raise ValueError(f"height_scale must be positive, got {height_scale}")
+        self.grid_shape = (int(grid_shape[0]), int(grid_shape[1]))
+        self.state_size = state_size
+        self.n_actions = n_actions
+        # Heights are metres (about 0-0.15); dividing by a fixed scale puts them near 1.
+        self.height_scale = height_scale
+        layers: list[nn.Module] = []
+        channels = 1
+        for out in conv_channels:
+            layers += [
+                nn.Conv2d(channels, out, kernel_size, stride=2, padding=kernel_size // 2),
+                nn.ReLU(),
+            ]
+            channels = out
+        layers.append(nn.Flatten())
+        self.conv = nn.Sequential(*layers)
+        with torch.no_grad():
+            flat = self.conv(torch.zeros(1, 1, *self.grid_shape)).shape[1]
+        fc: list[nn.Module] = []
+        width = flat + state_size
+        for size in hidden_sizes:
+            fc += [nn.Linear(width, size), nn.ReLU()]
+            width = size
+        fc.append(nn.Linear(width, n_actions))
+        self.head = nn.Sequential(*fc)
+
+    def forward(self, terrain: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """``terrain``: (batch, rows, cols) heights in metres; ``state``: (batch, state_size).
+        Returns (batch, n_actions)."""
+        features = self.conv(terrain.unsqueeze(1) / self.height_scale)
+        return self.head(torch.cat([features, state], dim=1))

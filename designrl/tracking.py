@@ -1,0 +1,233 @@
+"""The MLflow layer: the only module that imports mlflow.
+
+Metrics are buffered and written in batches when the trainer checkpoints, so a run resumed
+from its last checkpoint continues at the next step with no step logged twice; the buffer is
+written again at the end (or on failure, before the run is marked FAILED).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Protocol
+
+from designrl.config import LoggerConfig
+from designrl.errors import UsageError
+
+MAX_BATCH = 1000
+
+
+class Tracker(Protocol):
+    """What the trainer needs from experiment tracking."""
+
+    run_id: str | None
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None: ...
+
+    def flush(self) -> None: ...
+
+    def log_artifact(self, path: Path, artifact_path: str | None = None) -> None: ...
+
+    def log_text(self, text: str, artifact_file: str) -> None: ...
+
+    def log_model(self, model: Any, signature: Any) -> None: ...
+
+    def finish(self, status: str) -> None: ...
+
+
+class NullTracker:
+    """Tracking switched off (``logger=none``): everything is accepted and dropped."""
+
+    run_id: str | None = None
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+    def log_artifact(self, path: Path, artifact_path: str | None = None) -> None:
+        pass
+
+    def log_text(self, text: str, artifact_file: str) -> None:
+        pass
+
+    def log_model(self, model: Any, signature: Any) -> None:
+        pass
+
+    def finish(self, status: str) -> None:
+        pass
+
+
+def default_tracking_uri(config: LoggerConfig) -> str:
+    """``logger.tracking_uri``, else ``MLFLOW_TRACKING_URI``, else ./mlflow.db as an absolute
+    SQLite URI (absolute so a later ``chdir`` cannot split one store into two)."""
+    if config.tracking_uri:
+        return config.tracking_uri
+    if os.environ.get("MLFLOW_TRACKING_URI"):
+        return os.environ["MLFLOW_TRACKING_URI"]
+    return f"sqlite:///{Path.cwd().resolve() / 'mlflow.db'}"
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    """Nested config -> dotted keys with string values (MLflow does not flatten)."""
+    flat: dict[str, str] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, f"{name}."))
+        else:
+            flat[name] = json.dumps(value) if isinstance(value, list | tuple) else str(value)
+    return flat
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        )
+        return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+class MlflowTracker:
+    """One MLflow run: params, tags, buffered metrics, artifacts and the final model."""
+
+    def __init__(self, client: Any, run_id: str) -> None:
+        self._client = client
+        self.run_id: str | None = run_id
+        self._buffer: list[Any] = []
+
+    @classmethod
+    def start(
+        cls,
+        config: LoggerConfig,
+        run_name: str,
+        params: Mapping[str, str],
+        tags: Mapping[str, str],
+        resume_run_id: str | None = None,
+    ) -> MlflowTracker:
+        """Create (or reopen, when resuming) a run; fails clearly if the store is unreachable."""
+        import mlflow
+        from mlflow.exceptions import MlflowException
+        from mlflow.tracking import MlflowClient
+
+        uri = default_tracking_uri(config)
+        mlflow.set_tracking_uri(uri)
+        client = MlflowClient(tracking_uri=uri)
+        try:
+            if resume_run_id:
+                run = client.get_run(resume_run_id)
+                client.update_run(resume_run_id, status="RUNNING")
+                return cls(client, run.info.run_id)
+            experiment = client.get_experiment_by_name(config.experiment_name)
+            experiment_id = (
+                experiment.experiment_id
+                if experiment is not None
+                else client.create_experiment(config.experiment_name)
+            )
+            run = client.create_run(experiment_id, run_name=run_name, tags=dict(tags))
+        except MlflowException as error:
+            raise UsageError(
+                f"MLflow tracking at {uri} refused: {str(error).splitlines()[0]}"
+            ) from None
+        except Exception as error:  # connection errors surface as many types
+            raise UsageError(f"MLflow tracking at {uri} is unreachable: {error}") from None
+        tracker = cls(client, run.info.run_id)
+        tracker._log_params(params)
+        return tracker
+
+    def _log_params(self, params: Mapping[str, str]) -> None:
+        from mlflow.entities import Param
+
+        items = [Param(k, v[:6000]) for k, v in sorted(params.items())]
+        for start in range(0, len(items), 100):
+            self._client.log_batch(self.run_id, params=items[start : start + 100])
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        self._buffer.extend(Metric(k, float(v), now, step) for k, v in metrics.items())
+
+    def flush(self) -> None:
+        """Write buffered metrics; they stay buffered if the server does not take them."""
+        while self._buffer:
+            chunk = self._buffer[:MAX_BATCH]
+            self._client.log_batch(self.run_id, metrics=chunk)
+            del self._buffer[: len(chunk)]
+
+    def log_artifact(self, path: Path, artifact_path: str | None = None) -> None:
+        self._client.log_artifact(self.run_id, str(path), artifact_path)
+
+    def log_text(self, text: str, artifact_file: str) -> None:
+        self._client.log_text(self.run_id, text, artifact_file)
+
+    def log_model(self, model: Any, signature: Any) -> None:
+        """The Q-network as an MLflow model (a traced torch.export graph, no pickle)."""
+        import mlflow
+        import mlflow.pytorch
+        import numpy as np
+        import torch
+
+        # A batch of two: torch.export would fix a batch dimension of 1 into the graph.
+        example = tuple(
+            np.zeros((2, *spec.shape[1:]), dtype=np.float32) for spec in signature.inputs.inputs
+        )
+        with mlflow.start_run(run_id=self.run_id):
+            mlflow.pytorch.log_model(
+                model,
+                name="q_network",
+                signature=signature,
+                input_example=example,
+                pip_requirements=[f"torch=={torch.__version__.split('+')[0]}"],
+            )
+
+    def finish(self, status: str) -> None:
+        try:
+            self.flush()
+        finally:
+            self._client.set_terminated(self.run_id, status=status)
+
+
+def q_network_signature(grid_shape: tuple[int, int], state_size: int, n_actions: int) -> Any:
+    """Tensor signature of the Q-network: terrain grid and design state in, Q-values out."""
+    import numpy as np
+    from mlflow.models import ModelSignature
+    from mlflow.types import Schema, TensorSpec
+
+    return ModelSignature(
+        inputs=Schema(
+            [
+                TensorSpec(np.dtype(np.float32), (-1, *grid_shape), "terrain"),
+                TensorSpec(np.dtype(np.float32), (-1, state_size), "state"),
+            ]
+        ),
+        outputs=Schema([TensorSpec(np.dtype(np.float32), (-1, n_actions), "q_values")]),
+    )
+
+
+def download_checkpoint(config: LoggerConfig, run_id: str, destination: Path) -> Path:
+    """The latest checkpoint artifact of an MLflow run."""
+    from mlflow.exceptions import MlflowException
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=default_tracking_uri(config))
+    try:
+        client.get_run(run_id)
+        local = client.download_artifacts(run_id, "checkpoints/checkpoint.pt", str(destination))
+    except MlflowException as error:
+        raise UsageError(
+            f"resume={run_id!r}: no checkpoint in that MLflow run ({str(error).splitlines()[0]})"
+        ) from None
+    return Path(local)

@@ -1,0 +1,134 @@
+"""``designrl train``: wires config, MLflow, Ray and the trainer together, in that order, so
+a bad store fails before any actor starts and a failed run is marked FAILED, never left
+RUNNING."""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import time
+from pathlib import Path
+
+from designrl.config import AppConfig
+from designrl.design import DesignSpace
+from designrl.errors import UsageError
+from designrl.factory import make_design_space
+from designrl.tracking import (
+    MlflowTracker,
+    NullTracker,
+    Tracker,
+    download_checkpoint,
+    flatten,
+    git_commit,
+    q_network_signature,
+)
+from designrl.training import CHECKPOINT_NAME, Trainer, TrainSummary, make_network
+
+
+def run_name(config: AppConfig) -> str:
+    """Readable and unique: ``{experiment}__seed{seed}__{time}``."""
+    return f"{config.experiment_name}__seed{config.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def _check(config: AppConfig) -> None:
+    train = config.train
+    if config.logger.name not in ("mlflow", "none"):
+        raise UsageError(f"logger.name={config.logger.name!r}: allowed: mlflow, none")
+    if train.episodes < 1:
+        raise UsageError(f"train.episodes={train.episodes}: must be at least 1")
+    for key in ("log_interval", "checkpoint_interval", "eval_interval", "in_flight_per_actor"):
+        if getattr(train, key) < 1:
+            raise UsageError(f"train.{key}={getattr(train, key)}: must be at least 1")
+    if config.ray.num_actors is not None and config.ray.num_actors < 1:
+        raise UsageError(f"ray.num_actors={config.ray.num_actors}: must be at least 1 or null")
+
+
+def _resume_source(config: AppConfig, workdir: Path) -> tuple[Path, str | None]:
+    """A checkpoint path, or the latest checkpoint of an MLflow run id."""
+    assert config.resume is not None
+    path = Path(config.resume).expanduser()
+    if path.is_file():
+        return path, None
+    if path.suffix == ".pt" or "/" in config.resume:
+        raise UsageError(f"resume={config.resume!r}: no such checkpoint file")
+    if config.logger.name != "mlflow":
+        raise UsageError(f"resume={config.resume!r}: not a file, and logger=none has no runs")
+    return download_checkpoint(config.logger, config.resume, workdir), config.resume
+
+
+def train(config: AppConfig, progress: bool = True) -> TrainSummary:
+    """Train with the configured pool and tracker; returns the run's summary."""
+    from designrl.checkpoint import load_checkpoint
+
+    _check(config)
+    space = make_design_space(config)
+    name = run_name(config)
+    with tempfile.TemporaryDirectory(prefix="designrl-resume-") as workdir:
+        resume_path: Path | None = None
+        resume_run: str | None = None
+        if config.resume:
+            resume_path, resume_run = _resume_source(config, Path(workdir))
+            saved_run = load_checkpoint(resume_path).get("run_id")
+            resume_run = resume_run or (str(saved_run) if saved_run else None)
+        checkpoint_path = (
+            resume_path
+            if resume_path is not None and resume_run is None
+            else Path(config.train.checkpoint_dir).resolve() / name / CHECKPOINT_NAME
+        )
+        tracker: Tracker = NullTracker()
+        if config.logger.name == "mlflow":
+            tracker = MlflowTracker.start(
+                config.logger,
+                name,
+                params=flatten(dataclasses.asdict(config)),
+                tags={
+                    "git_commit": git_commit(),
+                    "design_space": space.name,
+                    "experiment": config.experiment_name,
+                    "seed": str(config.seed),
+                },
+                resume_run_id=resume_run,
+            )
+        try:
+            summary = _train_with_ray(
+                config, space, checkpoint_path, tracker, resume_path, progress
+            )
+        except KeyboardInterrupt:
+            tracker.finish("KILLED")
+            raise
+        except BaseException:
+            tracker.finish("FAILED")
+            raise
+    tracker.finish("FINISHED")
+    return summary
+
+
+def _train_with_ray(
+    config: AppConfig,
+    space: DesignSpace,
+    checkpoint_path: Path,
+    tracker: Tracker,
+    resume_path: Path | None,
+    progress: bool,
+) -> TrainSummary:
+    from omegaconf import OmegaConf
+
+    from designrl.distributed import make_pool
+
+    pool, _ = make_pool(config)
+    try:
+        trainer = Trainer(config, space, pool, checkpoint_path, tracker, progress=progress)
+        if resume_path is not None:
+            trainer.load(resume_path)
+        else:
+            tracker.log_text(OmegaConf.to_yaml(OmegaConf.structured(config)), "config.yaml")
+        summary = trainer.run()
+        shape = config.train.terrain.observation.shape
+        network = make_network(config, space)
+        network.load_state_dict(trainer.learner.online.state_dict())
+        tracker.log_model(
+            network, q_network_signature((shape[0], shape[1]), space.state_size, space.n_modules)
+        )
+        return summary
+    finally:
+        pool.close()
