@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -153,4 +154,107 @@ def bench_sim(config: AppConfig, repeats: int = 5) -> dict[str, Any]:
         "overhead_ratio": boxes["overhead_ratio"],
         "targets": {"trial_s_median": 0.25, "overhead_ratio": 1.10},
         "collision": {"boxes": boxes, "heightfield": heightfield},
+    }
+
+
+def _pipeline_run(config: AppConfig, actors: int, episodes: int) -> dict[str, float]:
+    """Train ``episodes`` with ``actors`` warm rollout actors; steady-state figures."""
+    from dataclasses import replace as dc_replace
+
+    from designrl.distributed import RayActorPool, connect
+    from designrl.rollout import EpisodeRequest
+    from designrl.training import Trainer
+
+    config = dc_replace(
+        config,
+        ray=dc_replace(config.ray, num_actors=actors),
+        train=dc_replace(
+            config.train,
+            episodes=episodes,
+            learning_starts=min(20, episodes),
+            eval_terrains=0,
+            checkpoint_interval=10**9,
+            eval_interval=10**9,
+        ),
+    )
+    connect(config.ray)
+    space = make_design_space(config)
+    pool = RayActorPool(config, actors, config.train.in_flight_per_actor)
+    try:
+        # Warm every actor (process start, PyBullet client) before the clock starts.
+        warm = dc_replace(config.train.terrain, seed=0)
+        for i in range(actors):
+            pool.submit(EpisodeRequest(-1 - i, "lll", warm, 1, 0))
+        got = 0
+        while got < actors:
+            got += len(pool.wait(timeout=60))
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as folder:
+            trainer = Trainer(config, space, pool, Path(folder) / "checkpoint.pt")
+            summary = trainer.run()
+    finally:
+        pool.close()
+    return {
+        "evals_per_s": summary.evals_per_s,
+        "actor_utilization": summary.actor_utilization,
+        "episodes": float(summary.episodes),
+        "updates": float(summary.updates),
+    }
+
+
+def _learner_updates_per_s(config: AppConfig, updates: int = 200) -> float:
+    import torch
+
+    from designrl.learner import DQNLearner
+    from designrl.replay import PrioritizedReplay, Transition
+    from designrl.training import make_network
+
+    space = make_design_space(config)
+    shape = config.train.terrain.observation.shape
+    replay = PrioritizedReplay(4096, (shape[0], shape[1]), space.state_size, seed=0)
+    rng = np.random.default_rng(0)
+    replay.add(
+        [
+            Transition(
+                rng.uniform(0, 0.1, (shape[0], shape[1])).astype(np.float32),
+                space.encode([]),
+                int(rng.integers(3)),
+                float(rng.uniform(0, 10)),
+                space.encode([0]),
+                bool(i % 3 == 2),
+                i // 3,
+            )
+            for i in range(3000)
+        ]
+    )
+    torch.set_num_threads(1)
+    learner = DQNLearner(make_network(config, space), config.dqn)
+    start = time.perf_counter()
+    for _ in range(updates):
+        batch = replay.sample(config.dqn.batch_size, 0.5)
+        _, errors = learner.update(batch)
+        replay.update_priorities(batch.indices, errors)
+    return updates / (time.perf_counter() - start)
+
+
+def bench_pipeline(config: AppConfig, evals_per_actor: int = 40) -> dict[str, Any]:
+    """Rollout throughput with one and two actors while the learner trains as configured,
+    the actors' busy fraction, and the learner's update rate on one core."""
+    import torch
+
+    torch.set_num_threads(1)
+    # The same episodes (courses and seeds) in both runs, so only the actor count differs.
+    one = _pipeline_run(config, 1, 2 * evals_per_actor)
+    two = _pipeline_run(config, 2, 2 * evals_per_actor)
+    return {
+        "trials_per_episode": config.trials if config.trials is not None else config.sim.trials,
+        "control_steps": config.sim.control_steps,
+        "evals_per_s_1_actor": round(one["evals_per_s"], 3),
+        "evals_per_s_2_actors": round(two["evals_per_s"], 3),
+        "scaling_2_vs_1": round(two["evals_per_s"] / one["evals_per_s"], 3),
+        "actor_utilization": round(two["actor_utilization"], 3),
+        "actor_utilization_1_actor": round(one["actor_utilization"], 3),
+        "learner_updates_per_s": round(_learner_updates_per_s(config), 1),
+        "targets": {"scaling_2_vs_1": 1.8, "actor_utilization": 0.9},
     }

@@ -196,7 +196,10 @@ def run_train(overrides: Sequence[str]) -> int:
 def run_bench(argv: Sequence[str]) -> int:
     from designrl import bench
 
-    benches: dict[str, Callable[[Any], dict[str, Any]]] = {"sim": bench.bench_sim}
+    benches: dict[str, Callable[[Any], dict[str, Any]]] = {
+        "sim": bench.bench_sim,
+        "pipeline": bench.bench_pipeline,
+    }
     if not argv or argv[0] not in benches:
         given = argv[0] if argv else "(none)"
         raise UsageError(f"unknown benchmark {given!r} (allowed: {', '.join(benches)})")

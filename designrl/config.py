@@ -269,7 +269,7 @@ class DQNConfig:
         temperature_decay_fraction: fraction of training over which it falls linearly.
     """
 
-    conv_channels: list[int] = field(default_factory=lambda: [16, 32])
+    conv_channels: list[int] = field(default_factory=lambda: [8, 16])
     kernel_size: int = 3
     hidden_sizes: list[int] = field(default_factory=lambda: [128, 128])
     height_scale: float = 0.1

@@ -98,17 +98,22 @@ class DQNLearner:
         done = torch.as_tensor(batch.done)
         weights = torch.as_tensor(batch.weights)
 
-        # Q(s, a) of the modules actually chosen.
-        q_all = self.online(terrain, state)
+        # Q(s, a) of the modules actually chosen. s and s' share their terrain, so each
+        # network runs its convolutions once per batch.
+        features = self.online.terrain_features(terrain)
+        q_all = self.online.q_from_features(features, state)
         q_taken = q_all.gather(1, action[:, None]).squeeze(1)
         with torch.no_grad():
+            target_next = self.target.q_from_features(
+                self.target.terrain_features(terrain), next_state
+            )
             # Double DQN: the online network picks the next module, the target network
             # values it; no discount, and the last step's target is its reward alone.
             if self.config.double_q:
-                next_action = self.online(terrain, next_state).argmax(dim=1, keepdim=True)
-                next_value = self.target(terrain, next_state).gather(1, next_action).squeeze(1)
+                online_next = self.online.q_from_features(features.detach(), next_state)
+                next_value = target_next.gather(1, online_next.argmax(1, keepdim=True)).squeeze(1)
             else:
-                next_value = self.target(terrain, next_state).max(dim=1).values
+                next_value = target_next.max(dim=1).values
             target = reward + torch.where(done, torch.zeros_like(next_value), next_value)
         td_error = target - q_taken
         # Huber loss weighted by the importance-sampling weights.

@@ -59,5 +59,12 @@ class QNetwork(nn.Module):
     def forward(self, terrain: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """``terrain``: (batch, rows, cols) heights in metres; ``state``: (batch, state_size).
         Returns (batch, n_actions)."""
-        features = self.conv(terrain.unsqueeze(1) / self.height_scale)
+        return self.q_from_features(self.terrain_features(terrain), state)
+
+    def terrain_features(self, terrain: torch.Tensor) -> torch.Tensor:
+        """The flattened convolutional features of a batch of height grids."""
+        return self.conv(terrain.unsqueeze(1) / self.height_scale)
+
+    def q_from_features(self, features: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Q-values from terrain features: lets one terrain pass serve several states."""
         return self.head(torch.cat([features, state], dim=1))

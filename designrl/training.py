@@ -102,6 +102,10 @@ class Trainer:
         self.progress = progress
         self.checkpoint_path = checkpoint_path
         torch.manual_seed(config.seed)
+        # The learner shares the machine with the actors: one intra-op thread. Denormal
+        # floats from trained weights make CPU inference crawl (see ../shared/NOTES.md).
+        torch.set_num_threads(1)
+        torch.set_flush_denormal(True)
         self.learner = DQNLearner(make_network(config, space), config.dqn)
         shape = config.train.terrain.observation.shape
         self.replay = PrioritizedReplay(

@@ -1,5 +1,5 @@
 # Q-network (paper Fig. 4) and its optimisation: double DQN, no discount, Huber loss.
-conv_channels: [16, 32]
+conv_channels: [8, 16]
 kernel_size: 3
 hidden_sizes: [128, 128]
 lr: 0.001

@@ -1,0 +1,108 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from designrl.config import DQNConfig
+from designrl.learner import DQNLearner, LinearSchedule, boltzmann_probabilities
+from designrl.model import QNetwork
+from designrl.replay import ReplaySample
+
+
+def _network(config: DQNConfig) -> QNetwork:
+    torch.manual_seed(0)
+    return QNetwork(
+        (50, 20),
+        12,
+        3,
+        config.conv_channels,
+        config.kernel_size,
+        config.hidden_sizes,
+        config.height_scale,
+    )
+
+
+def test_the_network_gives_one_q_value_per_module() -> None:
+    network = _network(DQNConfig())
+    out = network(torch.zeros(7, 50, 20), torch.zeros(7, 12))
+    assert out.shape == (7, 3)
+    small = QNetwork((8, 4), 4, 2, (4,), 3, (16,))
+    assert small(torch.rand(2, 8, 4), torch.rand(2, 4)).shape == (2, 2)
+    with pytest.raises(ValueError, match="grid_shape"):
+        QNetwork((8,), 4, 2)
+
+
+def _batch(done: list[bool], reward: list[float]) -> ReplaySample:
+    n = len(done)
+    rng = np.random.default_rng(0)
+    return ReplaySample(
+        np.arange(n),
+        np.ones(n, np.float32),
+        rng.uniform(0, 0.1, (n, 50, 20)).astype(np.float32),
+        np.eye(12, dtype=np.float32)[:n],
+        np.array([0, 1, 2, 0][:n]),
+        np.array(reward, np.float32),
+        np.eye(12, dtype=np.float32)[1 : n + 1],
+        np.array(done),
+    )
+
+
+def test_double_dqn_target_without_discount() -> None:
+    config = DQNConfig(lr=1e-9, target_update_interval=1000)
+    learner = DQNLearner(_network(config), config)
+    with torch.no_grad():  # make the target network differ from the online one
+        for p in learner.target.parameters():
+            p.add_(0.05)
+    batch = _batch([True, False, False, True], [3.0, 0.0, 0.0, -10.0])
+    terrain, state = torch.as_tensor(batch.terrain), torch.as_tensor(batch.state)
+    nxt = torch.as_tensor(batch.next_state)
+    with torch.no_grad():
+        q = learner.online(terrain, state).gather(1, torch.as_tensor(batch.action)[:, None])[:, 0]
+        best = learner.online(terrain, nxt).argmax(1, keepdim=True)
+        value = learner.target(terrain, nxt).gather(1, best)[:, 0]
+    expected_target = torch.tensor([3.0, value[1], value[2], -10.0])
+    _, errors = learner.update(batch)
+    np.testing.assert_allclose(errors, (expected_target - q).abs().numpy(), rtol=1e-4, atol=1e-5)
+
+
+def test_updates_fit_a_reward_and_sync_the_target() -> None:
+    config = DQNConfig(lr=3e-3, target_update_interval=5)
+    learner = DQNLearner(_network(config), config)
+    batch = _batch([True, True, True, True], [4.0, 4.0, 4.0, 4.0])
+    first, _ = learner.update(batch)
+    for _ in range(150):
+        stats, errors = learner.update(batch)
+    assert stats.td_loss < first.td_loss / 10
+    assert errors.max() < 0.5
+    assert learner.updates == 151
+    learner.update(batch)
+    learner.update(batch)
+    learner.update(batch)
+    learner.update(batch)  # update 155: a sync
+    for a, b in zip(learner.online.parameters(), learner.target.parameters(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_polyak_target_moves_a_fraction_toward_the_online_network() -> None:
+    config = DQNConfig(polyak_tau=0.5, target_update_interval=0)
+    learner = DQNLearner(_network(config), config)
+    before = [p.clone() for p in learner.target.parameters()]
+    learner.update(_batch([True], [1.0]))
+    for old, new, online in zip(
+        before, learner.target.parameters(), learner.online.parameters(), strict=True
+    ):
+        torch.testing.assert_close(new, 0.5 * old + 0.5 * online)
+
+
+def test_schedules_and_boltzmann_exploration() -> None:
+    schedule = LinearSchedule(10.0, 2.0, 100)
+    assert [schedule.value(s) for s in (0, 50, 100, 500)] == [10.0, 6.0, 2.0, 2.0]
+    q = np.array([1.0, 2.0, 4.0])
+    p = boltzmann_probabilities(q, 1.0)
+    assert p.sum() == pytest.approx(1.0) and p.argmax() == 2
+    np.testing.assert_allclose(p, np.exp(q) / np.exp(q).sum())
+    assert np.ptp(boltzmann_probabilities(q, 1e4)) < 1e-3
+    assert boltzmann_probabilities(np.array([1e6, 0, 0]), 0.01)[0] == pytest.approx(1.0)
+    with pytest.raises(ValueError):
+        boltzmann_probabilities(q, 0.0)

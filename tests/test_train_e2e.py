@@ -1,0 +1,100 @@
+"""``designrl train experiment=quick`` end to end: real Ray actors, real PyBullet, a real
+SQLite MLflow store in a temporary folder, read back through the MLflow client."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+
+def train(cwd: Path, *overrides: str) -> subprocess.CompletedProcess[str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("MLFLOW_", "RAY_"))}
+    return subprocess.run(
+        [sys.executable, "-m", "designrl.cli", "train", "experiment=quick", *overrides],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
+    )
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """A quick run of 30 episodes, then the same run resumed to 60 by its MLflow run id."""
+    cwd = tmp_path_factory.mktemp("train")
+    first = train(cwd, "train.episodes=30")
+    assert first.returncode == 0, first.stderr[-3000:]
+    run_id = first.stdout.split("MLflow run: ")[1].split()[0]
+    second = train(cwd, "train.episodes=60", f"resume={run_id}")
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert f"MLflow run: {run_id}" in second.stdout
+    return cwd, run_id
+
+
+def _client(cwd: Path):  # type: ignore[no-untyped-def]
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=f"sqlite:///{cwd / 'mlflow.db'}")
+
+
+def test_the_run_has_params_tags_and_the_resolved_config(finished_run: tuple[Path, str]) -> None:
+    cwd, run_id = finished_run
+    run = _client(cwd).get_run(run_id)
+    assert run.info.status == "FINISHED"
+    assert run.info.run_name.startswith("quick__seed0__")
+    params = run.data.params
+    assert params["dqn.lr"] == "0.001" and params["train.episodes"] == "30"
+    assert params["design_space.name"] == "symmetric"
+    assert run.data.tags["experiment"] == "quick" and len(run.data.tags["git_commit"]) >= 7
+    config = _client(cwd).download_artifacts(run_id, "config.yaml", str(cwd))
+    assert "experiment_name: quick" in Path(config).read_text()
+
+
+def test_metrics_have_every_step_once_across_the_resume(finished_run: tuple[Path, str]) -> None:
+    cwd, run_id = finished_run
+    client = _client(cwd)
+    for key in (
+        "train/episode_reward",
+        "train/temperature",
+        "train/replay_size",
+        "perf/evals_per_s",
+        "perf/actor_utilization",
+    ):
+        steps = [m.step for m in client.get_metric_history(run_id, key)]
+        assert steps == list(range(5, 61, 5)), (key, steps)
+    losses = client.get_metric_history(run_id, "train/td_loss")
+    assert losses and all(m.value == m.value for m in losses)  # present and not NaN
+    assert client.get_metric_history(run_id, "eval/greedy_distance")
+    assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 180
+
+
+def test_checkpoint_and_model_are_logged(finished_run: tuple[Path, str]) -> None:
+    import mlflow
+
+    cwd, run_id = finished_run
+    client = _client(cwd)
+    assert [a.path for a in client.list_artifacts(run_id, "checkpoints")] == [
+        "checkpoints/checkpoint.pt"
+    ]
+    experiment = client.get_run(run_id).info.experiment_id
+    models = client.search_logged_models(experiment_ids=[experiment])
+    mine = [m for m in models if m.source_run_id == run_id]
+    assert len(mine) == 2 and {m.name for m in mine} == {"q_network"}
+    mlflow.set_tracking_uri(f"sqlite:///{cwd / 'mlflow.db'}")
+    info = mlflow.models.get_model_info(f"models:/{mine[0].model_id}")
+    inputs = {spec.name: spec.shape for spec in info.signature.inputs.inputs}
+    assert inputs == {"terrain": (-1, 50, 20), "state": (-1, 12)}
+
+
+def test_local_checkpoint_folder_and_no_stray_outputs(finished_run: tuple[Path, str]) -> None:
+    cwd, _ = finished_run
+    checkpoints = list((cwd / "checkpoints").glob("*/checkpoint.pt"))
+    assert len(checkpoints) == 2  # the first run's, and the resumed run's copy
+    assert not (cwd / "outputs").exists()

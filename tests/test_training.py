@@ -1,0 +1,127 @@
+"""The training loop with an in-process pool: exactly-once episodes, checkpoints, resume."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from designrl.checkpoint import load_checkpoint, save_checkpoint
+from designrl.cli import load_config
+from designrl.errors import UsageError
+from designrl.factory import make_design_space
+from designrl.rollout import EpisodeResult, LocalPool
+from designrl.training import Trainer
+
+TINY = [
+    "experiment=quick",
+    "sim.control_steps=4",
+    "sim.settle_steps=1",
+    "logger=none",
+    "train.learning_starts=4",
+    "train.eval_interval=8",
+    "train.eval_terrains=1",
+    "train.checkpoint_interval=6",
+    "dqn.batch_size=8",
+]
+
+
+class CrashingPool(LocalPool):
+    """Dies (like a killed learner process) after a number of results."""
+
+    def __init__(self, config, crash_after: int) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(config)
+        self.left = crash_after
+
+    def wait(self, timeout: float) -> list[EpisodeResult]:
+        if self.left == 0:
+            raise RuntimeError("learner process killed")
+        self.left -= 1
+        return super().wait(timeout)
+
+
+def _trainer(tmp_path: Path, episodes: int, pool=None) -> Trainer:  # type: ignore[no-untyped-def]
+    config = load_config([*TINY, f"train.episodes={episodes}"])
+    space = make_design_space(config)
+    return Trainer(config, space, pool or LocalPool(config), tmp_path / "run" / "checkpoint.pt")
+
+
+def test_every_episode_enters_replay_exactly_once(tmp_path: Path) -> None:
+    trainer = _trainer(tmp_path, 14)
+    summary = trainer.run()
+    assert summary.episodes == 14 == trainer.completed
+    ids = trainer.replay.episode_id[: len(trainer.replay)]
+    assert sorted(set(ids.tolist())) == list(range(14))
+    assert np.bincount(ids).tolist() == [3] * 14  # N_max transitions per episode
+    # Rewards sit on the last transition only; invalid designs get -10 and no simulation.
+    last = trainer.replay.done[: len(trainer.replay)]
+    assert np.all(trainer.replay.reward[: len(trainer.replay)][~last] == 0)
+    assert summary.updates == 14 - 4 + 1
+    assert summary.duplicates == 0
+    assert trainer.last_eval and np.isfinite(trainer.last_eval["eval/greedy_distance"])
+    assert trainer.checkpoint_path.is_file()
+
+
+def test_a_result_delivered_twice_enters_replay_once(tmp_path: Path) -> None:
+    trainer = _trainer(tmp_path, 3)
+    trainer.run()
+    before = len(trainer.replay)
+    trainer._finish(1, 5.0, None)
+    assert len(trainer.replay) == before and trainer.duplicates == 1
+
+
+def test_a_killed_run_resumes_from_its_checkpoint_with_nothing_lost(tmp_path: Path) -> None:
+    config = load_config([*TINY, "train.episodes=20"])
+    crashed = _trainer(tmp_path, 20, CrashingPool(config, crash_after=9))
+    with pytest.raises(RuntimeError, match="killed"):
+        crashed.run()
+    checkpoint = load_checkpoint(crashed.checkpoint_path)
+    saved = int(checkpoint["counters"]["completed"])
+    assert 6 <= saved < 20
+    resumed = _trainer(tmp_path, 20)
+    resumed.load(crashed.checkpoint_path)
+    assert resumed.completed == saved
+    assert len(resumed.replay) == int(checkpoint["replay"]["count"])
+    np.testing.assert_array_equal(
+        resumed.replay.tree.leaves()[: len(resumed.replay)],
+        checkpoint["replay"]["priorities"].numpy(),
+    )
+    resumed.run()
+    ids = resumed.replay.episode_id[: len(resumed.replay)]
+    assert np.bincount(ids).tolist() == [3] * 20
+    assert resumed.completed_ids == set(range(20))
+
+
+def test_resume_refuses_another_design_space(tmp_path: Path) -> None:
+    trainer = _trainer(tmp_path, 2)
+    trainer.run()
+    config = load_config([*TINY, "design_space=asymmetric"])
+    other = Trainer(config, make_design_space(config), LocalPool(config), tmp_path / "o.pt")
+    with pytest.raises(UsageError, match="does not match"):
+        other.load(trainer.checkpoint_path)
+
+
+def test_checkpoints_refuse_pickled_code_and_truncation(tmp_path: Path) -> None:
+    marker = tmp_path / "pwned"
+
+    class Payload:
+        def __reduce__(self):  # type: ignore[no-untyped-def]
+            return (marker.write_text, ("ran",))
+
+    evil = tmp_path / "evil.pt"
+    torch.save({"format": "designrl/checkpoint/1", "x": Payload()}, evil)
+    with pytest.raises(UsageError, match="refused"):
+        load_checkpoint(evil)
+    assert not marker.exists()
+    good = tmp_path / "good.pt"
+    save_checkpoint({"a": np.arange(3)}, good)
+    assert load_checkpoint(good)["a"].tolist() == [0, 1, 2]
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(good.read_bytes()[:100])
+    with pytest.raises(UsageError, match="unreadable or truncated"):
+        load_checkpoint(truncated)
+    with pytest.raises(UsageError, match="no such file"):
+        load_checkpoint(tmp_path / "missing.pt")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["evil.pt", "good.pt", "truncated.pt"]
