@@ -258,3 +258,85 @@ def bench_pipeline(config: AppConfig, evals_per_actor: int = 40) -> dict[str, An
         "learner_updates_per_s": round(_learner_updates_per_s(config), 1),
         "targets": {"scaling_2_vs_1": 1.8, "actor_utilization": 0.9},
     }
+
+
+def bench_learning(config: AppConfig, courses: int = 4, episodes: int = 1500) -> dict[str, Any]:
+    """Does the learner learn? Train on a small fixed set of courses, then compare every
+    design's terminal Q-value with its exhaustively simulated mean on each course."""
+    import tempfile
+    from dataclasses import replace as dc_replace
+
+    from designrl.distributed import make_pool
+    from designrl.rollout import EpisodeRequest
+    from designrl.selection import greedy_design, terminal_q
+    from designrl.terrain import observation_grid
+    from designrl.training import Trainer
+
+    config = dc_replace(
+        config,
+        train=dc_replace(
+            config.train,
+            episodes=episodes,
+            course_pool=courses,
+            eval_terrains=0,
+            checkpoint_interval=10**9,
+            eval_interval=10**9,
+        ),
+    )
+    space = make_design_space(config)
+    pool, _ = make_pool(config)
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            trainer = Trainer(config, space, pool, Path(folder) / "checkpoint.pt", progress=True)
+            start = time.perf_counter()
+            summary = trainer.run()
+            train_s = time.perf_counter() - start
+        # Ground truth: every valid design on every course, 3 trials, on the same pool.
+        seeds = [trainer.episode_course_seed(k) for k in range(courses)]
+        terrains = [dc_replace(config.train.terrain, seed=s) for s in seeds]
+        valid = space.valid_designs()
+        request_id = 0
+        index: dict[int, tuple[int, str]] = {}
+        for k, terrain in enumerate(terrains):
+            for design in valid:
+                pool.submit(EpisodeRequest(request_id, str(design), terrain, 3, 12345 + k))
+                index[request_id] = (k, str(design))
+                request_id += 1
+        truth: dict[tuple[int, str], float] = {}
+        while len(truth) < len(index):
+            for result in pool.wait(timeout=30):
+                truth[index[result.episode_id]] = result.reward
+    finally:
+        pool.close()
+    network = trainer.learner.online
+    per_course = []
+    for k, terrain in enumerate(terrains):
+        height_map = make_height_map(terrain)
+        grid = observation_grid(height_map, terrain.observation)
+        estimates = terminal_q(network, space, grid)
+        simulated = {d: truth[(k, d)] for (kk, d) in truth if kk == k}
+        best = max(simulated, key=simulated.__getitem__)
+        greedy = str(greedy_design(network, space, grid))
+        errors = [abs(estimates[space.parse(d)] - m) for d, m in simulated.items()]
+        invalid = [q for d, q in estimates.items() if not space.is_valid(d)]
+        per_course.append(
+            {
+                "tallest_block_m": round(height_map.max_height, 3),
+                "simulated_best": best,
+                "simulated_best_m": round(simulated[best], 2),
+                "greedy": greedy,
+                "greedy_simulated_m": round(simulated.get(greedy, -10.0), 2),
+                "valid_mae_m": round(float(np.mean(errors)), 3),
+                "invalid_q_mean": round(float(np.mean(invalid)), 3),
+            }
+        )
+    return {
+        "courses": courses,
+        "episodes": summary.episodes,
+        "updates": summary.updates,
+        "train_s": round(train_s, 1),
+        "greedy_is_best": sum(c["greedy"] == c["simulated_best"] for c in per_course),
+        "valid_mae_m": round(float(np.mean([c["valid_mae_m"] for c in per_course])), 3),
+        "invalid_q_mean": round(float(np.mean([c["invalid_q_mean"] for c in per_course])), 3),
+        "per_course": per_course,
+    }

@@ -199,6 +199,7 @@ def run_bench(argv: Sequence[str]) -> int:
     benches: dict[str, Callable[[Any], dict[str, Any]]] = {
         "sim": bench.bench_sim,
         "pipeline": bench.bench_pipeline,
+        "learning": bench.bench_learning,
     }
     if not argv or argv[0] not in benches:
         given = argv[0] if argv else "(none)"

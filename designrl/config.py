@@ -316,6 +316,8 @@ class TrainConfig:
         eval_interval: episodes between greedy evaluations on fixed held-out courses.
         eval_terrains: number of those courses.
         checkpoint_dir: folder for checkpoints (one subfolder per run).
+        course_pool: if > 0, episodes cycle through this many fixed courses instead of a
+            new one each (the learning check trains on a small fixed set).
         terrain: the training distribution of courses (a terrain preset).
     """
 
@@ -327,6 +329,7 @@ class TrainConfig:
     eval_interval: int = 500
     eval_terrains: int = 4
     checkpoint_dir: str = "checkpoints"
+    course_pool: int = 0
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
 
 

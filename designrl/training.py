@@ -148,9 +148,12 @@ class Trainer:
     def _choose(self, grid: np.ndarray, temperature: float | None) -> tuple[int, ...]:
         """Fill the slots front to back; sample softmax(Q/T), or argmax when T is None."""
         actions: list[int] = []
+        with torch.no_grad():  # one convolution pass serves all N_max decisions
+            features = self.learner.online.terrain_features(torch.as_tensor(grid[None]))
         for _ in range(self.space.n_slots):
-            state = self.space.encode(actions)[None]
-            q = self.learner.q_values(grid[None], state)[0]
+            state = torch.as_tensor(self.space.encode(actions)[None])
+            with torch.no_grad():
+                q = self.learner.online.q_from_features(features, state)[0].numpy()
             if temperature is None:
                 actions.append(int(np.argmax(q)))
             else:
@@ -158,10 +161,14 @@ class Trainer:
                 actions.append(int(self.rng.choice(len(p), p=p)))
         return tuple(actions)
 
+    def episode_course_seed(self, episode_id: int) -> int:
+        pool = self.config.train.course_pool
+        return course_seed(self.config.seed, episode_id % pool if pool > 0 else episode_id)
+
     def _start_episode(self) -> None:
         episode_id = self.next_episode_id
         self.next_episode_id += 1
-        terrain, grid = self._observe(course_seed(self.config.seed, episode_id))
+        terrain, grid = self._observe(self.episode_course_seed(episode_id))
         actions = self._choose(grid, self.temperature.value(self.completed))
         design = self.space.from_actions(actions)
         request = EpisodeRequest(
@@ -348,7 +355,7 @@ class Trainer:
         # Episodes that were out on the pool when the checkpoint was written run again.
         for entry in state["pending"]:
             episode_id, actions = int(entry["episode_id"]), tuple(entry["actions"])
-            terrain, grid = self._observe(course_seed(self.config.seed, episode_id))
+            terrain, grid = self._observe(self.episode_course_seed(episode_id))
             design = self.space.from_actions(actions)
             request = EpisodeRequest(
                 episode_id,

@@ -1,0 +1,78 @@
+"""The Ray rollout pool against a real embedded Ray runtime (started once per module)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from dataclasses import replace
+
+import pytest
+
+from designrl.cli import load_config
+from designrl.rollout import EpisodeRequest, course_seed
+
+ray = pytest.importorskip("ray")
+
+QUICK = ["experiment=quick", "sim.control_steps=20", "logger=none"]
+
+
+@pytest.fixture(scope="module")
+def runtime():  # type: ignore[no-untyped-def]
+    from designrl.distributed import connect
+
+    info = connect(load_config(["ray.num_cpus=2"]).ray)
+    yield info
+    ray.shutdown()
+
+
+def _requests(config, count: int) -> list[EpisodeRequest]:  # type: ignore[no-untyped-def]
+    designs = ["lll", "lwl", "www", "wll"]
+    return [
+        EpisodeRequest(
+            i, designs[i % 4], replace(config.train.terrain, seed=course_seed(0, i)), 1, i
+        )
+        for i in range(count)
+    ]
+
+
+def test_actors_return_every_episode_once_in_completion_order(runtime) -> None:  # type: ignore[no-untyped-def]
+    from designrl.distributed import RayActorPool
+
+    config = load_config(QUICK)
+    pool = RayActorPool(config, 2, 2)
+    try:
+        for request in _requests(config, 10):
+            pool.submit(request)
+        results = []
+        while len(results) < 10:
+            results += pool.wait(timeout=60)
+        assert sorted(r.episode_id for r in results) == list(range(10))
+        assert len({r.worker for r in results}) == 2  # both actors did work
+        assert all(len(r.distances) == 1 and r.sim_seconds > 0 for r in results)
+    finally:
+        pool.close()
+
+
+def test_an_evaluation_lost_with_a_killed_actor_is_run_again(runtime) -> None:  # type: ignore[no-untyped-def]
+    from designrl.distributed import RayActorPool
+
+    config = load_config(QUICK)
+    pool = RayActorPool(config, 2, 2)
+    try:
+        pids = [int(w.split(":")[-1]) for w in pool.workers()]
+        for request in _requests(config, 12):
+            pool.submit(request)
+        time.sleep(0.5)
+        os.kill(pids[0], signal.SIGKILL)  # a simulator crash, mid-evaluation
+        results = []
+        deadline = time.time() + 120
+        while len(results) < 12 and time.time() < deadline:
+            results += pool.wait(timeout=5)
+        ids = sorted(r.episode_id for r in results)
+        assert ids == list(range(12))  # nothing lost, nothing twice
+        assert pool.restarts >= 1 and pool.resubmitted >= 1
+        new_pids = [int(w.split(":")[-1]) for w in pool.workers()]
+        assert new_pids[0] != pids[0] and new_pids[1] == pids[1]
+    finally:
+        pool.close()
