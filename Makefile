@@ -18,9 +18,10 @@ $(BIN)/.installed: pyproject.toml
 
 install: $(BIN)/.installed
 
-# The main job.
+# The main job: train the design DQN with the default experiment in local 2-core mode
+# (embedded Ray, SQLite MLflow store ./mlflow.db, checkpoints in ./checkpoints).
 run: install
-	$(BIN)/designrl rank terrain=mid
+	$(BIN)/designrl train
 
 lint: install
 	$(BIN)/ruff check .

@@ -70,7 +70,19 @@ def load_config(overrides: Sequence[str]) -> Any:
         return OmegaConf.to_object(config)
     except MissingConfigException as error:
         text = str(error)
-        for group in ("design_space", "robot", "terrain", "sim", "controller"):
+        for group in (
+            "design_space",
+            "robot",
+            "terrain",
+            "sim",
+            "controller",
+            "dqn",
+            "replay",
+            "train",
+            "ray",
+            "logger",
+            "experiment",
+        ):
             if f"'{group}/" in text:
                 bad = text.split(f"'{group}/", 1)[1].split("'", 1)[0]
                 allowed = ", ".join(_group_options(group))

@@ -123,6 +123,10 @@ class MlflowTracker:
         from mlflow.tracking import MlflowClient
 
         uri = default_tracking_uri(config)
+        if uri.startswith(("http://", "https://")):
+            # MLflow's default retries take minutes to give up on a server that is not there.
+            os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")
+            os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", "10")
         mlflow.set_tracking_uri(uri)
         client = MlflowClient(tracking_uri=uri)
         try:
@@ -138,9 +142,13 @@ class MlflowTracker:
             )
             run = client.create_run(experiment_id, run_name=run_name, tags=dict(tags))
         except MlflowException as error:
-            raise UsageError(
-                f"MLflow tracking at {uri} refused: {str(error).splitlines()[0]}"
-            ) from None
+            text = str(error)
+            if "Failed to establish a new connection" in text or "Max retries" in text:
+                raise UsageError(
+                    f"MLflow tracking at {uri} is unreachable (connection refused); start the "
+                    "server or set logger.tracking_uri"
+                ) from None
+            raise UsageError(f"MLflow tracking at {uri} refused: {text.splitlines()[0]}") from None
         except Exception as error:  # connection errors surface as many types
             raise UsageError(f"MLflow tracking at {uri} is unreachable: {error}") from None
         tracker = cls(client, run.info.run_id)

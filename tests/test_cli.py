@@ -168,3 +168,29 @@ def test_an_unwritable_plot_path_is_refused_before_printing(tmp_path: Path) -> N
     )
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1 and "cannot write there" in result.stderr
+
+
+TRAIN_BAD_INPUTS = [
+    (["train", "dqn.lr=fast"], "Value 'fast'"),
+    (["train", "replay.size=3"], "Key 'size' not in 'ReplayConfig'"),
+    (["train", "experiment=huge"], "unknown experiment preset 'huge'"),
+    (["train", "logger.name=wandb"], "logger.name='wandb': allowed: mlflow, none"),
+    (["train", "train.episodes=0"], "train.episodes=0: must be at least 1"),
+    (["train", "ray.num_actors=0"], "ray.num_actors=0"),
+    (["train", "resume=/no/such/checkpoint.pt"], "no such checkpoint file"),
+    (["train", "logger.tracking_uri=http://127.0.0.1:9"], "unreachable"),
+]
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"), TRAIN_BAD_INPUTS, ids=[" ".join(a) for a, _ in TRAIN_BAD_INPUTS]
+)
+def test_bad_train_input_fails_before_any_simulation(
+    tmp_path: Path, args: list[str], fragment: str
+) -> None:
+    result = run([*args, "experiment=quick"] if "experiment=" not in args[1] else args, tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr[-2000:])
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr[-2000:]
+    assert fragment in lines[0]
+    assert not (tmp_path / "checkpoints").exists()
