@@ -378,6 +378,7 @@ class Trainer:
             unit="ep",
             disable=not self.progress,
             dynamic_ncols=True,
+            mininterval=1.0,
         )
         next_checkpoint = (
             self.completed // train.checkpoint_interval + 1
