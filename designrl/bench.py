@@ -12,7 +12,7 @@ import numpy as np
 from designrl.config import AppConfig
 from designrl.control import JointCommands
 from designrl.factory import make_design_space, make_evaluator
-from designrl.sim import Evaluator, pybullet
+from designrl.sim import Evaluator
 from designrl.terrain import HeightMap, make_height_map
 
 SIM_DESIGNS = ("lll", "lwl", "wll", "www", "wnw", "lnw")
@@ -52,25 +52,7 @@ def _bare_replay(
     start = time.perf_counter()
     evaluator._reset(robot, rng)
     for command in commands:
-        if robot.position_joints:
-            n = len(robot.position_joints)
-            client.setJointMotorControlArray(
-                robot.body,
-                robot.position_joints,
-                pybullet.POSITION_CONTROL,
-                targetPositions=command.positions,
-                forces=robot.position_forces,
-                positionGains=[sim.position_gain] * n,
-                velocityGains=[sim.velocity_gain] * n,
-            )
-        if robot.velocity_joints:
-            client.setJointMotorControlArray(
-                robot.body,
-                robot.velocity_joints,
-                pybullet.VELOCITY_CONTROL,
-                targetVelocities=command.velocities,
-                forces=robot.velocity_forces,
-            )
+        evaluator.apply_commands(robot, command)
         for _ in range(sim.physics_substeps):
             client.stepSimulation()
     return time.perf_counter() - start

@@ -270,7 +270,8 @@ class Evaluator:
             self.client.removeState(self._world_state)
             self._world_state = None
 
-    def _command(self, robot: _LoadedRobot, commands: JointCommands) -> None:
+    def apply_commands(self, robot: _LoadedRobot, commands: JointCommands) -> None:
+        """Send one control step's joint targets to PyBullet's motors."""
         client = self.client
         if robot.position_joints:
             n = len(robot.position_joints)
@@ -333,7 +334,7 @@ class Evaluator:
             client.resetJointState(robot.body, joint, angle + offset, 0.0)
         for joint in robot.velocity_joints:
             client.resetJointState(robot.body, joint, 0.0, 0.0)
-        self._command(robot, nominal)
+        self.apply_commands(robot, nominal)
         for _ in range(self.sim.settle_steps * self.sim.physics_substeps):
             client.stepSimulation()
 
@@ -358,7 +359,9 @@ class Evaluator:
             if x >= x_max:  # reached the end of the course: done, not failed
                 break
             yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-            self._command(robot, self.controller.act(BodyState(step * sim.control_dt, x, y, yaw)))
+            self.apply_commands(
+                robot, self.controller.act(BodyState(step * sim.control_dt, x, y, yaw))
+            )
             for _ in range(sim.physics_substeps):
                 client.stepSimulation()
         (x, y, z), _ = client.getBasePositionAndOrientation(body)

@@ -165,22 +165,27 @@ class Trainer:
         pool = self.config.train.course_pool
         return course_seed(self.config.seed, episode_id % pool if pool > 0 else episode_id)
 
-    def _start_episode(self) -> None:
-        episode_id = self.next_episode_id
-        self.next_episode_id += 1
+    def _track(self, episode_id: int, actions: tuple[int, ...] | None = None) -> _Pending:
+        """Draw the episode's course, choose its design unless given, and hold it pending."""
         terrain, grid = self._observe(self.episode_course_seed(episode_id))
-        actions = self._choose(grid, self.temperature.value(self.completed))
-        design = self.space.from_actions(actions)
+        if actions is None:
+            actions = self._choose(grid, self.temperature.value(self.completed))
         request = EpisodeRequest(
             episode_id,
-            str(design),
+            str(self.space.from_actions(actions)),
             terrain,
             self.trials,
             course_seed(self.config.seed + 1, episode_id),
         )
         self.pending[episode_id] = _Pending(request, grid, actions)
-        if self.space.is_valid(design):
-            self.pool.submit(request)
+        return self.pending[episode_id]
+
+    def _start_episode(self) -> None:
+        episode_id = self.next_episode_id
+        self.next_episode_id += 1
+        pending = self._track(episode_id)
+        if self.space.is_valid(self.space.from_actions(pending.actions)):
+            self.pool.submit(pending.request)
         else:  # invalid designs are never simulated: the terminal reward is -10 at once
             self._finish(episode_id, INVALID_REWARD, None)
 
@@ -354,18 +359,8 @@ class Trainer:
         torch.set_rng_state(state["torch_rng"])
         # Episodes that were out on the pool when the checkpoint was written run again.
         for entry in state["pending"]:
-            episode_id, actions = int(entry["episode_id"]), tuple(entry["actions"])
-            terrain, grid = self._observe(self.episode_course_seed(episode_id))
-            design = self.space.from_actions(actions)
-            request = EpisodeRequest(
-                episode_id,
-                str(design),
-                terrain,
-                self.trials,
-                course_seed(self.config.seed + 1, episode_id),
-            )
-            self.pending[episode_id] = _Pending(request, grid, actions)
-            self.pool.submit(request)
+            pending = self._track(int(entry["episode_id"]), tuple(entry["actions"]))
+            self.pool.submit(pending.request)
 
     # -- the loop ------------------------------------------------------------------------
     def run(self) -> TrainSummary:
