@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 
@@ -33,3 +35,71 @@ def greedy_design(network: QNetwork, space: DesignSpace, grid: np.ndarray) -> De
         state = torch.as_tensor(space.encode(actions)[None])
         actions.append(int(network.q_from_features(features, state)[0].argmax()))
     return space.from_actions(actions)
+
+
+@dataclass(frozen=True)
+class RankedDesign:
+    """One design of a selection: its estimated performance and how often it was sampled."""
+
+    design: Design
+    estimate: float
+    count: int
+
+
+@torch.no_grad()
+def sampling_tree(
+    network: QNetwork,
+    space: DesignSpace,
+    grid: np.ndarray,
+    samples: int = 100,
+    temperature: float = 1.0,
+    rng: np.random.Generator | None = None,
+) -> tuple[list[RankedDesign], int]:
+    """The paper's selection (Section 3.3): the terrain fed ``samples`` times as one batch,
+    each module drawn from softmax(Q / T), unique designs ranked by terminal Q-value.
+
+    Returns the valid designs best first and the number of samples that were invalid.
+    """
+    if samples < 1:
+        raise ValueError(f"samples={samples}: must be at least 1")
+    if temperature <= 0:
+        raise ValueError(f"temperature={temperature}: must be positive")
+    rng = rng or np.random.default_rng(0)
+    features = network.terrain_features(torch.as_tensor(grid[None], dtype=torch.float32))
+    features = features.expand(samples, -1)
+    actions = np.zeros((samples, space.n_slots), dtype=np.int64)
+    estimates = np.zeros(samples)
+    for slot in range(space.n_slots):
+        states = np.stack([space.encode(row[:slot].tolist()) for row in actions])
+        q = network.q_from_features(features, torch.as_tensor(states)).numpy().astype(np.float64)
+        logits = q / temperature
+        probabilities = np.exp(logits - logits.max(axis=1, keepdims=True))
+        probabilities /= probabilities.sum(axis=1, keepdims=True)
+        # One uniform draw per row against the cumulative distribution: a batched categorical.
+        draws = rng.uniform(size=(samples, 1))
+        choice = (probabilities.cumsum(axis=1) < draws).sum(axis=1)
+        actions[:, slot] = np.minimum(choice, space.n_modules - 1)
+        estimates = q[np.arange(samples), actions[:, slot]]
+    counts: dict[Design, int] = {}
+    estimate_of: dict[Design, float] = {}
+    invalid = 0
+    for row, estimate in zip(actions, estimates, strict=True):
+        design = space.from_actions(tuple(int(a) for a in row))
+        if not space.is_valid(design):
+            invalid += 1
+            continue
+        counts[design] = counts.get(design, 0) + 1
+        estimate_of[design] = float(estimate)
+    ranked = [RankedDesign(d, estimate_of[d], counts[d]) for d in counts]
+    ranked.sort(key=lambda r: -r.estimate)
+    return ranked, invalid
+
+
+def exhaustive_ranking(
+    network: QNetwork, space: DesignSpace, grid: np.ndarray
+) -> list[RankedDesign]:
+    """Every valid design scored by its terminal Q-value directly, best first (count 0)."""
+    scores = terminal_q(network, space, grid)
+    ranked = [RankedDesign(d, q, 0) for d, q in scores.items() if space.is_valid(d)]
+    ranked.sort(key=lambda r: -r.estimate)
+    return ranked
