@@ -24,3 +24,7 @@ trials: null       # trials per design; null takes sim.trials
 plot: null         # rank: also write a PNG of the ranking and the height map to this path
 experiment_name: default
 resume: null       # train: checkpoint path or MLflow run id to continue
+checkpoint: null   # select: checkpoint path or MLflow run id of a training run
+k: 5               # select: designs to show
+samples: 100       # select: M, the sampling tree's batch
+mode: sample       # select: sample (the paper's sampling tree) | exhaustive

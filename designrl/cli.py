@@ -25,6 +25,7 @@ commands:
   simulate   simulate one design: design=lwl terrain=low terrain.seed=3 [output=json]
   rank       simulate every valid design on a terrain and rank them [output=json]
   train      train the design DQN on Ray rollout actors [experiment=quick|paper] [resume=...]
+  select     ranked designs for a terrain from a trained network: checkpoint=... terrain=high
   bench sim  time the simulator against bare PyBullet (prints JSON)
   urdf [DIR] write the URDF of every valid design (default: urdf/)
 
@@ -205,6 +206,74 @@ def run_train(overrides: Sequence[str]) -> int:
     return 0
 
 
+def run_select(overrides: Sequence[str]) -> int:
+    import numpy as np
+
+    from designrl.evaluation_io import terrain_summary
+    from designrl.factory import make_design_space
+    from designrl.inference import check_compatible, load_selector
+    from designrl.selection import exhaustive_ranking, sampling_tree
+    from designrl.terrain import make_height_map, observation_grid
+
+    config = load_config(overrides)
+    output = _output(config)
+    if config.mode not in ("sample", "exhaustive"):
+        raise UsageError(f"mode={config.mode!r}: allowed: sample, exhaustive")
+    if not 1 <= config.samples <= 100_000:
+        raise UsageError(f"samples={config.samples}: must be between 1 and 100000")
+    space = make_design_space(config)
+    if not 1 <= config.k <= len(space.valid_designs()):
+        raise UsageError(
+            f"k={config.k}: must be between 1 and {len(space.valid_designs())}, "
+            "the number of valid designs"
+        )
+    if not config.checkpoint:
+        raise UsageError("checkpoint=...: give a checkpoint file or an MLflow run id")
+    selector = load_selector(config.checkpoint, config.logger)
+    check_compatible(selector, space, config.terrain.observation)
+    height_map = make_height_map(config.terrain)
+    grid = observation_grid(height_map, config.terrain.observation)
+    if config.mode == "exhaustive":
+        ranked, invalid = exhaustive_ranking(selector.network, space, grid), 0
+    else:
+        ranked, invalid = sampling_tree(
+            selector.network, space, grid, config.samples, rng=np.random.default_rng(config.seed)
+        )
+    shown = ranked[: config.k]
+    summary = terrain_summary(config.terrain, height_map)
+    if output == "json":
+        print(
+            json.dumps(
+                {
+                    "terrain": summary,
+                    "mode": config.mode,
+                    "samples": config.samples if config.mode == "sample" else None,
+                    "invalid_samples": invalid,
+                    "designs": [
+                        {
+                            "design": str(r.design),
+                            "estimate": round(r.estimate, 4),
+                            "count": r.count,
+                        }
+                        for r in shown
+                    ],
+                }
+            )
+        )
+        return 0
+    print(
+        f"designs for {summary['label']} (tallest block {summary['max_height_m']:.3f} m), "
+        f"{config.mode} mode, from {selector.source}"
+    )
+    print(f"{'rank':>4}  {'design':<8}{'estimate m':>11}  {'sampled':>7}")
+    for rank, r in enumerate(shown, start=1):
+        sampled = f"{r.count}/{config.samples}" if config.mode == "sample" else "-"
+        print(f"{rank:>4}  {r.design!s:<8}{r.estimate:>11.2f}  {sampled:>7}")
+    if config.mode == "sample":
+        print(f"  {invalid} of {config.samples} samples were invalid designs (not listed)")
+    return 0
+
+
 def run_bench(argv: Sequence[str]) -> int:
     from designrl import bench
 
@@ -240,6 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "simulate": run_simulate,
         "rank": run_rank,
         "train": run_train,
+        "select": run_select,
         "bench": run_bench,
         "urdf": run_urdf,
     }

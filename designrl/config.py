@@ -378,6 +378,10 @@ class AppConfig:
         plot: ``rank`` also writes a PNG of the ranking and the height map here.
         experiment_name: set by the ``experiment`` preset; recorded with every run.
         resume: ``train``: a checkpoint path or an MLflow run id to continue.
+        checkpoint: ``select``: a checkpoint path or the MLflow run id of a training run.
+        k: ``select``: how many designs to show.
+        samples: ``select``: M, the batch of the sampling tree.
+        mode: ``select``: ``sample`` (the paper's sampling tree) or ``exhaustive``.
     """
 
     design_space: DesignSpaceConfig = field(default_factory=DesignSpaceConfig)
@@ -392,6 +396,10 @@ class AppConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     experiment_name: str = "default"
     resume: str | None = None
+    checkpoint: str | None = None
+    k: int = 5
+    samples: int = 100
+    mode: str = "sample"
     design: str = "lwl"
     output: str = "table"
     seed: int = 0
