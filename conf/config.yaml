@@ -13,6 +13,7 @@ defaults:
   - train: default
   - ray: local
   - logger: mlflow
+  - evaluation: default
   - _self_
   # Experiment presets (conf/experiment/) override the groups above: experiment=quick.
   - experiment: null

@@ -322,3 +322,49 @@ def bench_learning(config: AppConfig, courses: int = 4, episodes: int = 1500) ->
         "invalid_q_mean": round(float(np.mean([c["invalid_q_mean"] for c in per_course])), 3),
         "per_course": per_course,
     }
+
+
+def bench_select(config: AppConfig, repeats: int = 200) -> dict[str, Any]:
+    """Selection for one new terrain (M samples, one core) against simulating every valid
+    design with the configured trials on the same terrain (one core)."""
+    import torch
+
+    from designrl.inference import check_compatible, load_selector
+    from designrl.reference import reference_checkpoint
+    from designrl.selection import sampling_tree
+    from designrl.terrain import observation_grid
+
+    torch.set_num_threads(1)
+    source = config.checkpoint or str(reference_checkpoint())
+    selector = load_selector(source, config.logger)
+    space = make_design_space(config)
+    check_compatible(selector, space, config.terrain.observation)
+    height_map = make_height_map(config.terrain)
+    grid = observation_grid(height_map, config.terrain.observation)
+    rng = np.random.default_rng(0)
+    for _ in range(10):  # warm-up
+        sampling_tree(selector.network, space, grid, config.samples, rng=rng)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        sampling_tree(selector.network, space, grid, config.samples, rng=rng)
+        times.append(time.perf_counter() - start)
+    trials = config.trials if config.trials is not None else config.sim.trials
+    with make_evaluator(config, space) as evaluator:
+        start = time.perf_counter()
+        for design in space.valid_designs():
+            evaluator.evaluate(design, height_map, trials, config.seed)
+        exhaustive_s = time.perf_counter() - start
+    select_ms = statistics.median(times) * 1000
+    return {
+        "checkpoint": selector.source,
+        "terrain": f"{config.terrain.name} seed {config.terrain.seed}",
+        "samples": config.samples,
+        "select_ms_median": round(select_ms, 3),
+        "select_ms_p90": round(float(np.percentile(times, 90)) * 1000, 3),
+        "exhaustive_sim_s": round(exhaustive_s, 2),
+        "designs_simulated": len(space.valid_designs()),
+        "trials_per_design": trials,
+        "speedup": round(exhaustive_s / (select_ms / 1000)),
+        "targets": {"select_ms_median": 10, "speedup": 1000},
+    }

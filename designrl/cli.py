@@ -26,6 +26,7 @@ commands:
   rank       simulate every valid design on a terrain and rank them [output=json]
   train      train the design DQN on Ray rollout actors [experiment=quick|paper] [resume=...]
   select     ranked designs for a terrain from a trained network: checkpoint=... terrain=high
+  evaluate   the selector against exhaustive simulation (Table 1, held-out measures, baselines)
   bench sim  time the simulator against bare PyBullet (prints JSON)
   urdf [DIR] write the URDF of every valid design (default: urdf/)
 
@@ -227,9 +228,9 @@ def run_select(overrides: Sequence[str]) -> int:
             f"k={config.k}: must be between 1 and {len(space.valid_designs())}, "
             "the number of valid designs"
         )
-    if not config.checkpoint:
-        raise UsageError("checkpoint=...: give a checkpoint file or an MLflow run id")
-    selector = load_selector(config.checkpoint, config.logger)
+    from designrl.reference import reference_checkpoint
+
+    selector = load_selector(config.checkpoint or str(reference_checkpoint()), config.logger)
     check_compatible(selector, space, config.terrain.observation)
     height_map = make_height_map(config.terrain)
     grid = observation_grid(height_map, config.terrain.observation)
@@ -274,6 +275,23 @@ def run_select(overrides: Sequence[str]) -> int:
     return 0
 
 
+def run_evaluate(overrides: Sequence[str]) -> int:
+    from designrl.eval_job import evaluate
+    from designrl.evaluation_report import json_summary, markdown
+
+    config = load_config(overrides)
+    output = _output(config)
+    report, folder, run_id = evaluate(config, progress=True)
+    if output == "json":
+        print(json.dumps(json_summary(report)))
+        return 0
+    print(markdown(report))
+    print(f"written to {folder}")
+    if run_id:
+        print(f"MLflow run: {run_id}")
+    return 0
+
+
 def run_bench(argv: Sequence[str]) -> int:
     from designrl import bench
 
@@ -281,6 +299,7 @@ def run_bench(argv: Sequence[str]) -> int:
         "sim": bench.bench_sim,
         "pipeline": bench.bench_pipeline,
         "learning": bench.bench_learning,
+        "select": bench.bench_select,
     }
     if not argv or argv[0] not in benches:
         given = argv[0] if argv else "(none)"
@@ -310,6 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "rank": run_rank,
         "train": run_train,
         "select": run_select,
+        "evaluate": run_evaluate,
         "bench": run_bench,
         "urdf": run_urdf,
     }

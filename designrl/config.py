@@ -367,6 +367,29 @@ class LoggerConfig:
 
 
 @dataclass
+class EvaluationConfig:
+    """``designrl evaluate``: the selector against exhaustive simulation.
+
+    Attributes:
+        classes: terrain presets of the test courses (one Table 1 course each).
+        terrains_per_class: held-out courses per class for the aggregate measures.
+        train_terrains: training courses simulated for the best-on-average baseline.
+        trials: trials ("runs") per design per course.
+        hand_rule_height: the hand rule picks wheels below this tallest block (m), legs above.
+        output_dir: where the markdown, CSV, JSON and plots go (one folder per evaluation).
+        gifs: render a GIF of the selected design on each Table 1 course.
+    """
+
+    classes: list[str] = field(default_factory=lambda: ["low", "mid", "high"])
+    terrains_per_class: int = 20
+    train_terrains: int = 10
+    trials: int = 3
+    hand_rule_height: float = 0.06
+    output_dir: str = "evaluation"
+    gifs: bool = True
+
+
+@dataclass
 class AppConfig:
     """Root config of every command.
 
@@ -394,6 +417,7 @@ class AppConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
     ray: RayConfig = field(default_factory=RayConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     experiment_name: str = "default"
     resume: str | None = None
     checkpoint: str | None = None

@@ -1,0 +1,8 @@
+# A reduced evaluation for tests and quick looks.
+classes: [low, mid, high]
+terrains_per_class: 2
+train_terrains: 2
+trials: 1
+hand_rule_height: 0.06
+output_dir: evaluation
+gifs: false

@@ -1,0 +1,270 @@
+"""The selector against exhaustive simulation: the paper's Table 1, held-out measures and
+baselines. Plain Python: the pool that simulates is injected.
+
+Seeds of test courses come from their own stream (``test_seed``), disjoint from the training
+courses' (``rollout.course_seed``) and from the trainer's periodic evaluation courses.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from designrl.config import AppConfig, TerrainConfig
+from designrl.design import DesignSpace
+from designrl.inference import TrainedSelector
+from designrl.metrics import kendall, mean_absolute_error, overlap, regret, spearman, top_k
+from designrl.rollout import EpisodeRequest, EvaluationPool, course_seed
+from designrl.selection import sampling_tree, terminal_q
+from designrl.terrain import HeightMap, generate_height_map, observation_grid
+
+TOP = 5
+MEASURES = ("overlap_top5", "spearman", "kendall", "regret_top1", "mae")
+
+
+def test_seed(run_seed: int, terrain_class: str, index: int) -> int:
+    """Seeds of test courses: a stream of their own, per class."""
+    tag = sum(ord(c) * 31**i for i, c in enumerate(terrain_class)) % 2**31
+    return int(np.random.SeedSequence([run_seed, 2**31 + 7, tag, index]).generate_state(1)[0])
+
+
+@dataclass(frozen=True)
+class Simulated:
+    """Exhaustive simulation of one design on one course."""
+
+    mean: float
+    min: float
+    max: float
+
+
+@dataclass
+class CourseResult:
+    """Everything measured on one test course."""
+
+    terrain_class: str
+    index: int
+    seed: int
+    max_height: float
+    estimates: dict[str, float]
+    sampled: list[tuple[str, float, int]]
+    invalid_samples: int
+    simulated: dict[str, Simulated]
+
+    def simulated_means(self) -> dict[str, float]:
+        return {d: s.mean for d, s in self.simulated.items()}
+
+
+def simulate_all(
+    pool: EvaluationPool,
+    jobs: Sequence[tuple[TerrainConfig, str]],
+    trials: int,
+    seed: int,
+    progress: Callable[[int], None] | None = None,
+) -> list[Simulated]:
+    """Run (course, design) jobs on the pool; results in job order."""
+    results: dict[int, Simulated] = {}
+    for i, (terrain, design) in enumerate(jobs):
+        pool.submit(EpisodeRequest(i, design, terrain, trials, seed + i))
+    while len(results) < len(jobs):
+        for r in pool.wait(timeout=30):
+            results[r.episode_id] = Simulated(r.reward, min(r.distances), max(r.distances))
+            if progress:
+                progress(1)
+    return [results[i] for i in range(len(jobs))]
+
+
+def measures(
+    estimates: dict[str, float], ranking: list[str], chosen: str, simulated: dict[str, float]
+) -> dict[str, float]:
+    """The five measures of one course for one ranker (``estimates`` may be empty)."""
+    designs = sorted(simulated)
+    out = {
+        "overlap_top5": float(overlap(ranking[:TOP], top_k(simulated, TOP))),
+        "regret_top1": regret(simulated, chosen),
+    }
+    order = {d: -i for i, d in enumerate(ranking)}
+    scores = [estimates[d] if estimates else order.get(d, -len(ranking)) for d in designs]
+    out["spearman"] = spearman(scores, [simulated[d] for d in designs])
+    out["kendall"] = kendall(scores, [simulated[d] for d in designs])
+    out["mae"] = mean_absolute_error(estimates, simulated) if estimates else float("nan")
+    return out
+
+
+def summarise(values: Sequence[dict[str, float]]) -> dict[str, dict[str, float]]:
+    """Mean, standard deviation, min and max of each measure over courses."""
+    out = {}
+    for key in MEASURES:
+        column = np.array([v[key] for v in values], dtype=np.float64)
+        column = column[np.isfinite(column)]
+        if column.size == 0:
+            out[key] = {
+                "mean": float("nan"),
+                "std": float("nan"),
+                "min": float("nan"),
+                "max": float("nan"),
+            }
+            continue
+        out[key] = {
+            "mean": float(column.mean()),
+            "std": float(column.std()),
+            "min": float(column.min()),
+            "max": float(column.max()),
+        }
+    return out
+
+
+class Evaluation:
+    """Compares a trained selector with exhaustive simulation on test courses."""
+
+    def __init__(
+        self, config: AppConfig, selector: TrainedSelector, space: DesignSpace, pool: EvaluationPool
+    ) -> None:
+        self.config = config
+        self.selector = selector
+        self.space = space
+        self.pool = pool
+        self.valid = [str(d) for d in space.valid_designs()]
+
+    def _course(self, terrain_class: str, seed: int) -> TerrainConfig:
+        from designrl.cli import load_config  # the preset's values, as `terrain=<class>` gives
+
+        preset = load_config([f"terrain={terrain_class}"]).terrain
+        return replace(preset, seed=seed, observation=self.config.terrain.observation)
+
+    def _select(
+        self, height_map: HeightMap, terrain: TerrainConfig
+    ) -> tuple[dict[str, float], list[tuple[str, float, int]], int]:
+        grid = observation_grid(height_map, terrain.observation)
+        network = self.selector.network
+        estimates = {
+            str(d): q
+            for d, q in terminal_q(network, self.space, grid).items()
+            if self.space.is_valid(d)
+        }
+        ranked, invalid = sampling_tree(
+            network,
+            self.space,
+            grid,
+            self.config.samples,
+            rng=np.random.default_rng(self.config.seed),
+        )
+        return estimates, [(str(r.design), r.estimate, r.count) for r in ranked], invalid
+
+    def run(
+        self,
+        progress: Callable[[int], None] | None = None,
+        on_total: Callable[[int], None] | None = None,
+    ) -> dict[str, Any]:
+        cfg = self.config.evaluation
+        courses: list[tuple[str, int, TerrainConfig]] = []
+        for terrain_class in cfg.classes:
+            for index in range(cfg.terrains_per_class + 1):  # index 0 is the Table 1 course
+                seed = test_seed(self.config.seed, terrain_class, index)
+                courses.append((terrain_class, index, self._course(terrain_class, seed)))
+        training = [
+            replace(self.config.train.terrain, seed=course_seed(self.config.seed, i))
+            for i in range(cfg.train_terrains)
+        ]
+        jobs = [(terrain, d) for _, _, terrain in courses for d in self.valid]
+        jobs += [(terrain, d) for terrain in training for d in self.valid]
+        if on_total:
+            on_total(len(jobs))
+        simulated = simulate_all(self.pool, jobs, cfg.trials, self.config.seed, progress)
+        n = len(self.valid)
+        results = []
+        for c, (terrain_class, index, terrain) in enumerate(courses):
+            height_map = generate_height_map(terrain)
+            estimates, sampled, invalid = self._select(height_map, terrain)
+            sims = dict(zip(self.valid, simulated[c * n : (c + 1) * n], strict=True))
+            results.append(
+                CourseResult(
+                    terrain_class,
+                    index,
+                    terrain.seed,
+                    height_map.max_height,
+                    estimates,
+                    sampled,
+                    invalid,
+                    sims,
+                )
+            )
+        offset = len(courses) * n
+        training_means = (
+            {
+                d: float(
+                    np.mean([simulated[offset + t * n + i].mean for t in range(len(training))])
+                )
+                for i, d in enumerate(self.valid)
+            }
+            if training
+            else {}
+        )
+        return self._report(results, training_means)
+
+    def _report(
+        self, results: list[CourseResult], training_means: dict[str, float]
+    ) -> dict[str, Any]:
+        cfg = self.config.evaluation
+        rng = np.random.default_rng(self.config.seed)
+        by_average = sorted(training_means, key=lambda d: -training_means[d]) or self.valid
+        report: dict[str, Any] = {"table1": [], "classes": {}, "training_means": training_means}
+        for terrain_class in cfg.classes:
+            rows: dict[str, list[dict[str, float]]] = {
+                "selector": [],
+                "random": [],
+                "best_on_average": [],
+                "hand_rule": [],
+            }
+            for r in (r for r in results if r.terrain_class == terrain_class):
+                sims = r.simulated_means()
+                ranking = [d for d, _, _ in r.sampled]
+                chosen = ranking[0] if ranking else max(r.estimates, key=r.estimates.__getitem__)
+                if r.index == 0:
+                    report["table1"].append(self._table1_row(r))
+                    continue
+                rows["selector"].append(measures(r.estimates, ranking, chosen, sims))
+                shuffled = list(rng.permutation(self.valid))
+                rows["random"].append(measures({}, shuffled, shuffled[0], sims))
+                rows["best_on_average"].append(
+                    measures(training_means, by_average, by_average[0], sims)
+                )
+                rule = self._hand_rule(r.max_height)
+                rows["hand_rule"].append(measures({}, rule, rule[0], sims))
+            report["classes"][terrain_class] = {
+                name: summarise(values) for name, values in rows.items() if values
+            }
+        return report
+
+    def _hand_rule(self, max_height: float) -> list[str]:
+        """Wheels below the threshold, legs above; designs ordered by how well they match."""
+        wanted = "w" if max_height < self.config.evaluation.hand_rule_height else "l"
+        return sorted(self.valid, key=lambda d: (-d.count(wanted), d))
+
+    def _table1_row(self, r: CourseResult) -> dict[str, Any]:
+        sims = r.simulated_means()
+        simulated_top = top_k(sims, TOP)
+        estimated = r.sampled[:TOP]
+        return {
+            "class": r.terrain_class,
+            "seed": r.seed,
+            "max_height": r.max_height,
+            "estimated": [{"design": d, "estimate": q, "count": c} for d, q, c in estimated],
+            "simulated": [
+                {
+                    "design": d,
+                    "mean": r.simulated[d].mean,
+                    "min": r.simulated[d].min,
+                    "max": r.simulated[d].max,
+                }
+                for d in simulated_top
+            ],
+            "overlap": overlap([d for d, _, _ in estimated], simulated_top),
+            "all": {
+                d: {"estimate": r.estimates.get(d), "mean": s.mean, "min": s.min, "max": s.max}
+                for d, s in r.simulated.items()
+            },
+            "invalid_samples": r.invalid_samples,
+        }

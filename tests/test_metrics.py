@@ -1,0 +1,52 @@
+from __future__ import annotations
+
+import pytest
+
+from designrl.metrics import (
+    average_ranks,
+    kendall,
+    mean_absolute_error,
+    overlap,
+    regret,
+    spearman,
+    top_k,
+)
+
+
+def test_top_k_and_overlap() -> None:
+    scores = {"a": 3.0, "b": 5.0, "c": 1.0, "d": 5.0}
+    assert top_k(scores, 2) == ["b", "d"]
+    assert top_k(scores, 3) == ["b", "d", "a"]
+    assert overlap(["a", "b", "c"], ["c", "a", "x"]) == 2
+
+
+def test_average_ranks_share_ties() -> None:
+    assert average_ranks([10, 20, 20, 5]).tolist() == [2.0, 3.5, 3.5, 1.0]
+
+
+def test_spearman_by_hand() -> None:
+    assert spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
+    assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
+    # ranks (1,2,3,4) vs (1,3,2,4): d^2 sum = 2, rho = 1 - 6*2/(4*15) = 0.8
+    assert spearman([1, 2, 3, 4], [1, 3, 2, 4]) == pytest.approx(0.8)
+    assert spearman([1, 1, 1], [1, 2, 3]) == 0.0
+
+
+def test_kendall_by_hand() -> None:
+    # pairs of (1,2,3,4) vs (1,3,2,4): 5 concordant, 1 discordant -> (5-1)/6
+    assert kendall([1, 2, 3, 4], [1, 3, 2, 4]) == pytest.approx(4 / 6)
+    assert kendall([1, 2, 3], [3, 2, 1]) == pytest.approx(-1.0)
+    # tau-b with a tie in x: x=(1,1,2), y=(1,2,3): pairs (0,1) tied in x;
+    # concordant 2, discordant 0; n_x = 2, n_y = 3 -> 2/sqrt(6)
+    assert kendall([1, 1, 2], [1, 2, 3]) == pytest.approx(2 / 6**0.5)
+
+
+def test_regret_and_mae_by_hand() -> None:
+    simulated = {"www": 10.0, "lll": 8.0, "wll": 5.0}
+    assert regret(simulated, "www") == 0.0
+    assert regret(simulated, "lll") == pytest.approx(0.2)
+    assert regret(simulated, "wll") == pytest.approx(0.5)
+    assert regret({"a": -1.0, "b": -2.0}, "b") == 1.0
+    assert mean_absolute_error({"www": 9.0, "lll": 8.5, "wll": 5.0}, simulated) == pytest.approx(
+        0.5
+    )
