@@ -7,9 +7,7 @@ carrying a pickled object is refused instead of run.
 
 from __future__ import annotations
 
-import os
 import pickle
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -17,6 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from designrl.atomic import atomic_write
 from designrl.errors import UsageError
 
 FORMAT = "designrl/checkpoint/1"
@@ -36,16 +35,9 @@ def to_safe(value: Any) -> Any:
 
 
 def save_checkpoint(payload: dict[str, Any], path: Path) -> None:
-    """Write to a temporary file in the same folder, then rename: never half a checkpoint."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(handle)
-    try:
+    """Written to a temporary file, then renamed: never half a checkpoint."""
+    with atomic_write(path) as temporary:
         torch.save(to_safe({"format": FORMAT, **payload}), temporary)
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:

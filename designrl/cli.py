@@ -130,8 +130,19 @@ def run_simulate(overrides: Sequence[str]) -> int:
     output, trials = _output(config), _trials(config)
     space = make_design_space(config)
     design = space.parse(str(config.design))
+    recording: Path | None = None
+    if config.render is not None:
+        if config.render not in ("gif", "mp4"):
+            raise UsageError(f"render={config.render!r}: allowed: gif, mp4")
+        default = f"{design}_{config.terrain.name}_seed{config.terrain.seed}.{config.render}"
+        recording = Path(config.render_file or default)
+        _check_writable(str(recording), "render_file", f".{config.render}")
     height_map = make_height_map(config.terrain)
     with make_evaluator(config, space) as evaluator:
+        if recording is not None:
+            from designrl.render import record_rollout
+
+            record_rollout(evaluator, design, height_map, config.seed, recording)
         result = evaluator.evaluate(design, height_map, trials, config.seed)
     if output == "json":
         print(
@@ -153,6 +164,8 @@ def run_simulate(overrides: Sequence[str]) -> int:
             note = f"  (failed: {trial.failure})" if trial.failure else ""
             print(f"  trial {i + 1}: {trial.distance:6.2f} m{note}")
         print(f"  mean {result.mean:.2f} m, min {result.min:.2f}, max {result.max:.2f}")
+        if recording is not None:
+            print(f"  rollout of trial 1 written to {recording}")
     return 0
 
 

@@ -405,6 +405,8 @@ class AppConfig:
         k: ``select``: how many designs to show.
         samples: ``select``: M, the batch of the sampling tree.
         mode: ``select``: ``sample`` (the paper's sampling tree) or ``exhaustive``.
+        render: ``simulate``: also record the first trial as ``gif`` or ``mp4``.
+        render_file: where the recording goes (default ``<design>_<terrain>_seed<N>.<ext>``).
     """
 
     design_space: DesignSpaceConfig = field(default_factory=DesignSpaceConfig)
@@ -424,6 +426,8 @@ class AppConfig:
     k: int = 5
     samples: int = 100
     mode: str = "sample"
+    render: str | None = None
+    render_file: str | None = None
     design: str = "lwl"
     output: str = "table"
     seed: int = 0

@@ -9,6 +9,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from designrl.atomic import atomic_write
+
 RANKERS = ("selector", "best_on_average", "hand_rule", "random")
 MEASURE_NAMES = {
     "overlap_top5": "top-5 overlap",
@@ -91,9 +93,8 @@ def json_summary(report: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_text_atomically(path: Path, text: str) -> None:
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(text)
-    temporary.replace(path)
+    with atomic_write(path) as temporary:
+        temporary.write_text(text)
 
 
 def write_reports(report: dict[str, Any], folder: Path) -> dict[str, Path]:
@@ -148,8 +149,11 @@ def plot_course(row: dict[str, Any], height_map: Any, path: Path) -> None:
     bottom.set_ylabel("distance in 150 steps (m)")
     bottom.legend()
     figure.tight_layout()
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    try:
+        with atomic_write(path) as temporary:
+            figure.savefig(temporary, dpi=100)
+    finally:
+        plt.close(figure)
 
 
 def plot_learning_curves(history: dict[str, list[tuple[int, float]]], path: Path) -> None:
@@ -170,5 +174,8 @@ def plot_learning_curves(history: dict[str, list[tuple[int, float]]], path: Path
         axis.set_ylabel(key.split("/")[-1])
     axes[-1, 0].set_xlabel("episode")
     figure.tight_layout()
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    try:
+        with atomic_write(path) as temporary:
+            figure.savefig(temporary, dpi=100)
+    finally:
+        plt.close(figure)

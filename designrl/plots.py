@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from designrl.atomic import atomic_write
 from designrl.sim import EvaluationResult
 from designrl.terrain import HeightMap
 
@@ -51,14 +50,8 @@ def save_ranking_plot(
     bottom.set_ylabel("distance in 150 steps (m), mean and min-max")
     bottom.set_xlabel("design (front, middle, back): green wheels only, brown legs only")
     figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(suffix=".png", dir=path.parent)
-    os.close(handle)
     try:
-        figure.savefig(temporary, dpi=110)
-        os.replace(temporary, path)
+        with atomic_write(Path(path)) as temporary:
+            figure.savefig(temporary, dpi=110)
     finally:
         plt.close(figure)
-        if os.path.exists(temporary):
-            os.unlink(temporary)

@@ -12,6 +12,7 @@ import contextlib
 import math
 import shutil
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -295,9 +296,17 @@ class Evaluator:
 
     # -- trials --------------------------------------------------------------------------
     def evaluate(
-        self, design: Design, height_map: HeightMap, trials: int, seed: int
+        self,
+        design: Design,
+        height_map: HeightMap,
+        trials: int,
+        seed: int,
+        on_step: Callable[[int, int], None] | None = None,
     ) -> EvaluationResult:
-        """Run ``trials`` trials of ``design`` on ``height_map``; deterministic in ``seed``."""
+        """Run ``trials`` trials of ``design`` on ``height_map``; deterministic in ``seed``.
+
+        ``on_step(body, step)`` is called after every control step (recording rollouts).
+        """
         if trials < 1:
             raise ValueError(f"trials={trials}: must be at least 1")
         self.set_terrain(height_map)
@@ -307,7 +316,9 @@ class Evaluator:
         if self._world_state is None:
             self._world_state = self.client.saveState()
         rng = np.random.default_rng(seed)
-        return EvaluationResult(str(design), tuple(self._trial(robot, rng) for _ in range(trials)))
+        return EvaluationResult(
+            str(design), tuple(self._trial(robot, rng, on_step) for _ in range(trials))
+        )
 
     def _reset(self, robot: _LoadedRobot, rng: np.random.Generator) -> None:
         """Place the robot at a perturbed start and let it settle in its nominal pose."""
@@ -338,7 +349,12 @@ class Evaluator:
         for _ in range(self.sim.settle_steps * self.sim.physics_substeps):
             client.stepSimulation()
 
-    def _trial(self, robot: _LoadedRobot, rng: np.random.Generator) -> TrialResult:
+    def _trial(
+        self,
+        robot: _LoadedRobot,
+        rng: np.random.Generator,
+        on_step: Callable[[int, int], None] | None = None,
+    ) -> TrialResult:
         self._reset(robot, rng)
         client, sim, body = self.client, self.sim, robot.body
         _, x_max, y_min, y_max = self._course
@@ -364,6 +380,8 @@ class Evaluator:
             )
             for _ in range(sim.physics_substeps):
                 client.stepSimulation()
+            if on_step is not None:
+                on_step(body, step)
         (x, y, z), _ = client.getBasePositionAndOrientation(body)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             return TrialResult(last_x - start_x, FAIL_NON_FINITE)
