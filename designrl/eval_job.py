@@ -48,6 +48,26 @@ def _training_history(config: AppConfig, run_id: str) -> dict[str, list[tuple[in
     return history
 
 
+def _record_selected(
+    config: AppConfig, space: Any, evaluation: Evaluation, report: dict[str, Any], folder: Path
+) -> dict[str, Path]:
+    """A GIF of the selected (top estimated) design on each Table 1 course."""
+    from designrl.factory import make_evaluator
+    from designrl.render import record_rollout
+
+    paths = {}
+    with make_evaluator(config, space) as evaluator:
+        for row in report["table1"]:
+            if not row["estimated"]:
+                continue
+            design = space.parse(row["estimated"][0]["design"])
+            terrain = evaluation.course(row["class"], row["seed"])
+            path = folder / f"table1_{row['class']}_{design}.gif"
+            record_rollout(evaluator, design, generate_height_map(terrain), config.seed, path)
+            paths[f"gif_{row['class']}"] = path
+    return paths
+
+
 def evaluate(config: AppConfig, progress: bool = True) -> tuple[dict[str, Any], Path, str | None]:
     from designrl.distributed import make_pool
 
@@ -88,10 +108,12 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[dict[str, Any], 
         bar.close()
         paths = write_reports(report, folder)
         for row in report["table1"]:
-            terrain = evaluation._course(row["class"], row["seed"])
+            terrain = evaluation.course(row["class"], row["seed"])
             plot_path = folder / f"table1_{row['class']}.png"
             plot_course(row, generate_height_map(terrain), plot_path)
             paths[f"plot_{row['class']}"] = plot_path
+        if config.evaluation.gifs:
+            paths.update(_record_selected(config, space, evaluation, report, folder))
         if training_run and config.logger.name == "mlflow":
             history = _training_history(config, training_run)
             if history:

@@ -128,7 +128,7 @@ class Evaluation:
         self.pool = pool
         self.valid = [str(d) for d in space.valid_designs()]
 
-    def _course(self, terrain_class: str, seed: int) -> TerrainConfig:
+    def course(self, terrain_class: str, seed: int) -> TerrainConfig:
         from designrl.cli import load_config  # the preset's values, as `terrain=<class>` gives
 
         preset = load_config([f"terrain={terrain_class}"]).terrain
@@ -163,7 +163,7 @@ class Evaluation:
         for terrain_class in cfg.classes:
             for index in range(cfg.terrains_per_class + 1):  # index 0 is the Table 1 course
                 seed = test_seed(self.config.seed, terrain_class, index)
-                courses.append((terrain_class, index, self._course(terrain_class, seed)))
+                courses.append((terrain_class, index, self.course(terrain_class, seed)))
         training = [
             replace(self.config.train.terrain, seed=course_seed(self.config.seed, i))
             for i in range(cfg.train_terrains)

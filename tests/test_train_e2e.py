@@ -98,3 +98,87 @@ def test_local_checkpoint_folder_and_no_stray_outputs(finished_run: tuple[Path, 
     checkpoints = list((cwd / "checkpoints").glob("*/checkpoint.pt"))
     assert len(checkpoints) == 2  # the first run's, and the resumed run's copy
     assert not (cwd / "outputs").exists()
+
+
+def _designrl(cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("MLFLOW_", "RAY_"))}
+    return subprocess.run(
+        [sys.executable, "-m", "designrl.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
+    )
+
+
+def test_select_reads_the_trained_network_from_its_run(finished_run: tuple[Path, str]) -> None:
+    import json
+
+    cwd, run_id = finished_run
+    result = _designrl(cwd, "select", f"checkpoint={run_id}", "terrain=high", "output=json")
+    assert result.returncode == 0, result.stderr[-2000:]
+    record = json.loads(result.stdout)
+    assert record["terrain"]["preset"] == "high" and record["mode"] == "sample"
+    counts = sum(d["count"] for d in record["designs"]) + record["invalid_samples"]
+    estimates = [d["estimate"] for d in record["designs"]]
+    assert estimates == sorted(estimates, reverse=True) and counts <= 100
+    exhaustive = _designrl(
+        cwd,
+        "select",
+        f"checkpoint={run_id}",
+        "terrain=high",
+        "output=json",
+        "mode=exhaustive",
+        "k=12",
+    )
+    everything = {d["design"]: d["estimate"] for d in json.loads(exhaustive.stdout)["designs"]}
+    assert len(everything) == 12
+    for d in record["designs"]:
+        assert d["estimate"] == pytest.approx(everything[d["design"]], abs=1e-3)
+
+
+def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
+    finished_run: tuple[Path, str],
+) -> None:
+    import json
+
+    cwd, run_id = finished_run
+    result = _designrl(
+        cwd,
+        "evaluate",
+        f"checkpoint={run_id}",
+        "evaluation=small",
+        "evaluation.gifs=true",
+        "sim.control_steps=20",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "### Table 1" in result.stdout and "top-1 regret" in result.stdout
+    eval_run = result.stdout.split("MLflow run: ")[1].split()[0]
+    client = _client(cwd)
+    run = client.get_run(eval_run)
+    assert run.info.status == "FINISHED"
+    assert run.data.tags["mlflow.parentRunId"] == run_id
+    names = {a.path.split("/")[-1] for a in client.list_artifacts(eval_run, "evaluation")}
+    assert {
+        "evaluation.md",
+        "evaluation.csv",
+        "evaluation.json",
+        "table1_low.png",
+        "table1_mid.png",
+        "table1_high.png",
+        "learning_curves.png",
+    } <= names
+    assert sum(n.endswith(".gif") for n in names) == 3
+    summary = json.loads(
+        Path(
+            client.download_artifacts(eval_run, "evaluation/evaluation.json", str(cwd))
+        ).read_text()
+    )
+    for terrain_class in ("low", "mid", "high"):
+        entry = summary["classes"][terrain_class]
+        assert set(entry) >= {"overlap_top5", "spearman", "kendall", "regret_top1", "mae"}
+        assert set(entry["baselines"]) == {"best_on_average", "hand_rule", "random"}
+        assert 0 <= entry["overlap_top5"] <= 5 and -1 <= entry["spearman"] <= 1
+    assert [row["class"] for row in summary["table1"]] == ["low", "mid", "high"]
+    assert "evaluate/low/selector/regret_top1" in run.data.metrics
