@@ -194,3 +194,80 @@ def test_bad_train_input_fails_before_any_simulation(
     assert len(lines) == 1, result.stderr[-2000:]
     assert fragment in lines[0]
     assert not (tmp_path / "checkpoints").exists()
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real (barely trained) checkpoint from two in-process episodes."""
+    from designrl.cli import load_config
+    from designrl.factory import make_design_space
+    from designrl.rollout import LocalPool
+    from designrl.training import Trainer
+
+    folder = tmp_path_factory.mktemp("ckpt")
+    config = load_config(
+        [
+            "experiment=quick",
+            "logger=none",
+            "train.episodes=2",
+            "sim.control_steps=4",
+            "train.eval_terrains=0",
+        ]
+    )
+    trainer = Trainer(
+        config, make_design_space(config), LocalPool(config), folder / "checkpoint.pt"
+    )
+    trainer.run()
+    return folder / "checkpoint.pt"
+
+
+def test_select_prints_the_ranked_designs(tmp_path: Path, tiny_checkpoint: Path) -> None:
+    result = run(["select", f"checkpoint={tiny_checkpoint}", "terrain=low", "k=3"], tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "sample mode" in result.stdout and "estimate m" in result.stdout
+    rows = [line for line in result.stdout.splitlines() if "/100" in line]
+    assert len(rows) == 3 and "samples were invalid designs" in result.stdout
+
+
+SELECT_BAD_INPUTS = [
+    (["checkpoint=/no/such/file.pt"], "no such checkpoint file"),
+    (["checkpoint={corrupt}"], "unreadable or truncated"),
+    (["checkpoint={evil}"], "refused"),
+    (["checkpoint={ckpt}", "design_space=asymmetric"], "trained for design space 'symmetric'"),
+    (["checkpoint={ckpt}", "terrain.observation.shape=[40,20]"], "observation grid"),
+    (["checkpoint={ckpt}", "k=0"], "k=0: must be between 1 and 12"),
+    (["checkpoint={ckpt}", "k=13"], "k=13"),
+    (["checkpoint={ckpt}", "samples=0"], "samples=0"),
+    (["checkpoint={ckpt}", "mode=greedy"], "mode='greedy': allowed: sample, exhaustive"),
+    (["checkpoint={ckpt}", "terrain.file={nan}"], "non-finite"),
+    (["checkpoint=models:/q_network/1"], "models:/ URIs are not supported yet"),
+]
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"), SELECT_BAD_INPUTS, ids=[" ".join(a) for a, _ in SELECT_BAD_INPUTS]
+)
+def test_bad_select_input_gives_one_line_and_exit_code_2(
+    tmp_path: Path, tiny_checkpoint: Path, args: list[str], fragment: str
+) -> None:
+    import torch
+
+    class Payload:
+        def __reduce__(self):  # type: ignore[no-untyped-def]
+            return (print, ("pwned",))
+
+    torch.save({"format": "designrl/checkpoint/1", "x": Payload()}, tmp_path / "evil.pt")
+    (tmp_path / "corrupt.pt").write_bytes(tiny_checkpoint.read_bytes()[:300])
+    np.save(tmp_path / "nan.npy", np.full((10, 10), np.nan))
+    files = {
+        "ckpt": tiny_checkpoint,
+        "corrupt": tmp_path / "corrupt.pt",
+        "evil": tmp_path / "evil.pt",
+        "nan": tmp_path / "nan.npy",
+    }
+    result = run(["select", *[a.format(**files) for a in args]], tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr[-2000:])
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr[-2000:]
+    assert fragment in lines[0]
+    assert "pwned" not in result.stdout
