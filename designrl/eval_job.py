@@ -13,9 +13,10 @@ from tqdm import tqdm
 from designrl.config import AppConfig
 from designrl.errors import UsageError
 from designrl.evaluation import Evaluation
-from designrl.evaluation_report import plot_course, plot_learning_curves, write_reports
+from designrl.evaluation_report import write_reports
 from designrl.factory import make_design_space
 from designrl.inference import check_compatible, load_selector
+from designrl.plots import plot_course, plot_learning_curves
 from designrl.reference import reference_checkpoint
 from designrl.terrain import generate_height_map
 from designrl.tracking import MlflowTracker, NullTracker, Tracker, flatten, git_commit

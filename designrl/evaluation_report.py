@@ -1,4 +1,4 @@
-"""The evaluation as people and programs read it: markdown, CSV, JSON, and plots."""
+"""The evaluation as people and programs read it: markdown, CSV and JSON."""
 
 from __future__ import annotations
 
@@ -108,74 +108,3 @@ def write_reports(report: dict[str, Any], folder: Path) -> dict[str, Path]:
     write_text_atomically(paths["csv"], csv_text(report))
     write_text_atomically(paths["json"], json.dumps(json_summary(report), indent=2) + "\n")
     return paths
-
-
-def plot_course(row: dict[str, Any], height_map: Any, path: Path) -> None:
-    """Simulated mean with min-max whiskers beside the estimate, for every design, above the
-    course's height map."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    designs = sorted(row["all"], key=lambda d: -row["all"][d]["mean"])
-    means = np.array([row["all"][d]["mean"] for d in designs])
-    lows = means - np.array([row["all"][d]["min"] for d in designs])
-    highs = np.array([row["all"][d]["max"] for d in designs]) - means
-    estimates = [row["all"][d]["estimate"] for d in designs]
-    figure, (top, bottom) = plt.subplots(
-        2, 1, figsize=(9, 7), gridspec_kw={"height_ratios": [1, 1.6]}
-    )
-    x0, x1 = height_map.x_range
-    y0, y1 = height_map.y_range
-    image = top.imshow(
-        height_map.heights.T,
-        origin="lower",
-        extent=(x0, x1, y0, y1),
-        cmap="terrain",
-        vmin=0,
-        vmax=max(0.15, height_map.max_height),
-    )
-    figure.colorbar(image, ax=top, label="height (m)")
-    top.set_title(
-        f"{row['class']} test course (seed {row['seed']}): top-5 overlap {row['overlap']}/5"
-    )
-    top.set_xlabel("x (m)")
-    positions = np.arange(len(designs))
-    bottom.bar(positions - 0.2, means, 0.4, yerr=[lows, highs], capsize=3, label="simulated")
-    bottom.bar(positions + 0.2, estimates, 0.4, label="estimated (terminal Q)")
-    bottom.set_xticks(positions, designs)
-    bottom.set_ylabel("distance in 150 steps (m)")
-    bottom.legend()
-    figure.tight_layout()
-    try:
-        with atomic_write(path) as temporary:
-            figure.savefig(temporary, dpi=100)
-    finally:
-        plt.close(figure)
-
-
-def plot_learning_curves(history: dict[str, list[tuple[int, float]]], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    keys = [
-        k
-        for k in ("train/episode_reward", "train/td_loss", "train/q_mean", "eval/greedy_distance")
-        if history.get(k)
-    ]
-    figure, axes = plt.subplots(len(keys), 1, figsize=(8, 2.4 * len(keys)), squeeze=False)
-    for axis, key in zip(axes[:, 0], keys, strict=True):
-        steps, values = zip(*history[key], strict=True)
-        axis.plot(steps, values)
-        axis.set_ylabel(key.split("/")[-1])
-    axes[-1, 0].set_xlabel("episode")
-    figure.tight_layout()
-    try:
-        with atomic_write(path) as temporary:
-            figure.savefig(temporary, dpi=100)
-    finally:
-        plt.close(figure)
