@@ -305,6 +305,46 @@ def run_evaluate(overrides: Sequence[str]) -> int:
     return 0
 
 
+def run_reference(overrides: Sequence[str]) -> int:
+    """Ship a training checkpoint's network as the reference: ``designrl reference
+    checkpoint=PATH [train_command='...']``."""
+    import json as json_module
+    import time
+
+    from designrl.checkpoint import load_checkpoint
+    from designrl.reference import REFERENCE_DIR, export_network
+    from designrl.tracking import git_commit
+
+    command = [o for o in overrides if o.startswith("train_command=")]
+    config = load_config([o for o in overrides if not o.startswith("train_command=")])
+    if not config.checkpoint or not Path(config.checkpoint).is_file():
+        raise UsageError(f"checkpoint={config.checkpoint!r}: give a training checkpoint file")
+    payload = load_checkpoint(Path(config.checkpoint))
+    training_commit = "unknown"
+    if payload.get("run_id") and config.logger.name == "mlflow":
+        from mlflow.tracking import MlflowClient
+
+        from designrl.tracking import default_tracking_uri
+
+        try:
+            run = MlflowClient(default_tracking_uri(config.logger)).get_run(payload["run_id"])
+            training_commit = run.data.tags.get("git_commit", "unknown")
+        except Exception:  # the training store is elsewhere: the commit stays unknown
+            pass
+    provenance = {
+        "train_command": command[0].split("=", 1)[1] if command else "designrl train",
+        "training_commit": training_commit,
+        "export_commit": git_commit(),
+        "exported": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "episodes": int(payload["counters"]["completed"]),
+        "training_run_id": payload.get("run_id"),
+        "config": json_module.loads(payload["config"]),
+    }
+    path = export_network(Path(config.checkpoint), REFERENCE_DIR / "q_network.pt", provenance)
+    print(f"reference checkpoint written to {path} ({path.stat().st_size / 1e6:.2f} MB)")
+    return 0
+
+
 def run_bench(argv: Sequence[str]) -> int:
     from designrl import bench
 
@@ -345,6 +385,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "evaluate": run_evaluate,
         "bench": run_bench,
         "urdf": run_urdf,
+        "reference": run_reference,
     }
     if not args or args[0] in ("-h", "--help", "help"):
         print(USAGE)
