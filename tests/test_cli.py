@@ -271,3 +271,31 @@ def test_bad_select_input_gives_one_line_and_exit_code_2(
     assert len(lines) == 1, result.stderr[-2000:]
     assert fragment in lines[0]
     assert "pwned" not in result.stdout
+
+
+def test_simulate_records_a_gif_of_the_rollout(tmp_path: Path) -> None:
+    from PIL import Image
+
+    target = tmp_path / "rollout.gif"
+    result = run(
+        [
+            "simulate",
+            "design=lwl",
+            "terrain=low",
+            "trials=1",
+            "sim.control_steps=12",
+            "render=gif",
+            f"render_file={target}",
+        ],
+        tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    with Image.open(target) as image:
+        assert image.n_frames == 6 and image.size == (320, 240)
+        first = np.asarray(image.convert("RGB"))
+        image.seek(5)
+        last = np.asarray(image.convert("RGB"))
+    assert first.std() > 10  # a scene, not a blank frame
+    assert np.abs(first.astype(int) - last.astype(int)).mean() > 1  # the view moves
+    bad = run(["simulate", "render=avi"], tmp_path)
+    assert bad.returncode == 2 and "render='avi': allowed: gif, mp4" in bad.stderr
