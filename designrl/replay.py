@@ -168,9 +168,16 @@ class PrioritizedReplay:
         self.tree.update(indices, priorities**self.alpha)
 
     def state_dict(self) -> dict[str, Any]:
-        """Arrays and counters, for checkpoints (no pickled objects)."""
+        """Arrays and counters, for checkpoints (no pickled objects).
+
+        The N_max transitions of an episode share one terrain grid, stored once.
+        """
+        _, first, inverse = np.unique(
+            self.episode_id[: self.count], return_index=True, return_inverse=True
+        )
         return {
-            "terrain": self.terrain[: self.count].copy(),
+            "terrain_unique": self.terrain[: self.count][first],
+            "terrain_index": inverse.astype(np.int64),
             "state": self.state[: self.count].copy(),
             "next_state": self.next_state[: self.count].copy(),
             "action": self.action[: self.count].copy(),
@@ -188,8 +195,11 @@ class PrioritizedReplay:
         count = int(state["count"])
         if count > self.capacity:
             raise ValueError(f"checkpoint replay holds {count} > capacity {self.capacity}")
-        for name in ("terrain", "state", "next_state", "action", "reward", "done", "episode_id"):
+        for name in ("state", "next_state", "action", "reward", "done", "episode_id"):
             getattr(self, name)[:count] = np.asarray(state[name])
+        self.terrain[:count] = np.asarray(state["terrain_unique"])[
+            np.asarray(state["terrain_index"])
+        ]
         self.tree = SumTree(self.capacity)
         self.tree.update(np.arange(count), np.asarray(state["priorities"], dtype=np.float64))
         self.max_priority = float(state["max_priority"])

@@ -94,6 +94,18 @@ def test_state_dict_round_trips_exactly() -> None:
     np.testing.assert_array_equal(a.indices, b.indices)
     np.testing.assert_array_equal(a.weights, b.weights)
     np.testing.assert_array_equal(copy.reward[:6], replay.reward[:6])
+    np.testing.assert_array_equal(copy.terrain[:6], replay.terrain[:6])
+
+
+def test_checkpoints_store_an_episodes_terrain_once() -> None:
+    replay = PrioritizedReplay(8, (4, 3), 5, seed=6)
+    replay.add([_transition(0)._replace(episode_id=7, terrain=np.full((4, 3), 0.5, np.float32))
+                for _ in range(3)] + [_transition(1)])
+    state = replay.state_dict()
+    assert state["terrain_unique"].shape == (2, 4, 3)
+    copy = PrioritizedReplay(8, (4, 3), 5)
+    copy.load_state_dict(state)
+    np.testing.assert_array_equal(copy.terrain[:4], replay.terrain[:4])
 
 
 def test_non_finite_td_errors_are_refused() -> None:
