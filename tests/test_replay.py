@@ -99,8 +99,13 @@ def test_state_dict_round_trips_exactly() -> None:
 
 def test_checkpoints_store_an_episodes_terrain_once() -> None:
     replay = PrioritizedReplay(8, (4, 3), 5, seed=6)
-    replay.add([_transition(0)._replace(episode_id=7, terrain=np.full((4, 3), 0.5, np.float32))
-                for _ in range(3)] + [_transition(1)])
+    replay.add(
+        [
+            _transition(0)._replace(episode_id=7, terrain=np.full((4, 3), 0.5, np.float32))
+            for _ in range(3)
+        ]
+        + [_transition(1)]
+    )
     state = replay.state_dict()
     assert state["terrain_unique"].shape == (2, 4, 3)
     copy = PrioritizedReplay(8, (4, 3), 5)
