@@ -51,10 +51,9 @@ def _space_from(recorded: dict[str, Any]) -> DesignSpace:
     return DesignSpace.from_config(config)
 
 
-def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSelector:
-    payload = load_checkpoint(path)
+def _selector(config: dict[str, Any], weights: Any, source: str, episodes: int) -> TrainedSelector:
+    """Rebuild the network a training config describes and load its weights."""
     try:
-        config = json.loads(payload["config"])
         dqn = config["dqn"]
         observation = ObservationConfig(**config["train"]["terrain"]["observation"])
         space = _space_from(config["design_space"])
@@ -67,28 +66,59 @@ def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSe
             dqn["hidden_sizes"],
             dqn["height_scale"],
         )
-        weights = payload["learner"]["online"] if "learner" in payload else payload["network"]
         network.load_state_dict(weights)
     except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        raise UsageError(f"{source}: not a designrl Q-network ({error})") from None
+    network.eval()
+    torch.set_flush_denormal(True)  # trained weights produce denormals that stall CPU math
+    return TrainedSelector(network, space, observation, source, episodes)
+
+
+def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSelector:
+    payload = load_checkpoint(path)
+    try:
+        config = json.loads(payload["config"])
+        weights = payload["learner"]["online"] if "learner" in payload else payload["network"]
+    except (KeyError, TypeError, ValueError) as error:
         raise UsageError(
             f"checkpoint {path}: not a designrl Q-network checkpoint ({error})"
         ) from None
-    network.eval()
-    torch.set_flush_denormal(True)  # trained weights produce denormals that stall CPU math
     episodes = int(payload.get("counters", {}).get("completed", payload.get("episodes", 0)))
-    return TrainedSelector(network, space, observation, source or str(path), episodes)
+    return _selector(config, weights, source or f"checkpoint {path}", episodes)
+
+
+def selector_from_model_uri(uri: str, logger: LoggerConfig) -> TrainedSelector:
+    """An MLflow model (``models:/<id>`` or ``models:/<name>/<version>``) logged by
+    ``designrl train``; its layer sizes and design space come from the source run's
+    ``config.yaml`` (read with a safe YAML loader)."""
+    import mlflow
+    import mlflow.pytorch
+    import yaml
+    from mlflow.exceptions import MlflowException
+
+    from designrl.tracking import default_tracking_uri
+
+    mlflow.set_tracking_uri(default_tracking_uri(logger))
+    try:
+        info = mlflow.models.get_model_info(uri)
+        model = mlflow.pytorch.load_model(uri)
+        with tempfile.TemporaryDirectory(prefix="designrl-model-") as folder:
+            local = mlflow.artifacts.download_artifacts(
+                run_id=info.run_id, artifact_path="config.yaml", dst_path=folder
+            )
+            config = yaml.safe_load(Path(local).read_text())
+    except MlflowException as error:
+        raise UsageError(f"checkpoint={uri!r}: {str(error).splitlines()[0]}") from None
+    return _selector(config, model.state_dict(), f"MLflow model {uri}", 0)
 
 
 def load_selector(source: str, logger: LoggerConfig) -> TrainedSelector:
-    """From a checkpoint path, or the latest checkpoint of an MLflow run id."""
+    """From a checkpoint path, an MLflow model URI, or the latest checkpoint of a run id."""
     path = Path(source).expanduser()
     if path.is_file():
         return selector_from_checkpoint(path)
     if source.startswith("models:/"):
-        raise UsageError(
-            f"checkpoint={source!r}: models:/ URIs are not supported yet; give the checkpoint "
-            "file or the MLflow run id of the training run"
-        )
+        return selector_from_model_uri(source, logger)
     if path.suffix == ".pt" or "/" in source:
         raise UsageError(f"checkpoint={source!r}: no such checkpoint file")
     from designrl.tracking import download_checkpoint

@@ -240,7 +240,7 @@ SELECT_BAD_INPUTS = [
     (["checkpoint={ckpt}", "samples=0"], "samples=0"),
     (["checkpoint={ckpt}", "mode=greedy"], "mode='greedy': allowed: sample, exhaustive"),
     (["checkpoint={ckpt}", "terrain.file={nan}"], "non-finite"),
-    (["checkpoint=models:/q_network/1"], "models:/ URIs are not supported yet"),
+    (["checkpoint=models:/no_such_model/1"], "checkpoint='models:/no_such_model/1'"),
 ]
 
 

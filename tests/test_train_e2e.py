@@ -136,6 +136,26 @@ def test_select_reads_the_trained_network_from_its_run(finished_run: tuple[Path,
     assert len(everything) == 12
     for d in record["designs"]:
         assert d["estimate"] == pytest.approx(everything[d["design"]], abs=1e-3)
+    # The same network read back as the MLflow model the run logged.
+    client = _client(cwd)
+    experiment = client.get_run(run_id).info.experiment_id
+    model = [
+        m
+        for m in client.search_logged_models(experiment_ids=[experiment])
+        if m.source_run_id == run_id
+    ][-1]
+    by_model = _designrl(
+        cwd,
+        "select",
+        f"checkpoint=models:/{model.model_id}",
+        "terrain=high",
+        "output=json",
+        "mode=exhaustive",
+        "k=12",
+    )
+    assert by_model.returncode == 0, by_model.stderr[-2000:]
+    for d in json.loads(by_model.stdout)["designs"]:
+        assert d["estimate"] == pytest.approx(everything[d["design"]], abs=1e-3)
 
 
 def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
