@@ -139,11 +139,14 @@ def test_select_reads_the_trained_network_from_its_run(finished_run: tuple[Path,
     # The same network read back as the MLflow model the run logged.
     client = _client(cwd)
     experiment = client.get_run(run_id).info.experiment_id
-    model = [
-        m
-        for m in client.search_logged_models(experiment_ids=[experiment])
-        if m.source_run_id == run_id
-    ][-1]
+    model = max(
+        (
+            m
+            for m in client.search_logged_models(experiment_ids=[experiment])
+            if m.source_run_id == run_id
+        ),
+        key=lambda m: m.creation_timestamp,
+    )
     by_model = _designrl(
         cwd,
         "select",
