@@ -106,18 +106,32 @@ def _spearman(a: list[float], b: list[float]) -> float:
 @pytest.mark.slow
 def test_the_coarse_default_physics_ranks_designs_like_the_authors_fine_physics() -> None:
     """The default steps physics at 1/120 s with 10 solver iterations; the authors used
-    1/240 s and 50. On low, mid and high courses the two rank the designs alike and agree on
-    what wins."""
-    jobs = [(preset, None, 0) for preset in ("low", "mid", "high")]
+    1/240 s and 50 (``sim=fine``). Averaged over the same three courses per preset, the two
+    rank the designs alike, agree on what wins, and the fine physics shows the same trend."""
+    presets = ("low", "mid", "high")
+    jobs = [(preset, None, s) for preset in presets for s in SEEDS]
     with ProcessPoolExecutor(2, initializer=_init, initargs=(("sim=fine",),)) as fine_pool:
-        fine = list(fine_pool.map(_mean_distances, jobs))
+        fine_runs = list(fine_pool.map(_mean_distances, jobs))
     with ProcessPoolExecutor(2, initializer=_init, initargs=((),)) as coarse_pool:
-        coarse = list(coarse_pool.map(_mean_distances, jobs))
-    for (preset, _, _), f, c in zip(jobs, fine, coarse, strict=True):
-        designs = sorted(f)
-        rho = _spearman([f[d] for d in designs], [c[d] for d in designs])
-        best_coarse = max(c, key=c.__getitem__)
-        top3_fine = sorted(f, key=f.__getitem__, reverse=True)[:3]
+        coarse_runs = list(coarse_pool.map(_mean_distances, jobs))
+    n = len(SEEDS)
+    for p, preset in enumerate(presets):
+        fine = {
+            d: float(np.mean([r[d] for r in fine_runs[p * n : (p + 1) * n]])) for d in fine_runs[0]
+        }
+        coarse = {
+            d: float(np.mean([r[d] for r in coarse_runs[p * n : (p + 1) * n]]))
+            for d in coarse_runs[0]
+        }
+        designs = sorted(fine)
+        rho = _spearman([fine[d] for d in designs], [coarse[d] for d in designs])
+        best_coarse = max(coarse, key=coarse.__getitem__)
+        best_fine = max(fine, key=fine.__getitem__)
+        top3_fine = sorted(fine, key=fine.__getitem__, reverse=True)[:3]
         print(f"{preset}: spearman {rho:.2f}, coarse best {best_coarse}, fine top 3 {top3_fine}")
         assert rho >= 0.75
         assert best_coarse in top3_fine
+        if preset == "low":  # the trend of item 7 under the authors' physics too
+            assert "w" in best_fine and fine[best_fine] > fine["lll"] + 1.0
+        if preset == "high":
+            assert legged_pairs(best_fine) >= 2 and fine[best_fine] > fine["www"] + 1.0
