@@ -10,6 +10,7 @@ output folders.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -377,6 +378,10 @@ def run_urdf(argv: Sequence[str]) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``designrl`` console script."""
     args = list(sys.argv[1:] if argv is None else argv)
+    # MLflow and Alembic announce store creation at INFO on stderr; errors must stay one line.
+    os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "WARNING")
+    for name in ("mlflow", "alembic"):
+        logging.getLogger(name).setLevel(logging.WARNING)
     commands: dict[str, Callable[[Sequence[str]], int]] = {
         "simulate": run_simulate,
         "rank": run_rank,
