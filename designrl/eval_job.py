@@ -77,10 +77,8 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[dict[str, Any], 
     selector = load_selector(source, config.logger)
     space = make_design_space(config)
     check_compatible(selector, space, config.terrain.observation)
-    from designrl.checkpoint import load_checkpoint
-
-    payload = load_checkpoint(Path(source)) if Path(source).is_file() else {}
-    training_run = str(payload.get("run_id") or "") or (None if Path(source).is_file() else source)
+    # The selector knows its training run: no second read of a (large) training checkpoint.
+    training_run = selector.run_id
     name = f"evaluate__seed{config.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     folder = Path(config.evaluation.output_dir).resolve() / name
     tracker: Tracker = NullTracker()

@@ -36,6 +36,7 @@ class TrainedSelector:
     observation: ObservationConfig
     source: str
     episodes: int
+    run_id: str | None = None  # the MLflow training run the network came from, if known
 
 
 def _space_from(recorded: dict[str, Any]) -> DesignSpace:
@@ -51,7 +52,9 @@ def _space_from(recorded: dict[str, Any]) -> DesignSpace:
     return DesignSpace.from_config(config)
 
 
-def _selector(config: dict[str, Any], weights: Any, source: str, episodes: int) -> TrainedSelector:
+def _selector(
+    config: dict[str, Any], weights: Any, source: str, episodes: int, run_id: str | None
+) -> TrainedSelector:
     """Rebuild the network a training config describes and load its weights."""
     try:
         dqn = config["dqn"]
@@ -71,7 +74,7 @@ def _selector(config: dict[str, Any], weights: Any, source: str, episodes: int) 
         raise UsageError(f"{source}: not a designrl Q-network ({error})") from None
     network.eval()
     torch.set_flush_denormal(True)  # trained weights produce denormals that stall CPU math
-    return TrainedSelector(network, space, observation, source, episodes)
+    return TrainedSelector(network, space, observation, source, episodes, run_id)
 
 
 def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSelector:
@@ -84,7 +87,8 @@ def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSe
             f"checkpoint {path}: not a designrl Q-network checkpoint ({error})"
         ) from None
     episodes = int(payload.get("counters", {}).get("completed", payload.get("episodes", 0)))
-    return _selector(config, weights, source or f"checkpoint {path}", episodes)
+    run_id = str(payload.get("run_id") or "") or None
+    return _selector(config, weights, source or f"checkpoint {path}", episodes, run_id)
 
 
 def selector_from_model_uri(uri: str, logger: LoggerConfig) -> TrainedSelector:
@@ -109,7 +113,7 @@ def selector_from_model_uri(uri: str, logger: LoggerConfig) -> TrainedSelector:
             config = yaml.safe_load(Path(local).read_text())
     except MlflowException as error:
         raise UsageError(f"checkpoint={uri!r}: {str(error).splitlines()[0]}") from None
-    return _selector(config, model.state_dict(), f"MLflow model {uri}", 0)
+    return _selector(config, model.state_dict(), f"MLflow model {uri}", 0, info.run_id)
 
 
 def load_selector(source: str, logger: LoggerConfig) -> TrainedSelector:
