@@ -17,6 +17,8 @@ defaults:
   - _self_
   # Experiment presets (conf/experiment/) override the groups above: experiment=quick.
   - experiment: null
+  # Search spaces for `designrl train -m hparams_search=NAME` (conf/hparams_search/).
+  - hparams_search: null
 
 design: lwl        # simulate: module letters front to back
 output: table      # table | json
@@ -31,3 +33,13 @@ samples: 100       # select: M, the sampling tree's batch
 mode: sample       # select: sample (the paper's sampling tree) | exhaustive
 render: null       # simulate: gif | mp4, records the first trial headless (TinyRenderer)
 render_file: null  # simulate: path of the recording (default <design>_<terrain>_seed<N>.<ext>)
+
+sweep:
+  metric: eval/greedy_distance   # ranks the jobs of `train -m`; Optuna optimizes it
+  direction: maximize
+
+hydra:
+  job:
+    chdir: false                 # the MLflow store and checkpoints stay relative to where you ran
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}

@@ -26,6 +26,7 @@ commands:
   simulate   simulate one design: design=lwl terrain=low terrain.seed=3 [output=json]
   rank       simulate every valid design on a terrain and rank them [output=json]
   train      train the design DQN on Ray rollout actors [experiment=quick|paper] [resume=...]
+  train -m   a Hydra multirun sweep: train -m dqn.lr=1e-3,3e-4 seed=0,1 [hparams_search=...]
   select     ranked designs for a terrain from a trained network: checkpoint=... terrain=high
   evaluate   the selector against exhaustive simulation (Table 1, held-out measures, baselines)
   bench sim  time the simulator against bare PyBullet (prints JSON)
@@ -201,6 +202,10 @@ def run_rank(overrides: Sequence[str]) -> int:
 
 
 def run_train(overrides: Sequence[str]) -> int:
+    if "-m" in overrides or "--multirun" in overrides:
+        from designrl.sweep import run_sweep
+
+        return run_sweep([o for o in overrides if o not in ("-m", "--multirun")])
     from designrl.train_job import train
 
     config = load_config(overrides)

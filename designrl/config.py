@@ -390,6 +390,20 @@ class EvaluationConfig:
 
 
 @dataclass
+class SweepConfig:
+    """``designrl train -m``: how the jobs of a multirun sweep are compared.
+
+    Attributes:
+        metric: the final metric that ranks jobs (and that an optimizing sweeper such as
+            Optuna maximizes or minimizes); one of ``training.SUMMARY_METRICS``.
+        direction: ``maximize`` or ``minimize``.
+    """
+
+    metric: str = "eval/greedy_distance"
+    direction: str = "maximize"
+
+
+@dataclass
 class AppConfig:
     """Root config of every command.
 
@@ -420,6 +434,7 @@ class AppConfig:
     ray: RayConfig = field(default_factory=RayConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    sweep: SweepConfig = field(default_factory=SweepConfig)
     experiment_name: str = "default"
     resume: str | None = None
     checkpoint: str | None = None

@@ -47,6 +47,12 @@ def connect(config: RayConfig) -> RayRuntime:
     return RayRuntime(str(context.gcs_address), cpus, embedded=not address)
 
 
+def disconnect() -> None:
+    """Leave (or, if embedded, stop) the runtime this process attached to."""
+    if ray.is_initialized():
+        ray.shutdown()
+
+
 class _Actor:
     """Thin remote wrapper around the plain worker."""
 

@@ -34,6 +34,8 @@ class Tracker(Protocol):
 
     def log_text(self, text: str, artifact_file: str) -> None: ...
 
+    def set_tags(self, tags: Mapping[str, str]) -> None: ...
+
     def log_model(self, model: Any, signature: Any) -> None: ...
 
     def finish(self, status: str) -> None: ...
@@ -54,6 +56,9 @@ class NullTracker:
         pass
 
     def log_text(self, text: str, artifact_file: str) -> None:
+        pass
+
+    def set_tags(self, tags: Mapping[str, str]) -> None:
         pass
 
     def log_model(self, model: Any, signature: Any) -> None:
@@ -180,6 +185,11 @@ class MlflowTracker:
 
     def log_text(self, text: str, artifact_file: str) -> None:
         self._client.log_text(self.run_id, text, artifact_file)
+
+    def set_tags(self, tags: Mapping[str, str]) -> None:
+        from mlflow.entities import RunTag
+
+        self._client.log_batch(self.run_id, tags=[RunTag(k, v) for k, v in tags.items()])
 
     def log_model(self, model: Any, signature: Any) -> None:
         """The Q-network as an MLflow model (a traced torch.export graph, no pickle)."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from designrl.config import AppConfig
@@ -25,12 +26,35 @@ from designrl.tracking import (
 from designrl.training import CHECKPOINT_NAME, Trainer, TrainSummary, make_network
 
 
-def run_name(config: AppConfig) -> str:
-    """Readable and unique: ``{experiment}__seed{seed}__{time}``."""
-    return f"{config.experiment_name}__seed{config.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+@dataclass(frozen=True)
+class SweepMembership:
+    """A job of a ``train -m`` sweep: its MLflow run is a child of the sweep's parent run."""
+
+    sweep_id: str
+    parent_run_id: str | None
+    job: int
+    overrides: tuple[str, ...]
+
+    def tags(self) -> dict[str, str]:
+        tags = {
+            "sweep_id": self.sweep_id,
+            "sweep_job": str(self.job),
+            "sweep_overrides": " ".join(self.overrides) or "(none)",
+        }
+        if self.parent_run_id:
+            tags["mlflow.parentRunId"] = self.parent_run_id
+        return tags
 
 
-def _check(config: AppConfig) -> None:
+def run_name(config: AppConfig, sweep: SweepMembership | None = None) -> str:
+    """Readable and unique: ``{experiment}__seed{seed}__{time}`` (``__job{N}`` in a sweep,
+    whose parallel jobs may start in the same second)."""
+    name = f"{config.experiment_name}__seed{config.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    return f"{name}__job{sweep.job}" if sweep is not None else name
+
+
+def check_train_config(config: AppConfig) -> None:
+    """Refuse settings that cannot train, before anything starts."""
     train = config.train
     if config.logger.name not in ("mlflow", "none"):
         raise UsageError(f"logger.name={config.logger.name!r}: allowed: mlflow, none")
@@ -56,13 +80,15 @@ def _resume_source(config: AppConfig, workdir: Path) -> tuple[Path, str | None]:
     return download_checkpoint(config.logger, config.resume, workdir), config.resume
 
 
-def train(config: AppConfig, progress: bool = True) -> TrainSummary:
+def train(
+    config: AppConfig, progress: bool = True, sweep: SweepMembership | None = None
+) -> TrainSummary:
     """Train with the configured pool and tracker; returns the run's summary."""
     from designrl.checkpoint import load_checkpoint
 
-    _check(config)
+    check_train_config(config)
     space = make_design_space(config)
-    name = run_name(config)
+    name = run_name(config, sweep)
     with tempfile.TemporaryDirectory(prefix="designrl-resume-") as workdir:
         resume_path: Path | None = None
         resume_run: str | None = None
@@ -86,6 +112,7 @@ def train(config: AppConfig, progress: bool = True) -> TrainSummary:
                     "design_space": space.name,
                     "experiment": config.experiment_name,
                     "seed": str(config.seed),
+                    **(sweep.tags() if sweep is not None else {}),
                 },
                 resume_run_id=resume_run,
             )
@@ -115,8 +142,17 @@ def _train_with_ray(
 
     from designrl.distributed import make_pool
 
-    pool, _ = make_pool(config)
+    pool, runtime = make_pool(config)
     try:
+        # Where the actors run: the cluster tests and the sweep summary read these back.
+        placements = [worker.split(":") for worker in pool.workers()]
+        tracker.set_tags(
+            {
+                "ray.address": runtime.address,
+                "ray.actor_nodes": ",".join(sorted({node for node, _ in placements})),
+                "ray.actor_pids": ",".join(pid for _, pid in placements),
+            }
+        )
         trainer = Trainer(config, space, pool, checkpoint_path, tracker, progress=progress)
         if resume_path is not None:
             trainer.load(resume_path)

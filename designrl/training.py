@@ -36,6 +36,14 @@ from designrl.tracking import NullTracker, Tracker
 
 INVALID_REWARD = -10.0
 CHECKPOINT_NAME = "checkpoint.pt"
+# The final figures a run reports, by the names its MLflow metrics carry; a sweep ranks its
+# jobs by one of them (``sweep.metric``).
+SUMMARY_METRICS = (
+    "eval/greedy_distance",
+    "eval/estimate_error",
+    "perf/evals_per_s",
+    "perf/actor_utilization",
+)
 
 
 def held_out_seed(run_seed: int, index: int) -> int:
@@ -79,6 +87,16 @@ class TrainSummary:
     evals_per_s: float
     actor_utilization: float
     last_eval: dict[str, float]
+
+    @property
+    def final_metrics(self) -> dict[str, float]:
+        """``SUMMARY_METRICS`` that this run produced (eval ones need an evaluation)."""
+        metrics = {
+            **self.last_eval,
+            "perf/evals_per_s": self.evals_per_s,
+            "perf/actor_utilization": self.actor_utilization,
+        }
+        return {k: float(metrics[k]) for k in SUMMARY_METRICS if k in metrics}
 
 
 class Trainer:
