@@ -343,12 +343,17 @@ class RayConfig:
         num_cpus: CPUs of the embedded runtime (null: all of this machine's).
         num_actors: rollout actors (null: one per CPU the runtime has).
         max_restarts: restarts of a crashed actor (-1: unlimited).
+        node_ip_address: the IP this process registers with Ray (null: 127.0.0.1 for the
+            embedded runtime, which then listens on loopback only; Ray's choice when joining
+            a cluster). Set it on a machine with several interfaces, or to join a test
+            cluster on a loopback address such as 127.0.0.2.
     """
 
     address: str | None = None
     num_cpus: int | None = None
     num_actors: int | None = None
     max_restarts: int = -1
+    node_ip_address: str | None = None
 
 
 @dataclass

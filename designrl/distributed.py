@@ -28,6 +28,24 @@ class RayRuntime:
     embedded: bool
 
 
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost")
+
+
+def _stay_on_loopback() -> None:
+    """Keep a runtime on this machine at 127.0.0.1.
+
+    Ray 2.60 replaces 127.0.0.1 by the machine's external IP (and then listens on every
+    interface) unless it believes this machine cannot be part of a multi-node cluster, a
+    switch it reads once at import. An embedded runtime, or a driver joining one on this
+    machine's loopback, needs nobody else to reach it, so flip that switch for this process
+    and, through the environment, for the runtime's own processes.
+    """
+    import ray._private.ray_constants as ray_constants
+
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+
+
 def connect(config: RayConfig) -> RayRuntime:
     """Start an embedded runtime, or join a cluster; once per process, then reused."""
     address = config.address or os.environ.get("RAY_ADDRESS") or None
@@ -38,9 +56,16 @@ def connect(config: RayConfig) -> RayRuntime:
             "configure_logging": True,
             "logging_level": "ERROR",
         }
+        if config.node_ip_address:
+            common["_node_ip_address"] = config.node_ip_address
         if address:
+            if address.rsplit(":", 1)[0] in LOOPBACK_HOSTS and not config.node_ip_address:
+                _stay_on_loopback()
             ray.init(address=address, **common)
         else:
+            if config.node_ip_address in (None, *LOOPBACK_HOSTS):
+                _stay_on_loopback()
+                common["_node_ip_address"] = "127.0.0.1"
             ray.init(num_cpus=config.num_cpus or os.cpu_count() or 1, **common)
     cpus = int(ray.cluster_resources().get("CPU", 1))
     context = ray.get_runtime_context()

@@ -306,12 +306,13 @@ def finish_sweeps(status: str) -> str:
     return status
 
 
-def _job_overrides(overrides: Sequence[str]) -> tuple[list[str], list[list[str]], Any]:
-    """(fixed overrides, each job's sweep overrides, the composed config with its hydra node).
+def _job_overrides(overrides: Sequence[str]) -> tuple[list[list[str]], Any]:
+    """(each job's overrides, the composed config with its hydra node).
 
-    For Hydra's basic sweeper the jobs are expanded exactly as it will launch them (its
-    ``hydra.sweeper.params`` first, the command line's sweeps over them). An optimizing
-    sweeper (Optuna) draws its jobs as it goes: only the fixed part can be checked ahead.
+    For Hydra's basic sweeper the jobs are expanded exactly as it will launch them: its
+    ``hydra.sweeper.params`` first, the command line after them, the last value of a key
+    winning. An optimizing sweeper (Optuna) draws its jobs as it goes: only the fixed part
+    can be checked ahead.
     """
     from hydra import compose, initialize_config_dir
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
@@ -330,19 +331,13 @@ def _job_overrides(overrides: Sequence[str]) -> tuple[list[str], list[list[str]]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         composed = compose("config", overrides=fixed, return_hydra_config=True)
     if not str(composed.hydra.sweeper._target_).endswith("BasicSweeper"):
-        return fixed, [[]], composed
-    by_key: dict[str, str] = {}
-    for key, value in (composed.hydra.sweeper.get("params") or {}).items():
-        by_key[str(key)] = f"{key}={value}"
-    for override in parsed:
-        if override.is_sweep_override():
-            by_key[override.get_key_element()] = str(override.input_line)
-    sweeps = parser.parse_overrides(list(by_key.values()))
+        return [fixed], composed
+    params = [f"{k}={v}" for k, v in (composed.hydra.sweeper.get("params") or {}).items()]
     try:
-        batches = BasicSweeper.split_arguments(sweeps, None)
+        batches = BasicSweeper.split_arguments(parser.parse_overrides([*params, *overrides]), None)
     except HydraException as error:
         raise UsageError(f"bad sweep override: {str(error).splitlines()[0]}") from None
-    return fixed, [list(job) for batch in batches for job in batch], composed
+    return [list(job) for batch in batches for job in batch], composed
 
 
 def validate_sweep(overrides: Sequence[str]) -> int:
@@ -351,10 +346,10 @@ def validate_sweep(overrides: Sequence[str]) -> int:
     from designrl.cli import load_config
     from designrl.train_job import check_train_config
 
-    fixed, jobs, composed = _job_overrides(overrides)
+    jobs, composed = _job_overrides(overrides)
     sweeper = composed.hydra.sweeper
     for job in jobs:
-        config: AppConfig = load_config([*fixed, *job])
+        config: AppConfig = load_config(job)
         check_train_config(config)
         where = f" (job {' '.join(job)})" if job else ""
         if config.resume:

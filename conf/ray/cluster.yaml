@@ -3,3 +3,4 @@ address: auto
 num_cpus: null
 num_actors: null
 max_restarts: -1
+node_ip_address: null

@@ -1,0 +1,200 @@
+"""Real servers for the tests: a two-node Ray cluster and an MLflow tracking server, both
+on loopback, started as this test's own processes and stopped by their ids; and what a
+process tree is listening on, read from /proc (no ss or psutil needed)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+# Ray treats the literal 127.0.0.1 as "this machine" and swaps in the external IP when a
+# node joins a cluster, so the two nodes use other loopback addresses.
+HEAD_IP, WORKER_IP = "127.0.0.2", "127.0.0.3"
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    with socket.socket() as probe:
+        probe.bind((host, 0))
+        return int(probe.getsockname()[1])
+
+
+def clean_env(**extra: str) -> dict[str, str]:
+    """This environment without MLflow and Ray settings of the user's, plus ``extra``."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("MLFLOW_", "RAY_"))}
+    env.update(extra)
+    return env
+
+
+def _wait_for(check, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if check():
+            return
+        time.sleep(0.5)
+    raise TimeoutError(f"{what} did not come up within {timeout:.0f} s")
+
+
+def _stop(process: subprocess.Popen[bytes], timeout: float = 60) -> None:
+    """SIGTERM the process group this test started, then SIGKILL what is left of it."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGTERM)
+    try:
+        process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=10)
+
+
+def process_tree(root: int) -> set[int]:
+    """``root`` and all its descendants (by parent id), also those in other sessions."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(entry.name))
+    tree, todo = set(), [root]
+    while todo:
+        pid = todo.pop()
+        if pid not in tree:
+            tree.add(pid)
+            todo.extend(children.get(pid, []))
+    return tree
+
+
+def _decode(address: str) -> tuple[str, int]:
+    host, port = address.split(":")
+    raw = bytes.fromhex(host)
+    if len(raw) == 4:
+        return socket.inet_ntop(socket.AF_INET, raw[::-1]), int(port, 16)
+    words = b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4))
+    return socket.inet_ntop(socket.AF_INET6, words), int(port, 16)
+
+
+def listening_addresses(pids: set[int]) -> set[tuple[str, int]]:
+    """The TCP (host, port) pairs that any of ``pids`` listens on."""
+    inodes: set[str] = set()
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            for fd in Path(f"/proc/{pid}/fd").iterdir():
+                with contextlib.suppress(OSError):
+                    target = os.readlink(fd)
+                    if target.startswith("socket:["):
+                        inodes.add(target[8:-1])
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with contextlib.suppress(OSError):
+            for line in Path(table).read_text().splitlines()[1:]:
+                fields = line.split()
+                if fields[3] == "0A" and fields[9] in inodes:  # 0A: LISTEN
+                    found.add(_decode(fields[1]))
+    return found
+
+
+def is_loopback(host: str) -> bool:
+    return (
+        host.startswith("127.")
+        or host in ("::1", "::ffff:127.0.0.1")
+        or (host.startswith("::ffff:127."))
+    )
+
+
+@dataclass
+class RayCluster:
+    address: str
+    token: str
+    head: subprocess.Popen[bytes]
+    worker: subprocess.Popen[bytes]
+    temp_dir: Path
+
+    def env(self) -> dict[str, str]:
+        """What a driver needs to join: the cluster's auth token."""
+        return clean_env(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=self.token)
+
+
+@contextlib.contextmanager
+def ray_cluster(worker_resources: str = '{"second_node": 1}') -> Iterator[RayCluster]:
+    """``ray start --head`` and a second ``ray start --address=...``, one CPU each, with
+    token authentication (Ray's default for ``ray start``) under a fresh random token."""
+    port = free_port(HEAD_IP)
+    token = secrets.token_hex(32)
+    # Short: Ray's unix socket paths under it must stay below 108 characters.
+    temp_dir = Path(tempfile.mkdtemp(prefix="drl", dir="/tmp"))
+    env = clean_env(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=token)
+    logs = temp_dir / "logs"
+    logs.mkdir()
+    common = ["--block", "--num-cpus=1", "--disable-usage-stats"]
+    head = subprocess.Popen(
+        [str(BIN / "ray"), "start", "--head", f"--port={port}", f"--node-ip-address={HEAD_IP}",
+         "--include-dashboard=false", f"--temp-dir={temp_dir / 'ray'}", *common],
+        env=env, stdout=(logs / "head.log").open("wb"), stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )  # fmt: skip
+    worker: subprocess.Popen[bytes] | None = None
+    try:
+        _wait_for(lambda: b"--block" in (logs / "head.log").read_bytes(), 90, "the Ray head")
+        worker = subprocess.Popen(
+            [str(BIN / "ray"), "start", f"--address={HEAD_IP}:{port}",
+             f"--node-ip-address={WORKER_IP}", f"--resources={worker_resources}", *common],
+            env=env, stdout=(logs / "worker.log").open("wb"), stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )  # fmt: skip
+        _wait_for(lambda: b"--block" in (logs / "worker.log").read_bytes(), 90, "the Ray worker")
+        yield RayCluster(f"{HEAD_IP}:{port}", token, head, worker, temp_dir)
+    finally:
+        if worker is not None:
+            _stop(worker)
+        _stop(head)
+        shutil.rmtree(temp_dir, ignore_errors=True)
+
+
+@dataclass
+class MlflowServer:
+    uri: str
+    process: subprocess.Popen[bytes]
+    folder: Path
+
+
+@contextlib.contextmanager
+def mlflow_server(folder: Path) -> Iterator[MlflowServer]:
+    """``mlflow server`` on 127.0.0.1 with a SQLite store and an artifact folder."""
+    port = free_port()
+    folder.mkdir(parents=True, exist_ok=True)
+    process = subprocess.Popen(
+        [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
+         "--backend-store-uri", f"sqlite:///{folder / 'mlflow.db'}",
+         "--artifacts-destination", str(folder / "artifacts"), "--workers", "1"],
+        env=clean_env(), stdout=(folder / "server.log").open("wb"), stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )  # fmt: skip
+    uri = f"http://127.0.0.1:{port}"
+
+    def healthy() -> bool:
+        try:
+            with urllib.request.urlopen(f"{uri}/health", timeout=2) as response:
+                return bool(response.status == 200)
+        except OSError:
+            return False
+
+    try:
+        _wait_for(healthy, 120, "the MLflow server")
+        yield MlflowServer(uri, process, folder)
+    finally:
+        _stop(process)
