@@ -4,7 +4,8 @@
 #   sbatch launchers/slurm.sbatch experiment=paper
 #   sbatch --nodes=4 launchers/slurm.sbatch -m dqn.lr=1e-3,3e-4 seed=0,1,2 hydra/launcher=joblib
 # Set DESIGNRL_VENV to the virtual environment on the shared file system (default: ./.venv)
-# and MLFLOW_TRACKING_URI to a shared MLflow server (default: ./mlflow.db beside the job).
+# and MLFLOW_TRACKING_URI to a shared MLflow server (default: ./mlflow.db beside the job);
+# RAY_TEMP_DIR puts Ray's session files somewhere other than /tmp/ray (node-local scratch).
 #SBATCH --job-name=designrl
 #SBATCH --nodes=3
 #SBATCH --ntasks-per-node=1
@@ -31,7 +32,7 @@ trap cleanup EXIT
 
 srun --nodes=1 --ntasks=1 -w "${nodes[0]}" "$venv/bin/ray" start --head --block \
   --node-ip-address="$head_ip" --port="$port" --num-cpus="$cpus" \
-  --include-dashboard=false --disable-usage-stats &
+  --include-dashboard=false --disable-usage-stats ${RAY_TEMP_DIR:+--temp-dir="$RAY_TEMP_DIR"} &
 pids+=($!)
 "$venv/bin/python" - "$head_ip:$port" 1 <<'PY'
 import sys, time, ray
