@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from designrl.errors import UsageError
+from designrl.errors import ServiceError, UsageError
 
 CONF_DIR = Path(os.environ.get("DESIGNRL_CONF", Path(__file__).resolve().parent.parent / "conf"))
 USAGE = """usage: designrl <command> [key=value ...]
@@ -408,6 +408,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as error:
         print(f"designrl: error: {error}", file=sys.stderr)
         return 2
+    except ServiceError as error:
+        print(f"designrl: error: {error}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("designrl: interrupted", file=sys.stderr)
         return 130

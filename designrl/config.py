@@ -364,11 +364,15 @@ class LoggerConfig:
         name: ``mlflow`` or ``none``.
         tracking_uri: null: ``MLFLOW_TRACKING_URI`` if set, else ``sqlite:///<cwd>/mlflow.db``.
         experiment_name: MLflow experiment.
+        retry_s: how long the end of a run keeps retrying a tracking server that went away
+            (metrics logged meanwhile wait in memory and in every checkpoint) before it
+            stops with a clear error; ``train resume=<checkpoint>`` then logs the rest.
     """
 
     name: str = "mlflow"
     tracking_uri: str | None = None
     experiment_name: str = "designrl"
+    retry_s: float = 120.0
 
 
 @dataclass

@@ -97,7 +97,11 @@ class RayActorPool:
     def __init__(self, config: AppConfig, num_actors: int, in_flight_per_actor: int) -> None:
         if num_actors < 1 or in_flight_per_actor < 1:
             raise ValueError("need at least one actor and one evaluation in flight per actor")
-        remote = ray.remote(num_cpus=1, max_restarts=config.ray.max_restarts)(_Actor)
+        # SPREAD: one actor per node before two on one, so a lost node costs few actors
+        # (a restarted actor goes wherever a CPU is free).
+        remote = ray.remote(
+            num_cpus=1, max_restarts=config.ray.max_restarts, scheduling_strategy="SPREAD"
+        )(_Actor)
         # The config goes by value: a restarted actor must not depend on an object-store copy.
         self._actors: list[Any] = [remote.remote(config, i) for i in range(num_actors)]
         self._limit = in_flight_per_actor

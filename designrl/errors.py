@@ -1,4 +1,4 @@
-"""The one exception type that the command line turns into a one-line message and exit code 2."""
+"""The exception types that the command line turns into one line on stderr."""
 
 
 class UsageError(ValueError):
@@ -6,4 +6,12 @@ class UsageError(ValueError):
 
     Raised anywhere below the command line; `designrl.cli` prints ``str(error)`` on one line
     and exits with code 2, so the message must name the bad value and the allowed ones.
+    """
+
+
+class ServiceError(RuntimeError):
+    """A service the run depends on (the MLflow tracking server) stayed away too long.
+
+    `designrl.cli` prints it on one line and exits with code 1; the message must say what
+    was kept (the checkpoint holding every unlogged metric) and how to continue.
     """

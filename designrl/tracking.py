@@ -3,6 +3,11 @@
 Metrics are buffered and written in batches when the trainer checkpoints, so a run resumed
 from its last checkpoint continues at the next step with no step logged twice; the buffer is
 written again at the end (or on failure, before the run is marked FAILED).
+
+A tracking server that goes away in the middle of a run does not stop training: whatever
+it does not take stays buffered, goes into every checkpoint, and is written when the server
+is back. The end of the run waits ``logger.retry_s`` for it, then stops with a
+``ServiceError`` naming the checkpoint that holds the rest. Nothing is dropped.
 """
 
 from __future__ import annotations
@@ -10,13 +15,14 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Protocol
 
 from designrl.config import LoggerConfig
-from designrl.errors import UsageError
+from designrl.errors import ServiceError, UsageError
 
 MAX_BATCH = 1000
 
@@ -28,13 +34,19 @@ class Tracker(Protocol):
 
     def log_metrics(self, metrics: Mapping[str, float], step: int) -> None: ...
 
-    def flush(self) -> None: ...
+    def flush(self) -> bool: ...
 
-    def log_artifact(self, path: Path, artifact_path: str | None = None) -> None: ...
+    def unlogged_metrics(self) -> list[list[Any]]: ...
+
+    def restore_metrics(self, rows: list[list[Any]]) -> None: ...
+
+    def log_artifact(self, path: Path, artifact_path: str | None = None) -> bool: ...
 
     def log_text(self, text: str, artifact_file: str) -> None: ...
 
     def set_tags(self, tags: Mapping[str, str]) -> None: ...
+
+    def wait_for_store(self, what: str, checkpoint: Path | None = None) -> None: ...
 
     def log_model(self, model: Any, signature: Any) -> None: ...
 
@@ -49,16 +61,25 @@ class NullTracker:
     def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
         pass
 
-    def flush(self) -> None:
+    def flush(self) -> bool:
+        return True
+
+    def unlogged_metrics(self) -> list[list[Any]]:
+        return []
+
+    def restore_metrics(self, rows: list[list[Any]]) -> None:
         pass
 
-    def log_artifact(self, path: Path, artifact_path: str | None = None) -> None:
-        pass
+    def log_artifact(self, path: Path, artifact_path: str | None = None) -> bool:
+        return True
 
     def log_text(self, text: str, artifact_file: str) -> None:
         pass
 
     def set_tags(self, tags: Mapping[str, str]) -> None:
+        pass
+
+    def wait_for_store(self, what: str, checkpoint: Path | None = None) -> None:
         pass
 
     def log_model(self, model: Any, signature: Any) -> None:
@@ -108,10 +129,14 @@ def git_commit() -> str:
 class MlflowTracker:
     """One MLflow run: params, tags, buffered metrics, artifacts and the final model."""
 
-    def __init__(self, client: Any, run_id: str) -> None:
+    def __init__(self, client: Any, run_id: str, uri: str = "", retry_s: float = 120.0) -> None:
         self._client = client
         self.run_id: str | None = run_id
         self._buffer: list[Any] = []
+        self._uri = uri
+        self._retry_s = retry_s
+        self._away = False
+        self.outages = 0
 
     @classmethod
     def start(
@@ -138,7 +163,7 @@ class MlflowTracker:
             if resume_run_id:
                 run = client.get_run(resume_run_id)
                 client.update_run(resume_run_id, status="RUNNING")
-                return cls(client, run.info.run_id)
+                return cls(client, run.info.run_id, uri, config.retry_s)
             experiment = client.get_experiment_by_name(config.experiment_name)
             experiment_id = (
                 experiment.experiment_id
@@ -156,7 +181,7 @@ class MlflowTracker:
             raise UsageError(f"MLflow tracking at {uri} refused: {text.splitlines()[0]}") from None
         except Exception as error:  # connection errors surface as many types
             raise UsageError(f"MLflow tracking at {uri} is unreachable: {error}") from None
-        tracker = cls(client, run.info.run_id)
+        tracker = cls(client, run.info.run_id, uri, config.retry_s)
         tracker._log_params(params)
         return tracker
 
@@ -173,15 +198,67 @@ class MlflowTracker:
         now = int(time.time() * 1000)
         self._buffer.extend(Metric(k, float(v), now, step) for k, v in metrics.items())
 
-    def flush(self) -> None:
-        """Write buffered metrics; they stay buffered if the server does not take them."""
+    def _went_away(self, error: Exception) -> None:
+        if not self._away:
+            self._away, self.outages = True, self.outages + 1
+            reason = str(error).splitlines()[0][:200] if str(error) else type(error).__name__
+            print(
+                f"designrl: warning: MLflow at {self._uri} is not answering ({reason}); "
+                f"training goes on, {len(self._buffer)} metrics are kept and retried at "
+                "every checkpoint",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def _came_back(self) -> None:
+        if self._away:
+            self._away = False
+            print(f"designrl: MLflow at {self._uri} is back", file=sys.stderr, flush=True)
+
+    def flush(self) -> bool:
+        """Write buffered metrics. False if the store did not take them all: the rest stay
+        buffered (and go into the next checkpoint) for the next try."""
         while self._buffer:
             chunk = self._buffer[:MAX_BATCH]
-            self._client.log_batch(self.run_id, metrics=chunk)
+            try:
+                self._client.log_batch(self.run_id, metrics=chunk)
+            except Exception as error:  # connection errors surface as many types
+                self._went_away(error)
+                return False
             del self._buffer[: len(chunk)]
+        self._came_back()
+        return True
 
-    def log_artifact(self, path: Path, artifact_path: str | None = None) -> None:
-        self._client.log_artifact(self.run_id, str(path), artifact_path)
+    def unlogged_metrics(self) -> list[list[Any]]:
+        """The buffer as plain rows, for the checkpoint: [key, value, timestamp, step]."""
+        return [[m.key, m.value, m.timestamp, m.step] for m in self._buffer]
+
+    def restore_metrics(self, rows: list[list[Any]]) -> None:
+        from mlflow.entities import Metric
+
+        restored = [Metric(str(k), float(v), int(t), int(s)) for k, v, t, s in rows]
+        self._buffer[:0] = restored
+
+    def log_artifact(self, path: Path, artifact_path: str | None = None) -> bool:
+        try:
+            self._client.log_artifact(self.run_id, str(path), artifact_path)
+        except Exception as error:  # the next checkpoint uploads a newer file anyway
+            self._went_away(error)
+            return False
+        return True
+
+    def wait_for_store(self, what: str, checkpoint: Path | None = None) -> None:
+        """Retry the buffer for up to ``logger.retry_s``, then stop with what was kept."""
+        deadline = time.monotonic() + self._retry_s
+        while not self.flush():
+            if time.monotonic() > deadline:
+                kept = f"; the checkpoint {checkpoint} holds them" if checkpoint else ""
+                raise ServiceError(
+                    f"MLflow at {self._uri} stayed away for {self._retry_s:.0f} s (logger."
+                    f"retry_s) while {what}: {len(self._buffer)} metrics not logged{kept}; "
+                    f"run `designrl train resume={checkpoint or self.run_id}` when it is back"
+                )
+            time.sleep(min(5.0, max(0.0, deadline - time.monotonic())))
 
     def log_text(self, text: str, artifact_file: str) -> None:
         self._client.log_text(self.run_id, text, artifact_file)
@@ -212,10 +289,15 @@ class MlflowTracker:
             )
 
     def finish(self, status: str) -> None:
+        """Write what is buffered (waiting for a server that went away), then close the run."""
+        self.wait_for_store(f"closing the run as {status}")
         try:
-            self.flush()
-        finally:
             self._client.set_terminated(self.run_id, status=status)
+        except Exception as error:
+            raise ServiceError(
+                f"MLflow at {self._uri} did not take the end of run {self.run_id} "
+                f"({str(error).splitlines()[0][:200]}); its metrics are all logged"
+            ) from None
 
 
 def q_network_signature(grid_shape: tuple[int, int], state_size: int, n_actions: int) -> Any:

@@ -5,6 +5,7 @@ RUNNING."""
 from __future__ import annotations
 
 import dataclasses
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -121,13 +122,21 @@ def train(
                 config, space, checkpoint_path, tracker, resume_path, progress
             )
         except KeyboardInterrupt:
-            tracker.finish("KILLED")
+            _finish_after_error(tracker, "KILLED")
             raise
         except BaseException:
-            tracker.finish("FAILED")
+            _finish_after_error(tracker, "FAILED")
             raise
     tracker.finish("FINISHED")
     return summary
+
+
+def _finish_after_error(tracker: Tracker, status: str) -> None:
+    """Close the run without hiding the error that ended it."""
+    try:
+        tracker.finish(status)
+    except Exception as error:
+        print(f"designrl: warning: {error}", file=sys.stderr)
 
 
 def _train_with_ray(
@@ -162,9 +171,10 @@ def _train_with_ray(
         shape = config.train.terrain.observation.shape
         network = make_network(config, space)
         network.load_state_dict(trainer.learner.online.state_dict())
-        tracker.log_model(
-            network, q_network_signature((shape[0], shape[1]), space.state_size, space.n_modules)
-        )
+        signature = q_network_signature((shape[0], shape[1]), space.state_size, space.n_modules)
+        # The model can only go to the store once every metric has (and the store is there).
+        tracker.wait_for_store("logging the final model", checkpoint_path)
+        tracker.log_model(network, signature)
         return summary
     finally:
         pool.close()

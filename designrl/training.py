@@ -350,9 +350,12 @@ class Trainer:
 
     def save(self) -> None:
         """Flush metrics first, then checkpoint: the store never holds steps the checkpoint
-        does not know about, so a resume logs each step once."""
+        does not know about, so a resume logs each step once. Metrics the store did not take
+        (a tracking server that is away) go into the checkpoint, so none is lost."""
         self.tracker.flush()
-        save_checkpoint(self.state_dict(), self.checkpoint_path)
+        state = self.state_dict()
+        state["unlogged_metrics"] = self.tracker.unlogged_metrics()
+        save_checkpoint(state, self.checkpoint_path)
         self.tracker.log_artifact(self.checkpoint_path, "checkpoints")
 
     def load(self, path: Path) -> None:
@@ -375,6 +378,7 @@ class Trainer:
         self.completed_ids = {int(i) for i in state["completed_ids"].tolist()}
         self.rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
+        self.tracker.restore_metrics(list(state.get("unlogged_metrics", [])))
         # Episodes that were out on the pool when the checkpoint was written run again.
         for entry in state["pending"]:
             pending = self._track(int(entry["episode_id"]), tuple(entry["actions"]))

@@ -128,11 +128,17 @@ class RayCluster:
         """What a driver needs to join: the cluster's auth token."""
         return clean_env(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=self.token)
 
+    def stop_worker(self) -> None:
+        """Take the worker node away (its `ray start --block` stops its raylet)."""
+        _stop(self.worker)
+
 
 @contextlib.contextmanager
-def ray_cluster(worker_resources: str = '{"second_node": 1}') -> Iterator[RayCluster]:
-    """``ray start --head`` and a second ``ray start --address=...``, one CPU each, with
-    token authentication (Ray's default for ``ray start``) under a fresh random token."""
+def ray_cluster(
+    head_cpus: int = 1, worker_cpus: int = 1, worker_resources: str = '{"second_node": 1}'
+) -> Iterator[RayCluster]:
+    """``ray start --head`` and a second ``ray start --address=...`` with its own resources,
+    with token authentication (Ray's default for ``ray start``) under a fresh random token."""
     port = free_port(HEAD_IP)
     token = secrets.token_hex(32)
     # Short: Ray's unix socket paths under it must stay below 108 characters.
@@ -140,10 +146,11 @@ def ray_cluster(worker_resources: str = '{"second_node": 1}') -> Iterator[RayClu
     env = clean_env(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=token)
     logs = temp_dir / "logs"
     logs.mkdir()
-    common = ["--block", "--num-cpus=1", "--disable-usage-stats"]
+    common = ["--block", "--disable-usage-stats"]
     head = subprocess.Popen(
         [str(BIN / "ray"), "start", "--head", f"--port={port}", f"--node-ip-address={HEAD_IP}",
-         "--include-dashboard=false", f"--temp-dir={temp_dir / 'ray'}", *common],
+         f"--num-cpus={head_cpus}", "--include-dashboard=false",
+         f"--temp-dir={temp_dir / 'ray'}", *common],
         env=env, stdout=(logs / "head.log").open("wb"), stderr=subprocess.STDOUT,
         start_new_session=True,
     )  # fmt: skip
@@ -152,7 +159,8 @@ def ray_cluster(worker_resources: str = '{"second_node": 1}') -> Iterator[RayClu
         _wait_for(lambda: b"--block" in (logs / "head.log").read_bytes(), 90, "the Ray head")
         worker = subprocess.Popen(
             [str(BIN / "ray"), "start", f"--address={HEAD_IP}:{port}",
-             f"--node-ip-address={WORKER_IP}", f"--resources={worker_resources}", *common],
+             f"--node-ip-address={WORKER_IP}", f"--num-cpus={worker_cpus}",
+             f"--resources={worker_resources}", *common],
             env=env, stdout=(logs / "worker.log").open("wb"), stderr=subprocess.STDOUT,
             start_new_session=True,
         )  # fmt: skip
@@ -172,21 +180,22 @@ class MlflowServer:
     folder: Path
 
 
-@contextlib.contextmanager
-def mlflow_server(folder: Path) -> Iterator[MlflowServer]:
-    """``mlflow server`` on 127.0.0.1 with a SQLite store and an artifact folder."""
-    port = free_port()
+def start_mlflow(folder: Path, port: int) -> subprocess.Popen[bytes]:
+    """``mlflow server`` on 127.0.0.1:port with a SQLite store and an artifact folder in
+    ``folder``; returns once it answers /health."""
     folder.mkdir(parents=True, exist_ok=True)
     process = subprocess.Popen(
         [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
          "--backend-store-uri", f"sqlite:///{folder / 'mlflow.db'}",
          "--artifacts-destination", str(folder / "artifacts"), "--workers", "1"],
-        env=clean_env(), stdout=(folder / "server.log").open("wb"), stderr=subprocess.STDOUT,
+        env=clean_env(), stdout=(folder / "server.log").open("ab"), stderr=subprocess.STDOUT,
         start_new_session=True,
     )  # fmt: skip
     uri = f"http://127.0.0.1:{port}"
 
     def healthy() -> bool:
+        if process.poll() is not None:
+            raise RuntimeError(f"mlflow server exited: {(folder / 'server.log').read_text()}")
         try:
             with urllib.request.urlopen(f"{uri}/health", timeout=2) as response:
                 return bool(response.status == 200)
@@ -195,6 +204,22 @@ def mlflow_server(folder: Path) -> Iterator[MlflowServer]:
 
     try:
         _wait_for(healthy, 120, "the MLflow server")
-        yield MlflowServer(uri, process, folder)
+    except BaseException:
+        _stop(process)
+        raise
+    return process
+
+
+def stop_mlflow(process: subprocess.Popen[bytes]) -> None:
+    _stop(process)
+
+
+@contextlib.contextmanager
+def mlflow_server(folder: Path) -> Iterator[MlflowServer]:
+    """``mlflow server`` on 127.0.0.1 with a SQLite store and an artifact folder."""
+    port = free_port()
+    process = start_mlflow(folder, port)
+    try:
+        yield MlflowServer(f"http://127.0.0.1:{port}", process, folder)
     finally:
         _stop(process)

@@ -3,3 +3,4 @@
 name: mlflow
 tracking_uri: null
 experiment_name: designrl
+retry_s: 120.0

@@ -2,3 +2,4 @@
 name: none
 tracking_uri: null
 experiment_name: designrl
+retry_s: 120.0

@@ -1,0 +1,166 @@
+"""Faults injected into real runs: the tracking server going away mid-run, the training
+process SIGKILLed mid-run, a Ray worker node stopped mid-run. Each run must finish (or
+resume) with every metric step logged exactly once and every episode in replay once."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.servers import (
+    HEAD_IP,
+    clean_env,
+    free_port,
+    ray_cluster,
+    start_mlflow,
+    stop_mlflow,
+)
+
+pytestmark = pytest.mark.slow
+
+STEP_KEYS = ("train/episode_reward", "train/replay_size", "perf/evals_per_s")
+
+
+def _train(
+    cwd: Path, env: dict[str, str], *overrides: str, timeout: float = 900
+) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "designrl.cli", "train", "experiment=quick", *overrides],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def _finish(process: subprocess.Popen[str], timeout: float = 900) -> tuple[str, str]:
+    try:
+        out, err = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        out, err = process.communicate()
+    assert process.returncode == 0, out[-2000:] + err[-3000:]
+    return out, err
+
+
+def _steps(client: Any, run_id: str, key: str) -> list[int]:
+    return sorted(m.step for m in client.get_metric_history(run_id, key))
+
+
+def _wait_for_step(client: Any, experiment: str, step: int, timeout: float = 300) -> str:
+    """The id of the (only) run once its ``train/episode_reward`` has reached ``step``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with contextlib.suppress(Exception):
+            found = client.get_experiment_by_name(experiment)
+            runs = client.search_runs([found.experiment_id]) if found else []
+            for run in runs:
+                if any(s >= step for s in _steps(client, run.info.run_id, STEP_KEYS[0])):
+                    return str(run.info.run_id)
+        time.sleep(1)
+    raise TimeoutError(f"no run reached step {step}")
+
+
+def test_a_tracking_server_that_goes_away_mid_run_loses_no_metric(tmp_path: Path) -> None:
+    from mlflow.tracking import MlflowClient
+
+    port = free_port()
+    uri = f"http://127.0.0.1:{port}"
+    server = start_mlflow(tmp_path / "server", port)
+    work = tmp_path / "work"
+    work.mkdir()
+    training = _train(
+        work,
+        clean_env(),
+        "train.episodes=150",
+        "train.checkpoint_interval=10",
+        "train.eval_interval=50",
+        f"logger.tracking_uri={uri}",
+    )
+    try:
+        client = MlflowClient(tracking_uri=uri)
+        run_id = _wait_for_step(client, "designrl", 20)
+        stop_mlflow(server)  # away for a while, mid-run
+        time.sleep(12)
+        server = start_mlflow(tmp_path / "server", port)
+        _, err = _finish(training)
+    finally:
+        if training.poll() is None:
+            os.killpg(training.pid, signal.SIGKILL)
+        stop_mlflow(server)
+    server = start_mlflow(tmp_path / "server", port)
+    try:
+        client = MlflowClient(tracking_uri=uri)
+        assert "is not answering" in err and "is back" in err, err[-3000:]
+        run = client.get_run(run_id)
+        assert run.info.status == "FINISHED"
+        for key in STEP_KEYS:
+            assert _steps(client, run_id, key) == list(range(5, 151, 5)), key
+        # One evaluation per 50 episodes, logged at the step its results came back.
+        evals = _steps(client, run_id, "eval/greedy_distance")
+        assert len(evals) == len(set(evals)) == 3 and evals[-1] == 150
+        assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 450
+    finally:
+        stop_mlflow(server)
+
+
+def test_a_killed_training_process_resumes_with_nothing_lost_or_twice(tmp_path: Path) -> None:
+    from mlflow.tracking import MlflowClient
+
+    training = _train(tmp_path, clean_env(), "train.episodes=120", "train.checkpoint_interval=20")
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+    try:
+        run_id = _wait_for_step(client, "designrl", 40)
+    finally:
+        os.killpg(training.pid, signal.SIGKILL)  # the learner and its embedded Ray runtime
+        training.communicate()
+    assert client.get_run(run_id).info.status == "RUNNING"  # nobody closed it: it was killed
+    resumed = _train(tmp_path, clean_env(), "train.episodes=120", f"resume={run_id}")
+    out, _ = _finish(resumed)
+    assert f"MLflow run: {run_id}" in out
+    run = client.get_run(run_id)
+    assert run.info.status == "FINISHED"
+    for key in STEP_KEYS:
+        assert _steps(client, run_id, key) == list(range(5, 121, 5)), key
+    # Every episode entered replay once: three transitions each, none twice.
+    assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 360
+
+
+def test_a_worker_node_stopped_mid_run_moves_its_actor_to_the_head(tmp_path: Path) -> None:
+    from mlflow.tracking import MlflowClient
+
+    with ray_cluster(head_cpus=2, worker_cpus=1) as cluster:
+        training = _train(
+            tmp_path,
+            cluster.env(),
+            "train.episodes=150",
+            "train.checkpoint_interval=30",
+            f"ray.address={cluster.address}",
+            f"ray.node_ip_address={HEAD_IP}",
+            "ray.num_actors=2",
+        )
+        client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+        try:
+            run_id = _wait_for_step(client, "designrl", 30)
+            before = client.get_run(run_id).data.tags["ray.actor_nodes"].split(",")
+            cluster.stop_worker()
+            out, _ = _finish(training)
+        finally:
+            if training.poll() is None:
+                os.killpg(training.pid, signal.SIGKILL)
+    run = client.get_run(run_id)
+    assert len(before) == 2  # one actor on each node before the worker went
+    assert run.info.status == "FINISHED"
+    assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 450
+    restarts = client.get_metric_history(run_id, "perf/actor_restarts")
+    assert restarts[-1].value >= 1, out
