@@ -191,6 +191,12 @@ class SimConfig:
         ground_friction, block_friction: lateral friction of floor and blocks.
         position_gain, velocity_gain: PyBullet position-control gains of joints.
         flip_cos: a trial fails when the body's up axis has a z component below this.
+        max_speed: a trial fails as ``launched`` when the body moves faster than this (m/s)
+            over a control step: a blown-up simulation, not a robot.
+        on_failure: ``score`` (a failed trial scores the progress it made before failing)
+            or ``retry`` (it runs again from a new perturbed start, up to
+            ``failure_retries`` times, and is scored as failed only if every attempt fails).
+        failure_retries: extra attempts per trial with ``on_failure=retry``.
         trials: default trials per design evaluation.
         perturbation: initial state perturbation.
     """
@@ -206,6 +212,9 @@ class SimConfig:
     position_gain: float = 0.3
     velocity_gain: float = 1.0
     flip_cos: float = 0.0
+    max_speed: float = 5.0
+    on_failure: str = "score"
+    failure_retries: int = 2
     trials: int = 3
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
 

@@ -33,11 +33,30 @@ from designrl.terrain import HeightMap, height_map_to_boxes
 FAIL_NON_FINITE = "non_finite"
 FAIL_FLIPPED = "flipped"
 FAIL_OFF_COURSE = "off_course"
+FAIL_LAUNCHED = "launched"
+FAILURE_POLICIES = ("score", "retry")
 # A body this far below the floor has fallen off the course's edge.
 FALL_DEPTH = 0.5
 SPAWN_CLEARANCE = 0.03
 # Children per compound terrain body: PyBullet silently drops shapes past 16 in one array.
 BOXES_PER_BODY = 16
+
+
+def check_sim_config(sim: SimConfig) -> None:
+    """Refuse simulator settings that cannot run, naming the value (ValueError)."""
+    if sim.collision not in ("boxes", "heightfield"):
+        raise ValueError(f"sim.collision={sim.collision!r}: allowed: boxes, heightfield")
+    if sim.control_steps < 1 or sim.physics_substeps < 1 or sim.control_dt <= 0:
+        raise ValueError("sim.control_steps, physics_substeps and control_dt must be positive")
+    if sim.on_failure not in FAILURE_POLICIES:
+        raise ValueError(
+            f"sim.on_failure={sim.on_failure!r}: allowed: {', '.join(FAILURE_POLICIES)}"
+        )
+    if sim.failure_retries < 0 or sim.max_speed <= 0:
+        raise ValueError(
+            f"sim.failure_retries={sim.failure_retries} must be >= 0 and sim.max_speed="
+            f"{sim.max_speed} > 0"
+        )
 
 
 @dataclass(frozen=True)
@@ -47,6 +66,7 @@ class TrialResult:
 
     distance: float
     failure: str | None = None
+    attempts: int = 1
 
 
 @dataclass(frozen=True)
@@ -97,10 +117,7 @@ class Evaluator:
         sim: SimConfig,
         controller: Controller,
     ) -> None:
-        if sim.collision not in ("boxes", "heightfield"):
-            raise ValueError(f"sim.collision={sim.collision!r}: allowed: boxes, heightfield")
-        if sim.control_steps < 1 or sim.physics_substeps < 1 or sim.control_dt <= 0:
-            raise ValueError("sim.control_steps, physics_substeps and control_dt must be positive")
+        check_sim_config(sim)
         self.space = space
         self.robot_config = robot
         self.sim = sim
@@ -317,8 +334,24 @@ class Evaluator:
             self._world_state = self.client.saveState()
         rng = np.random.default_rng(seed)
         return EvaluationResult(
-            str(design), tuple(self._trial(robot, rng, on_step) for _ in range(trials))
+            str(design), tuple(self._attempt(robot, rng, on_step) for _ in range(trials))
         )
+
+    def _attempt(
+        self,
+        robot: _LoadedRobot,
+        rng: np.random.Generator,
+        on_step: Callable[[int, int], None] | None,
+    ) -> TrialResult:
+        """One trial, run again from a new perturbed start if it fails and the policy is
+        ``retry``; the result records how many attempts it took."""
+        retries = self.sim.failure_retries if self.sim.on_failure == "retry" else 0
+        attempts = 0
+        while True:
+            attempts += 1
+            result = self._trial(robot, rng, on_step)
+            if result.failure is None or attempts > retries:
+                return TrialResult(result.distance, result.failure, attempts)
 
     def _reset(self, robot: _LoadedRobot, rng: np.random.Generator) -> None:
         """Place the robot at a perturbed start and let it settle in its nominal pose."""
@@ -360,13 +393,18 @@ class Evaluator:
         _, x_max, y_min, y_max = self._course
         (x, y, z), _ = client.getBasePositionAndOrientation(body)
         start_x = last_x = x
+        last = (x, y, z)
+        # Farther than this in one control step is an exploded simulation, not a robot.
+        max_step = sim.max_speed * sim.control_dt
         for step in range(sim.control_steps):
             (x, y, z), (qx, qy, qz, qw) = client.getBasePositionAndOrientation(body)
             if not (
                 math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(qw)
             ):
                 return TrialResult(last_x - start_x, FAIL_NON_FINITE)
-            last_x = x
+            if math.dist(last, (x, y, z)) > max_step:
+                return TrialResult(last_x - start_x, FAIL_LAUNCHED)
+            last_x, last = x, (x, y, z)
             # z component of the body's up axis, from the quaternion.
             if 1.0 - 2.0 * (qx * qx + qy * qy) < sim.flip_cos:
                 return TrialResult(x - start_x, FAIL_FLIPPED)
@@ -385,6 +423,8 @@ class Evaluator:
         (x, y, z), _ = client.getBasePositionAndOrientation(body)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             return TrialResult(last_x - start_x, FAIL_NON_FINITE)
+        if math.dist(last, (x, y, z)) > max_step:
+            return TrialResult(last_x - start_x, FAIL_LAUNCHED)
         if not y_min < y < y_max or z < self._floor - FALL_DEPTH:
             return TrialResult(x - start_x, FAIL_OFF_COURSE)
         return TrialResult(x - start_x)

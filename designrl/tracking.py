@@ -13,6 +13,7 @@ is back. The end of the run waits ``logger.retry_s`` for it, then stops with a
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -137,6 +138,7 @@ class MlflowTracker:
         self._retry_s = retry_s
         self._away = False
         self.outages = 0
+        self._nonfinite: set[str] = set()
 
     @classmethod
     def start(
@@ -193,10 +195,23 @@ class MlflowTracker:
             self._client.log_batch(self.run_id, params=items[start : start + 100])
 
     def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
+        """Buffer metrics; a NaN or infinity is never sent (it would poison every chart and
+        comparison): it is reported on stderr, once per metric name, instead."""
         from mlflow.entities import Metric
 
         now = int(time.time() * 1000)
-        self._buffer.extend(Metric(k, float(v), now, step) for k, v in metrics.items())
+        for key, value in metrics.items():
+            value = float(value)
+            if math.isfinite(value):
+                self._buffer.append(Metric(key, value, now, step))
+            elif key not in self._nonfinite:
+                self._nonfinite.add(key)
+                print(
+                    f"designrl: warning: metric {key} is {value} at step {step}; not logged "
+                    "(reported once per metric)",
+                    file=sys.stderr,
+                    flush=True,
+                )
 
     def _went_away(self, error: Exception) -> None:
         if not self._away:

@@ -15,6 +15,7 @@ from designrl.config import AppConfig
 from designrl.design import DesignSpace
 from designrl.errors import UsageError
 from designrl.factory import make_design_space
+from designrl.sim import check_sim_config
 from designrl.tracking import (
     MlflowTracker,
     NullTracker,
@@ -66,6 +67,10 @@ def check_train_config(config: AppConfig) -> None:
             raise UsageError(f"train.{key}={getattr(train, key)}: must be at least 1")
     if config.ray.num_actors is not None and config.ray.num_actors < 1:
         raise UsageError(f"ray.num_actors={config.ray.num_actors}: must be at least 1 or null")
+    try:  # the actors build the evaluators: refuse bad simulator settings here, not there
+        check_sim_config(config.sim)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
 
 
 def _resume_source(config: AppConfig, workdir: Path) -> tuple[Path, str | None]:

@@ -164,3 +164,33 @@ def test_a_worker_node_stopped_mid_run_moves_its_actor_to_the_head(tmp_path: Pat
     assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 450
     restarts = client.get_metric_history(run_id, "perf/actor_restarts")
     assert restarts[-1].value >= 1, out
+
+
+def test_a_blown_up_simulation_never_puts_nan_into_replay_the_network_or_mlflow(
+    tmp_path: Path,
+) -> None:
+    import numpy as np
+    import torch
+    from mlflow.tracking import MlflowClient
+
+    from designrl.checkpoint import load_checkpoint
+
+    # Stiff position control with one physics step per control step: trials fly off,
+    # flip and launch (tests/test_sim.py shows the same setting on its own).
+    unstable = ["sim.position_gain=100", "sim.velocity_gain=0", "sim.physics_substeps=1"]
+    out, _ = _finish(_train(tmp_path, clean_env(), "train.episodes=30", *unstable))
+    run_id = out.split("MLflow run: ")[1].split()[0]
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+    run = client.get_run(run_id)
+    assert run.info.status == "FINISHED"
+    failures = client.get_metric_history(run_id, "train/trial_failures")
+    assert sum(m.value for m in failures) > 0  # the setting really failed trials
+    for key in run.data.metrics:
+        assert all(np.isfinite(m.value) for m in client.get_metric_history(run_id, key)), key
+    checkpoint = out.split("checkpoint: ")[1].split()[0]
+    state = load_checkpoint(Path(checkpoint))
+    rewards = torch.as_tensor(state["replay"]["reward"])
+    assert torch.isfinite(rewards).all() and len(rewards) == 90
+    for network in ("online", "target"):
+        for name, tensor in state["learner"][network].items():
+            assert torch.isfinite(tensor).all(), (network, name)

@@ -7,7 +7,7 @@ import pytest
 
 from designrl.cli import load_config
 from designrl.factory import make_design_space, make_evaluator
-from designrl.sim import FAIL_FLIPPED, FAIL_OFF_COURSE, Evaluator
+from designrl.sim import FAIL_FLIPPED, FAIL_LAUNCHED, FAIL_OFF_COURSE, Evaluator
 from designrl.terrain import HeightMap, generate_height_map
 
 VALID = "lll llw lwl lww wll wlw wwl www lnl lnw wnl wnw".split()
@@ -110,6 +110,64 @@ def test_a_flipped_body_fails_the_trial() -> None:
         result = evaluator.evaluate(evaluator.space.parse("lll"), _flat(), 1, seed=0)
     assert result.trials[0].failure == FAIL_FLIPPED
     assert math.isfinite(result.trials[0].distance)
+
+
+# Stiff position control with one physics step per control step blows the simulation up.
+UNSTABLE = ["sim.position_gain=100", "sim.velocity_gain=0", "sim.physics_substeps=1"]
+
+
+def test_a_blown_up_simulation_scores_finite_failed_trials() -> None:
+    config = load_config([*UNSTABLE, "sim.control_steps=40"])
+    with make_evaluator(config, make_design_space(config)) as evaluator:
+        results = [evaluator.evaluate(evaluator.space.parse(d), _flat(), 3, seed=0) for d in VALID]
+    trials = [t for r in results for t in r.trials]
+    assert all(math.isfinite(t.distance) and abs(t.distance) < 20 for t in trials)
+    assert all(math.isfinite(r.mean) for r in results)
+    assert sum(t.failure is not None for t in trials) > len(trials) // 2
+
+
+def test_a_body_moving_faster_than_max_speed_fails_as_launched() -> None:
+    # Any real motion exceeds 1 mm/s: the check runs on every control step.
+    config = load_config(["sim.max_speed=0.001", "sim.control_steps=20"])
+    with make_evaluator(config, make_design_space(config)) as evaluator:
+        result = evaluator.evaluate(evaluator.space.parse("www"), _flat(), 1, seed=0)
+    assert result.trials[0].failure == FAIL_LAUNCHED
+    assert math.isfinite(result.trials[0].distance)
+
+
+def test_failed_trials_are_retried_from_new_starts_with_on_failure_retry() -> None:
+    config = load_config(
+        ["sim.flip_cos=1.5", "sim.on_failure=retry", "sim.failure_retries=2", "sim.control_steps=5"]
+    )
+    with make_evaluator(config, make_design_space(config)) as evaluator:
+        result = evaluator.evaluate(evaluator.space.parse("lll"), _flat(), 2, seed=0)
+    # Every attempt fails (any attitude is "flipped"), so each trial used all three.
+    assert [t.attempts for t in result.trials] == [3, 3]
+    assert result.failed == [True, True]
+    config = load_config(["sim.on_failure=score", "sim.flip_cos=1.5", "sim.control_steps=5"])
+    with make_evaluator(config, make_design_space(config)) as evaluator:
+        scored = evaluator.evaluate(evaluator.space.parse("lll"), _flat(), 2, seed=0)
+    assert [t.attempts for t in scored.trials] == [1, 1]
+
+
+def test_a_retried_trial_that_succeeds_is_not_failed(short_evaluator: Evaluator) -> None:
+    config = load_config(["sim.on_failure=retry", "sim.control_steps=36"])
+    with make_evaluator(config, make_design_space(config)) as evaluator:
+        retried = evaluator.evaluate(evaluator.space.parse("wnw"), _flat(), 2, seed=3)
+    plain = short_evaluator.evaluate(short_evaluator.space.parse("wnw"), _flat(), 2, seed=3)
+    # Nothing fails on flat ground: the retry policy changes nothing.
+    assert retried.distances == plain.distances and not any(retried.failed)
+
+
+def test_bad_failure_policies_are_refused() -> None:
+    for override, message in (
+        ("sim.on_failure=ignore", "sim.on_failure='ignore': allowed: score, retry"),
+        ("sim.failure_retries=-1", "sim.failure_retries=-1 must be >= 0"),
+    ):
+        with pytest.raises(ValueError, match=None) as caught:
+            config = load_config([override])
+            make_evaluator(config, make_design_space(config))
+        assert message in str(caught.value)
 
 
 def test_bad_trial_counts_are_refused(short_evaluator: Evaluator) -> None:
