@@ -34,6 +34,11 @@ mode: sample       # select: sample (the paper's sampling tree) | exhaustive
 render: null       # simulate: gif | mp4, records the first trial headless (TinyRenderer)
 render_file: null  # simulate: path of the recording (default <design>_<terrain>_seed<N>.<ext>)
 
+soak:                            # designrl bench soak
+  minutes: 10
+  kill_interval_s: 60
+  sample_interval_s: 10
+
 sweep:
   metric: eval/greedy_distance   # ranks the jobs of `train -m`; Optuna optimizes it
   direction: maximize

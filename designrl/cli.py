@@ -352,13 +352,14 @@ def run_reference(overrides: Sequence[str]) -> int:
 
 
 def run_bench(argv: Sequence[str]) -> int:
-    from designrl import bench
+    from designrl import bench, soak
 
     benches: dict[str, Callable[[Any], dict[str, Any]]] = {
         "sim": bench.bench_sim,
         "pipeline": bench.bench_pipeline,
         "learning": bench.bench_learning,
         "select": bench.bench_select,
+        "soak": soak.bench_soak,
     }
     if not argv or argv[0] not in benches:
         given = argv[0] if argv else "(none)"

@@ -422,6 +422,21 @@ class SweepConfig:
 
 
 @dataclass
+class SoakConfig:
+    """``designrl bench soak``: training while rollout actors are killed.
+
+    Attributes:
+        minutes: how long to train.
+        kill_interval_s: a random rollout actor is SIGKILLed this often.
+        sample_interval_s: how often the learner's and actors' memory is sampled.
+    """
+
+    minutes: float = 10.0
+    kill_interval_s: float = 60.0
+    sample_interval_s: float = 10.0
+
+
+@dataclass
 class AppConfig:
     """Root config of every command.
 
@@ -453,6 +468,7 @@ class AppConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
+    soak: SoakConfig = field(default_factory=SoakConfig)
     experiment_name: str = "default"
     resume: str | None = None
     checkpoint: str | None = None

@@ -385,8 +385,11 @@ class Trainer:
             self.pool.submit(pending.request)
 
     # -- the loop ------------------------------------------------------------------------
-    def run(self) -> TrainSummary:
+    def run(self, should_stop: Callable[[], bool] | None = None) -> TrainSummary:
+        """Train to ``train.episodes``, or until ``should_stop()`` says so: then no new
+        episode starts and the ones out on the pool are waited for, so none is lost."""
         train = self.config.train
+        stopping = False
         capacity = self.pool.num_workers * train.in_flight_per_actor
         bar = tqdm(
             total=train.episodes,
@@ -402,8 +405,17 @@ class Trainer:
         ) * train.checkpoint_interval
         next_eval = (self.completed // train.eval_interval + 1) * train.eval_interval
         try:
-            while self.completed < train.episodes or self.eval_pending:
-                while len(self.pending) < capacity and self.next_episode_id < train.episodes:
+            while (
+                (self.completed < train.episodes and not stopping)
+                or self.eval_pending
+                or (stopping and self.pending)
+            ):
+                stopping = stopping or (should_stop is not None and should_stop())
+                while (
+                    not stopping
+                    and len(self.pending) < capacity
+                    and self.next_episode_id < train.episodes
+                ):
                     self._start_episode()
                 before = self.completed
                 for result in self.pool.wait(timeout=1.0):
@@ -418,7 +430,12 @@ class Trainer:
                     reward=f"{np.mean(self.recent_rewards) if self.recent_rewards else 0:.2f}",
                     refresh=False,
                 )
-                if self.completed >= next_eval and not self.eval_pending and train.eval_terrains:
+                if (
+                    self.completed >= next_eval
+                    and not self.eval_pending
+                    and train.eval_terrains
+                    and not stopping
+                ):
                     next_eval += train.eval_interval
                     self._start_evaluation()
                 if self.completed >= next_checkpoint and not self.eval_pending:

@@ -194,3 +194,22 @@ def test_a_blown_up_simulation_never_puts_nan_into_replay_the_network_or_mlflow(
     for network in ("online", "target"):
         for name, tensor in state["learner"][network].items():
             assert torch.isfinite(tensor).all(), (network, name)
+
+
+def test_a_short_soak_kills_actors_and_loses_no_episode(tmp_path: Path) -> None:
+    import json
+
+    result = subprocess.run(
+        [sys.executable, "-m", "designrl.cli", "bench", "soak", "soak.minutes=0.6",
+         "soak.kill_interval_s=10", "soak.sample_interval_s=2", "logger=none"],
+        cwd=tmp_path, capture_output=True, text=True, env=clean_env(), timeout=600,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    figures = json.loads(result.stdout)
+    assert figures["actor_kills"] >= 2
+    assert figures["actor_restarts"] == figures["actor_kills"]
+    assert figures["episodes_submitted"] > 20
+    assert figures["episodes_lost"] == 0 and figures["episodes_duplicated"] == 0
+    assert figures["episodes_in_replay"] == figures["episodes_submitted"]
+    assert figures["replay_transitions_per_episode_ok"]
+    assert figures["memory_samples"] >= 5 and figures["memory_growth"]["learner_mb"] is not None
