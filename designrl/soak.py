@@ -164,7 +164,7 @@ def bench_soak(config: AppConfig) -> dict[str, Any]:
         "episodes_duplicated": int(np.sum(counts > n_slots)),
         "duplicate_deliveries_dropped": summary.duplicates,
         "replay_transitions_per_episode_ok": bool(overflowed or np.all(counts == n_slots)),
-        "replay_distinct_episodes": int(len(ids)),
+        "replay_distinct_episodes": len(ids),
         "actor_kills": len(chaos.kills),
         "actor_restarts": summary.restarts,
         "evaluations_rerun": summary.resubmitted,
