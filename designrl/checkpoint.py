@@ -8,6 +8,7 @@ carrying a pickled object is refused instead of run.
 from __future__ import annotations
 
 import pickle
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -45,11 +46,18 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise UsageError(f"checkpoint {path}: no such file")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            # A foreign pickle protocol is refused below; torch's warning about it is noise.
+            warnings.simplefilter("ignore", UserWarning)
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as error:
-        first = str(error).splitlines()[0] if str(error) else "unsafe content"
+        # torch's text is long; what its unpickler refused sits after "Unpickler error:".
+        text = str(error)
+        detail = text.split("Unpickler error:", 1)[-1].split("Check the documentation")[0]
+        detail = " ".join(detail.split()) or "unsafe content"
         raise UsageError(
-            f"checkpoint {path}: refused, it holds more than plain data ({first})"
+            f"checkpoint {path}: refused without running it, it holds more than plain data "
+            f"({detail[:200]})"
         ) from None
     except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError) as error:
         raise UsageError(f"checkpoint {path}: unreadable or truncated ({error})") from None

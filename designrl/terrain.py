@@ -180,14 +180,19 @@ def _read_grid(path: Path, height_scale: float) -> np.ndarray:
     suffix = path.suffix.lower()
     if suffix == ".npy":
         try:
-            grid = np.load(path, allow_pickle=False)
+            # Memory-mapped: a huge array is refused by its header, before it is read.
+            grid = np.load(path, allow_pickle=False, mmap_mode="r")
         except ValueError as error:
             raise UsageError(
                 f"terrain file {path}: not a plain numeric .npy array ({error})"
             ) from None
         if grid.dtype.kind not in "fiub":
             raise UsageError(f"terrain file {path}: dtype {grid.dtype} is not numeric")
-        return grid.astype(np.float64) * height_scale
+        if grid.size > MAX_FILE_CELLS:
+            raise UsageError(
+                f"terrain file {path}: {grid.size} cells is over the limit of {MAX_FILE_CELLS}"
+            )
+        return np.asarray(grid, dtype=np.float64) * height_scale
     if suffix == ".png":
         from PIL import Image, UnidentifiedImageError
 

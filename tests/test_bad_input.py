@@ -1,0 +1,134 @@
+"""The bad-input matrix: every command, every kind of bad value. Each must give one line on
+stderr that names the value and what is allowed, exit code 2, no traceback, no MLflow run
+left RUNNING, and no file written (writes are atomic: nothing half-written either)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.servers import clean_env
+
+# (name, arguments, text the one line must contain). Files named here are made by `_files`.
+CASES = [
+    ("unknown module", ["simulate", "design=lxl"], "'x'"),
+    ("wrong design length", ["simulate", "design=ll"], "design 'll'"),
+    ("invalid design", ["simulate", "design=nln"], "design 'nln' is invalid"),
+    ("unknown preset", ["rank", "terrain=bumpy"], "unknown terrain preset 'bumpy' (allowed:"),
+    ("missing file", ["rank", "terrain.file=missing.npy"], "missing.npy: no such file"),
+    ("unknown format", ["rank", "terrain.file=map.tif"], "unknown format '.tif'"),
+    ("empty npy", ["rank", "terrain.file=empty.npy"], "empty.npy"),
+    ("empty text", ["rank", "terrain.file=empty.csv"], "empty.csv"),
+    ("non-finite npy", ["rank", "terrain.file=nan.npy"], "non-finite heights"),
+    ("non-finite text", ["rank", "terrain.file=inf.csv"], "non-finite heights"),
+    ("wrong shape", ["rank", "terrain.file=cube.npy"], "is not a 2-D grid"),
+    ("too tall", ["rank", "terrain.file=tall.npy"], "allowed |h| <= 5.0 m"),
+    ("huge npy", ["rank", "terrain.file=huge.npy"], "over the limit of 16777216"),
+    ("pickled npy", ["rank", "terrain.file=objects.npy"], "not a plain numeric .npy"),
+    ("not a png", ["rank", "terrain.file=fake.png"], "not a readable PNG"),
+    ("text garbage", ["rank", "terrain.file=words.csv"], "not a numeric grid"),
+    ("trials zero", ["simulate", "trials=0"], "trials=0: must be between 1 and 1000"),
+    ("trials huge", ["rank", "trials=100000"], "trials=100000: must be between 1 and 1000"),
+    ("output format", ["simulate", "output=xml"], "output='xml': allowed: table, json"),
+    ("unknown key", ["train", "dqn.lrr=1"], "Key 'lrr' not in 'DQNConfig'"),
+    ("wrong type", ["train", "train.episodes=many"], "'many' of type 'str' could not be"),
+    ("episodes zero", ["train", "train.episodes=0"], "train.episodes=0: must be at least 1"),
+    ("actors zero", ["train", "ray.num_actors=0"], "ray.num_actors=0: must be at least 1"),
+    ("failure policy", ["train", "sim.on_failure=ignore"], "allowed: score, retry"),
+    ("logger", ["train", "logger.name=wandb"], "logger.name='wandb': allowed: mlflow, none"),
+    ("unknown experiment", ["train", "experiment=huge"], "unknown experiment preset 'huge'"),
+    ("resume missing", ["train", "resume=gone.pt"], "resume='gone.pt': no such checkpoint"),
+    ("sweep value", ["train", "-m", "dqn.lr=1e-3,fast"], "'fast' of type 'str'"),
+    ("sweep metric", ["train", "-m", "sweep.metric=loss"], "sweep.metric='loss': allowed:"),
+    ("missing checkpoint", ["select", "checkpoint=nothere.pt"], "nothere.pt"),
+    ("truncated checkpoint", ["select", "checkpoint=truncated.pt"], "truncated.pt"),
+    ("pickled checkpoint", ["select", "checkpoint=pickled.pt"], "pickled.pt"),
+    ("other design space", ["select", "design_space=asymmetric"], "design space"),
+    ("k zero", ["select", "k=0"], "k=0: must be between 1 and 12"),
+    ("k too big", ["select", "k=13"], "k=13: must be between 1 and 12"),
+    ("samples zero", ["select", "samples=0"], "samples=0: must be between 1 and 100000"),
+    ("select mode", ["select", "mode=greedy"], "mode='greedy': allowed: sample, exhaustive"),
+    ("evaluate checkpoint", ["evaluate", "checkpoint=nothere.pt"], "nothere.pt"),
+    ("unknown bench", ["bench", "speed"], "unknown benchmark 'speed' (allowed:"),
+    ("soak minutes", ["bench", "soak", "soak.minutes=0"], "soak.minutes=0.0: must be positive"),
+    ("unknown command", ["fly"], "unknown command 'fly' (allowed:"),
+    ("not an override", ["simulate", "lwl"], "argument 'lwl' is not a key=value override"),
+]
+
+
+def _files(folder: Path) -> None:
+    """The bad files the cases name."""
+    np.save(folder / "empty.npy", np.zeros((0,), dtype=np.float32))
+    (folder / "empty.csv").write_text("")
+    grid = np.zeros((40, 100), dtype=np.float32)
+    grid[3, 4] = np.nan
+    np.save(folder / "nan.npy", grid)
+    (folder / "inf.csv").write_text("0,0,0\n0,inf,0\n0,0,0\n")
+    np.save(folder / "cube.npy", np.zeros((4, 4, 4), dtype=np.float32))
+    np.save(folder / "tall.npy", np.full((10, 10), 50.0, dtype=np.float32))
+    # 4097 x 4097 one-byte cells: over the limit, refused by its header before it is read.
+    huge = np.lib.format.open_memmap(folder / "huge.npy", "w+", np.uint8, (4097, 4097))
+    del huge
+    np.save(folder / "objects.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    (folder / "fake.png").write_bytes(b"this is not a PNG")
+    (folder / "map.tif").write_bytes(b"II*\x00")
+    (folder / "words.csv").write_text("low,high\nmid,flat\n")
+    (folder / "truncated.pt").write_bytes(b"PK\x03\x04 truncated zip")
+    import pickle
+
+    class Boom:
+        def __reduce__(self):  # type: ignore[no-untyped-def]
+            return (exec, ("open('PWNED', 'w').write('x')",))
+
+    (folder / "pickled.pt").write_bytes(pickle.dumps({"payload": Boom()}))
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("bad")
+    _files(path)
+    return path
+
+
+def _listing(folder: Path) -> set[str]:
+    return {str(p.relative_to(folder)) for p in folder.rglob("*")}
+
+
+@pytest.mark.parametrize(("name", "args", "expected"), CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_nothing_written(
+    folder: Path, name: str, args: list[str], expected: str
+) -> None:
+    before = _listing(folder)
+    result = subprocess.run(
+        [sys.executable, "-m", "designrl.cli", *args],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        env=clean_env(),
+        timeout=300,
+    )
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2, (result.returncode, result.stderr[-2000:])
+    assert len(lines) == 1 and lines[0].startswith("designrl: error: "), result.stderr
+    assert expected in lines[0], lines[0]
+    assert "Traceback" not in result.stderr + result.stdout
+    written = _listing(folder) - before
+    # A command that opened the MLflow store may have created it; nothing else appears.
+    assert written <= {"mlflow.db"}, written
+    assert not (folder / "PWNED").exists()
+    if (folder / "mlflow.db").exists():
+        from mlflow.tracking import MlflowClient
+
+        client = MlflowClient(tracking_uri=f"sqlite:///{folder / 'mlflow.db'}")
+        ids = [e.experiment_id for e in client.search_experiments()]
+        running = [r.info.run_id for r in client.search_runs(ids) if r.info.status == "RUNNING"]
+        assert not running
+
+
+def test_the_matrix_covers_every_command_and_at_least_25_inputs() -> None:
+    assert len(CASES) >= 25
+    assert {c[1][0] for c in CASES} >= {"simulate", "rank", "train", "select", "evaluate", "bench"}
