@@ -213,3 +213,44 @@ def test_a_short_soak_kills_actors_and_loses_no_episode(tmp_path: Path) -> None:
     assert figures["episodes_in_replay"] == figures["episodes_submitted"]
     assert figures["replay_transitions_per_episode_ok"]
     assert figures["memory_samples"] >= 5 and figures["memory_growth"]["learner_mb"] is not None
+
+
+def _tag(client: Any, experiment: str, key: str, timeout: float = 300) -> tuple[str, str]:
+    """(run id, value) once the experiment's run has tag ``key``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with contextlib.suppress(Exception):
+            found = client.get_experiment_by_name(experiment)
+            for run in client.search_runs([found.experiment_id]) if found else []:
+                if key in run.data.tags:
+                    return str(run.info.run_id), str(run.data.tags[key])
+        time.sleep(0.5)
+    raise TimeoutError(f"no run got tag {key}")
+
+
+def test_a_killed_actor_mid_run_is_restarted_and_its_episode_run_again(tmp_path: Path) -> None:
+    from mlflow.tracking import MlflowClient
+
+    from tests.servers import is_loopback, listening_addresses, process_tree
+
+    training = _train(tmp_path, clean_env(), "train.episodes=120")
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+    try:
+        run_id, pids = _tag(client, "designrl", "ray.actor_pids")
+        # The embedded Ray runtime (GCS, raylet, agents, workers) listens on loopback only.
+        listening = listening_addresses(process_tree(training.pid))
+        assert listening and all(is_loopback(host) for host, _ in listening), listening
+        _wait_for_step(client, "designrl", 20)
+        os.kill(int(pids.split(",")[0]), signal.SIGKILL)
+        _finish(training)
+    finally:
+        if training.poll() is None:
+            os.killpg(training.pid, signal.SIGKILL)
+    run = client.get_run(run_id)
+    assert run.info.status == "FINISHED"
+    assert run.data.metrics["perf/actor_restarts"] >= 1
+    assert run.data.metrics["perf/resubmitted"] >= 1  # the evaluations it held ran again
+    # Every episode entered replay once: 120 episodes x 3 transitions.
+    assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 360
+    for key in STEP_KEYS:
+        assert _steps(client, run_id, key) == list(range(5, 121, 5)), key
