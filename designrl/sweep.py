@@ -114,21 +114,27 @@ def start_sweep(config: DictConfig) -> _ActiveSweep:
                 "git_commit": git_commit(),
             },
         )
-        params = config.hydra.sweeper.get("params")
-        search_space = OmegaConf.to_container(params) if params is not None else {}
-        tracker.log_text(
-            OmegaConf.to_yaml({"overrides": overrides, "params": search_space}),
-            "sweep/definition.yaml",
-        )
-    ray_address, actors_per_job, owns_ray = None, None, False
-    if parallel:
-        from designrl.distributed import connect
+    try:
+        if tracker is not None:
+            params = config.hydra.sweeper.get("params")
+            search_space = OmegaConf.to_container(params) if params is not None else {}
+            tracker.log_text(
+                OmegaConf.to_yaml({"overrides": overrides, "params": search_space}),
+                "sweep/definition.yaml",
+            )
+        ray_address, actors_per_job, owns_ray = None, None, False
+        if parallel:
+            from designrl.distributed import connect
 
-        ray_config = RayConfig(**OmegaConf.to_container(config.ray, resolve=True))  # type: ignore[arg-type]
-        runtime = connect(ray_config)
-        ray_address, owns_ray = runtime.address, runtime.embedded
-        # Jobs that run at once share the cluster's CPUs; more actors would only queue.
-        actors_per_job = max(1, runtime.cpus // jobs_at_once)
+            ray_config = RayConfig(**OmegaConf.to_container(config.ray, resolve=True))  # type: ignore[arg-type]
+            runtime = connect(ray_config)
+            ray_address, owns_ray = runtime.address, runtime.embedded
+            # Jobs that run at once share the cluster's CPUs; more actors would only queue.
+            actors_per_job = max(1, runtime.cpus // jobs_at_once)
+    except BaseException:
+        if tracker is not None:
+            tracker.finish("FAILED")  # never leave the parent run RUNNING
+        raise
     context = SweepContext(
         sweep_id,
         str(sweep_dir),
