@@ -9,11 +9,12 @@ output folders.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -107,6 +108,21 @@ def _output(config: Any) -> str:
     if config.output not in ("table", "json"):
         raise UsageError(f"output={config.output!r}: allowed: table, json")
     return str(config.output)
+
+
+@contextlib.contextmanager
+def _stdout_for_json_only() -> Iterator[None]:
+    """While the work runs, anything printed to stdout goes to stderr: Ray prints its
+    worker-death notices to stdout from a thread of its own. Ray is left before the JSON
+    is printed, so nothing can follow it."""
+    with contextlib.redirect_stdout(sys.stderr):
+        try:
+            yield
+        finally:
+            if "ray" in sys.modules:
+                from designrl.distributed import disconnect
+
+                disconnect()
 
 
 def _check_writable(path_text: str, key: str, suffix: str) -> None:
@@ -300,7 +316,8 @@ def run_evaluate(overrides: Sequence[str]) -> int:
 
     config = load_config(overrides)
     output = _output(config)
-    report, folder, run_id = evaluate(config, progress=True)
+    with _stdout_for_json_only() if output == "json" else contextlib.nullcontext():
+        report, folder, run_id = evaluate(config, progress=True)
     if output == "json":
         print(json.dumps(json_summary(report)))
         return 0
@@ -365,7 +382,9 @@ def run_bench(argv: Sequence[str]) -> int:
         given = argv[0] if argv else "(none)"
         raise UsageError(f"unknown benchmark {given!r} (allowed: {', '.join(benches)})")
     config = load_config(argv[1:])
-    print(json.dumps(benches[argv[0]](config), indent=2))
+    with _stdout_for_json_only():
+        figures = benches[argv[0]](config)
+    print(json.dumps(figures, indent=2))
     return 0
 
 
