@@ -392,7 +392,8 @@ class Trainer:
         stopping = False
         capacity = self.pool.num_workers * train.in_flight_per_actor
         bar = tqdm(
-            total=train.episodes,
+            # Stopped by time (should_stop), the count has no meaningful end to show.
+            total=train.episodes if should_stop is None else None,
             initial=self.completed,
             desc="training",
             unit="ep",
