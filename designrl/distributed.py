@@ -72,6 +72,11 @@ def connect(config: RayConfig) -> RayRuntime:
     return RayRuntime(str(context.gcs_address), cpus, embedded=not address)
 
 
+def local_node_id() -> str:
+    """The Ray node this process runs on."""
+    return str(ray.get_runtime_context().get_node_id())
+
+
 def disconnect() -> None:
     """Leave (or, if embedded, stop) the runtime this process attached to."""
     if ray.is_initialized():

@@ -52,7 +52,12 @@ class _Chaos(threading.Thread):
         self.start_time = time.monotonic()
 
     def _actor_pids(self) -> list[int]:
-        return [int(where.split(":")[1]) for where in self.pool.workers()]
+        """Pids of the actors on this machine: only those can be killed and measured here."""
+        from designrl.distributed import local_node_id
+
+        here = local_node_id()
+        placements = [where.split(":") for where in self.pool.workers()]
+        return [int(pid) for node, pid in placements if node == here]
 
     def run(self) -> None:
         next_kill = self.kill_every
@@ -69,7 +74,7 @@ class _Chaos(threading.Thread):
                     "actors": [rss_bytes(pid) for pid in pids],
                 }
             )
-            if elapsed >= next_kill:
+            if elapsed >= next_kill and pids:
                 next_kill += self.kill_every
                 victim = self.rng.randrange(len(pids))
                 try:

@@ -114,6 +114,7 @@ def start_sweep(config: DictConfig) -> _ActiveSweep:
                 "git_commit": git_commit(),
             },
         )
+    owns_ray = False
     try:
         if tracker is not None:
             params = config.hydra.sweeper.get("params")
@@ -122,7 +123,7 @@ def start_sweep(config: DictConfig) -> _ActiveSweep:
                 OmegaConf.to_yaml({"overrides": overrides, "params": search_space}),
                 "sweep/definition.yaml",
             )
-        ray_address, actors_per_job, owns_ray = None, None, False
+        ray_address, actors_per_job = None, None
         if parallel:
             from designrl.distributed import connect
 
@@ -131,22 +132,26 @@ def start_sweep(config: DictConfig) -> _ActiveSweep:
             ray_address, owns_ray = runtime.address, runtime.embedded
             # Jobs that run at once share the cluster's CPUs; more actors would only queue.
             actors_per_job = max(1, runtime.cpus // jobs_at_once)
+        context = SweepContext(
+            sweep_id,
+            str(sweep_dir),
+            tracker.run_id if tracker is not None else None,
+            tracking_uri,
+            ray_address,
+            actors_per_job,
+            parallel,
+            str(config.sweep.metric),
+            str(config.sweep.direction),
+        )
+        _write_json(sweep_dir / CONTEXT_FILE, dataclasses.asdict(context))
     except BaseException:
+        if owns_ray:
+            from designrl.distributed import disconnect
+
+            disconnect()
         if tracker is not None:
             tracker.finish("FAILED")  # never leave the parent run RUNNING
         raise
-    context = SweepContext(
-        sweep_id,
-        str(sweep_dir),
-        tracker.run_id if tracker is not None else None,
-        tracking_uri,
-        ray_address,
-        actors_per_job,
-        parallel,
-        str(config.sweep.metric),
-        str(config.sweep.direction),
-    )
-    _write_json(sweep_dir / CONTEXT_FILE, dataclasses.asdict(context))
     print(f"sweep {sweep_id}: jobs under {sweep_dir}", flush=True)
     if tracker is not None:
         print(f"MLflow parent run: {tracker.run_id}", flush=True)
@@ -184,7 +189,11 @@ def sweep_job(cfg: DictConfig) -> float:
     membership = SweepMembership(
         context.sweep_id, context.parent_run_id, int(hydra.job.num), overrides
     )
-    record: dict[str, Any] = {"job": int(hydra.job.num), "overrides": list(overrides)}
+    record: dict[str, Any] = {
+        "sweep_id": context.sweep_id,
+        "job": int(hydra.job.num),
+        "overrides": list(overrides),
+    }
     job_file = Path(str(hydra.runtime.output_dir)) / JOB_FILE
     try:
         summary = train(config, progress=not context.parallel, sweep=membership)
@@ -205,9 +214,10 @@ def sweep_job(cfg: DictConfig) -> float:
     return float(metrics.get(context.metric, math.nan))
 
 
-def _job_records(sweep_dir: Path) -> list[dict[str, Any]]:
+def _job_records(sweep_dir: Path, sweep_id: str) -> list[dict[str, Any]]:
+    """This sweep's job records (a reused sweep folder may hold an earlier sweep's too)."""
     records = [json.loads(p.read_text()) for p in sweep_dir.glob(f"*/{JOB_FILE}")]
-    return sorted(records, key=lambda r: r["job"])
+    return sorted((r for r in records if r.get("sweep_id") == sweep_id), key=lambda r: r["job"])
 
 
 def best_job(records: Sequence[dict[str, Any]], metric: str, direction: str) -> int | None:
@@ -267,6 +277,29 @@ def summary_tables(
     return "\n".join(lines), buffer.getvalue(), payload
 
 
+def _log_summary(
+    tracker: Any,
+    sweep_dir: Path,
+    records: list[dict[str, Any]],
+    payload: dict[str, Any],
+    metric: str,
+    final: str,
+) -> None:
+    """The summary onto the parent run, which is closed whatever of this fails."""
+    try:
+        for name in ("summary.md", "summary.csv", "summary.json"):
+            tracker.log_artifact(sweep_dir / name, "sweep")
+        best = payload["best_job"]
+        if best is not None:
+            chosen = next(r for r in records if r["job"] == best)
+            tracker.set_tags({"best_job": str(best), "best_run_id": chosen["run_id"] or ""})
+            tracker.log_metrics({f"best/{metric}": chosen["metrics"][metric]}, 0)
+        failures = sum(r["status"] != "FINISHED" for r in records)
+        tracker.log_metrics({"sweep/jobs": len(records), "sweep/failed": failures}, 0)
+    finally:
+        tracker.finish(final)
+
+
 def finish_sweeps(status: str) -> str:
     """Summarize every sweep this process started and close its parent run; runs whether
     the sweep finished or failed, so a parent run is never left RUNNING."""
@@ -274,7 +307,7 @@ def finish_sweeps(status: str) -> str:
         active = _ACTIVE.pop()
         context = active.context
         sweep_dir = Path(context.sweep_dir)
-        records = _job_records(sweep_dir)
+        records = _job_records(sweep_dir, context.sweep_id)
         markdown, table_csv, payload = summary_tables(records, context.metric, context.direction)
         payload.update(sweep_id=context.sweep_id, elapsed_s=round(time.time() - active.started, 1))
         for name, text in (
@@ -286,23 +319,14 @@ def finish_sweeps(status: str) -> str:
                 temporary.write_text(text)
         failed = any(r["status"] != "FINISHED" for r in records)
         final = "FAILED" if status == "FINISHED" and failed else status
-        if active.tracker is not None:
-            tracker = active.tracker
-            for name in ("summary.md", "summary.csv", "summary.json"):
-                tracker.log_artifact(sweep_dir / name, "sweep")
-            best = payload["best_job"]
-            if best is not None:
-                chosen = next(r for r in records if r["job"] == best)
-                tracker.set_tags({"best_job": str(best), "best_run_id": chosen["run_id"] or ""})
-                best_value = chosen["metrics"][context.metric]
-                tracker.log_metrics({f"best/{context.metric}": best_value}, 0)
-            failures = sum(r["status"] != "FINISHED" for r in records)
-            tracker.log_metrics({"sweep/jobs": len(records), "sweep/failed": failures}, 0)
-            tracker.finish(final)
-        if active.owns_ray:
-            from designrl.distributed import disconnect
+        try:
+            if active.tracker is not None:
+                _log_summary(active.tracker, sweep_dir, records, payload, context.metric, final)
+        finally:
+            if active.owns_ray:
+                from designrl.distributed import disconnect
 
-            disconnect()
+                disconnect()
         print(f"\nsweep {context.sweep_id}: {len(records)} jobs, {final.lower()}")
         print(markdown)
         print(f"summary: {sweep_dir / 'summary.md'}")

@@ -182,10 +182,13 @@ def _read_grid(path: Path, height_scale: float) -> np.ndarray:
         try:
             # Memory-mapped: a huge array is refused by its header, before it is read.
             grid = np.load(path, allow_pickle=False, mmap_mode="r")
-        except ValueError as error:
+        except (ValueError, EOFError, OSError) as error:
             raise UsageError(
-                f"terrain file {path}: not a plain numeric .npy array ({error})"
+                f"terrain file {path}: not a plain numeric .npy array ({error or 'empty file'})"
             ) from None
+        if not isinstance(grid, np.ndarray):  # an .npz archive under a .npy name
+            grid.close()
+            raise UsageError(f"terrain file {path}: an .npz archive, not a single .npy array")
         if grid.dtype.kind not in "fiub":
             raise UsageError(f"terrain file {path}: dtype {grid.dtype} is not numeric")
         if grid.size > MAX_FILE_CELLS:

@@ -51,7 +51,7 @@ class Tracker(Protocol):
 
     def log_model(self, model: Any, signature: Any) -> None: ...
 
-    def finish(self, status: str) -> None: ...
+    def finish(self, status: str, wait: bool = True) -> None: ...
 
 
 class NullTracker:
@@ -86,7 +86,7 @@ class NullTracker:
     def log_model(self, model: Any, signature: Any) -> None:
         pass
 
-    def finish(self, status: str) -> None:
+    def finish(self, status: str, wait: bool = True) -> None:
         pass
 
 
@@ -184,7 +184,11 @@ class MlflowTracker:
         except Exception as error:  # connection errors surface as many types
             raise UsageError(f"MLflow tracking at {uri} is unreachable: {error}") from None
         tracker = cls(client, run.info.run_id, uri, config.retry_s)
-        tracker._log_params(params)
+        try:
+            tracker._log_params(params)
+        except Exception:
+            tracker.finish("FAILED", wait=False)  # never leave a half-started run RUNNING
+            raise
         return tracker
 
     def _log_params(self, params: Mapping[str, str]) -> None:
@@ -216,7 +220,7 @@ class MlflowTracker:
     def _went_away(self, error: Exception) -> None:
         if not self._away:
             self._away, self.outages = True, self.outages + 1
-            reason = str(error).splitlines()[0][:200] if str(error) else type(error).__name__
+            reason = (str(error).splitlines() or [type(error).__name__])[0][:200]
             print(
                 f"designrl: warning: MLflow at {self._uri} is not answering ({reason}); "
                 f"training goes on, {len(self._buffer)} metrics are kept and retried at "
@@ -303,16 +307,26 @@ class MlflowTracker:
                 pip_requirements=[f"torch=={torch.__version__.split('+')[0]}"],
             )
 
-    def finish(self, status: str) -> None:
-        """Write what is buffered (waiting for a server that went away), then close the run."""
-        self.wait_for_store(f"closing the run as {status}")
-        try:
-            self._client.set_terminated(self.run_id, status=status)
-        except Exception as error:
-            raise ServiceError(
-                f"MLflow at {self._uri} did not take the end of run {self.run_id} "
-                f"({str(error).splitlines()[0][:200]}); its metrics are all logged"
-            ) from None
+    def finish(self, status: str, wait: bool = True) -> None:
+        """Write what is buffered (waiting up to ``logger.retry_s`` for a server that went
+        away, unless ``wait`` is False), then close the run."""
+        if wait:
+            self.wait_for_store(f"closing the run as {status}")
+        else:
+            self.flush()
+        deadline = time.monotonic() + (self._retry_s if wait else 0.0)
+        while True:
+            try:
+                self._client.set_terminated(self.run_id, status=status)
+                return
+            except Exception as error:
+                if time.monotonic() >= deadline:
+                    reason = (str(error).splitlines() or [type(error).__name__])[0][:200]
+                    raise ServiceError(
+                        f"MLflow at {self._uri} did not take the end of run {self.run_id} "
+                        f"as {status} ({reason}); {len(self._buffer)} metrics not logged"
+                    ) from None
+                time.sleep(min(5.0, max(0.0, deadline - time.monotonic())))
 
 
 def q_network_signature(grid_shape: tuple[int, int], state_size: int, n_actions: int) -> Any:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from designrl.config import AppConfig
 from designrl.design import DesignSpace
-from designrl.errors import UsageError
+from designrl.errors import ServiceError, UsageError
 from designrl.factory import make_design_space
 from designrl.sim import check_sim_config
 from designrl.tracking import (
@@ -129,6 +129,10 @@ def train(
         except KeyboardInterrupt:
             _finish_after_error(tracker, "KILLED")
             raise
+        except ServiceError:
+            # The store already had logger.retry_s to come back: do not wait a second time.
+            _finish_after_error(tracker, "FAILED", wait=False)
+            raise
         except BaseException:
             _finish_after_error(tracker, "FAILED")
             raise
@@ -136,10 +140,10 @@ def train(
     return summary
 
 
-def _finish_after_error(tracker: Tracker, status: str) -> None:
+def _finish_after_error(tracker: Tracker, status: str, wait: bool = True) -> None:
     """Close the run without hiding the error that ended it."""
     try:
-        tracker.finish(status)
+        tracker.finish(status, wait=wait)
     except Exception as error:
         print(f"designrl: warning: {error}", file=sys.stderr)
 

@@ -150,6 +150,7 @@ class Trainer:
         self.pending: dict[int, _Pending] = {}
         self.eval_pending: dict[int, tuple[int, float]] = {}
         self.eval_results: dict[int, float] = {}
+        self._eval_errors: list[float] = []
         self.eval_round = 0
         self.last_eval: dict[str, float] = {}
         self.recent_rewards: deque[float] = deque(maxlen=50)
@@ -282,6 +283,7 @@ class Trainer:
         """Greedy designs on fixed held-out courses, simulated on the pool."""
         self.eval_round += 1
         self.eval_results = {}
+        self._eval_errors = []
         for k in range(self.config.train.eval_terrains):
             terrain, grid = self._observe(held_out_seed(self.config.seed, k))
             actions = self._choose(grid, None)
@@ -302,6 +304,8 @@ class Trainer:
                 )
             else:
                 self.eval_results[k] = INVALID_REWARD
+        if not self.eval_pending:  # every greedy design was invalid: nothing to wait for
+            self._close_evaluation()
 
     def _finish_evaluation_result(self, result: EpisodeResult) -> None:
         entry = self.eval_pending.pop(result.episode_id, None)
@@ -309,15 +313,16 @@ class Trainer:
             return
         k, estimate = entry
         self.eval_results[k] = result.reward
-        self._note("eval/estimate_error", abs(estimate - result.reward))
+        # Kept apart from the training window, which is logged (and emptied) at train steps.
+        self._eval_errors.append(abs(estimate - result.reward))
         if not self.eval_pending:
-            self.last_eval = {
-                "eval/greedy_distance": float(np.mean(list(self.eval_results.values())))
-            }
-            errors = self._window.pop("eval/estimate_error", [])
-            if errors:
-                self.last_eval["eval/estimate_error"] = float(np.mean(errors))
-            self.tracker.log_metrics(self.last_eval, step=self.completed)
+            self._close_evaluation()
+
+    def _close_evaluation(self) -> None:
+        self.last_eval = {"eval/greedy_distance": float(np.mean(list(self.eval_results.values())))}
+        if self._eval_errors:
+            self.last_eval["eval/estimate_error"] = float(np.mean(self._eval_errors))
+        self.tracker.log_metrics(self.last_eval, step=self.completed)
 
     # -- checkpoints ---------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

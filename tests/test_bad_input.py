@@ -29,6 +29,8 @@ CASES = [
     ("too tall", ["rank", "terrain.file=tall.npy"], "allowed |h| <= 5.0 m"),
     ("huge npy", ["rank", "terrain.file=huge.npy"], "over the limit of 16777216"),
     ("pickled npy", ["rank", "terrain.file=objects.npy"], "not a plain numeric .npy"),
+    ("npz named npy", ["rank", "terrain.file=archive.npy"], "an .npz archive"),
+    ("zero-byte npy", ["rank", "terrain.file=nothing.npy"], "not a plain numeric .npy"),
     ("not a png", ["rank", "terrain.file=fake.png"], "not a readable PNG"),
     ("text garbage", ["rank", "terrain.file=words.csv"], "not a numeric grid"),
     ("trials zero", ["simulate", "trials=0"], "trials=0: must be between 1 and 1000"),
@@ -74,6 +76,9 @@ def _files(folder: Path) -> None:
     huge = np.lib.format.open_memmap(folder / "huge.npy", "w+", np.uint8, (4097, 4097))
     del huge
     np.save(folder / "objects.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with (folder / "archive.npy").open("wb") as archive:
+        np.savez(archive, heights=np.zeros((10, 10)))
+    (folder / "nothing.npy").write_bytes(b"")
     (folder / "fake.png").write_bytes(b"this is not a PNG")
     (folder / "map.tif").write_bytes(b"II*\x00")
     (folder / "words.csv").write_text("low,high\nmid,flat\n")
