@@ -171,6 +171,10 @@ class RayActorPool:
     def workers(self) -> list[str]:
         return list(ray.get([actor.where.remote() for actor in self._actors]))
 
+    def placements(self) -> list[tuple[str, int]]:
+        """(Ray node id, process id) of every actor, in actor order."""
+        return [(node, int(pid)) for node, pid in (w.split(":") for w in self.workers())]
+
     def actor_handles(self) -> list[Any]:
         return list(self._actors)
 

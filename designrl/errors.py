@@ -1,6 +1,11 @@
 """The exception types that the command line turns into one line on stderr."""
 
 
+def first_line(error: BaseException) -> str:
+    """The first line of an exception's message, or its type's name if it has none."""
+    return (str(error).splitlines() or [type(error).__name__])[0]
+
+
 class UsageError(ValueError):
     """Bad input from the user: a value that is not allowed, with what is allowed.
 

@@ -56,8 +56,7 @@ class _Chaos(threading.Thread):
         from designrl.distributed import local_node_id
 
         here = local_node_id()
-        placements = [where.split(":") for where in self.pool.workers()]
-        return [int(pid) for node, pid in placements if node == here]
+        return [pid for node, pid in self.pool.placements() if node == here]
 
     def run(self) -> None:
         next_kill = self.kill_every

@@ -33,7 +33,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from designrl.atomic import atomic_write
 from designrl.config import AppConfig, LoggerConfig, RayConfig
-from designrl.errors import UsageError
+from designrl.errors import UsageError, first_line
 from designrl.training import SUMMARY_METRICS
 
 CONTEXT_FILE = "designrl_sweep.json"
@@ -198,8 +198,7 @@ def sweep_job(cfg: DictConfig) -> float:
     try:
         summary = train(config, progress=not context.parallel, sweep=membership)
     except BaseException as error:
-        record.update(status="FAILED", error=str(error).splitlines()[0] if str(error) else "")
-        record["error"] = record["error"] or type(error).__name__
+        record.update(status="FAILED", error=first_line(error))
         _write_json(job_file, record)
         raise
     metrics = summary.final_metrics

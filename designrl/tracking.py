@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from designrl.config import LoggerConfig
-from designrl.errors import ServiceError, UsageError
+from designrl.errors import ServiceError, UsageError, first_line
 
 MAX_BATCH = 1000
 
@@ -137,7 +137,6 @@ class MlflowTracker:
         self._uri = uri
         self._retry_s = retry_s
         self._away = False
-        self.outages = 0
         self._nonfinite: set[str] = set()
 
     @classmethod
@@ -219,8 +218,8 @@ class MlflowTracker:
 
     def _went_away(self, error: Exception) -> None:
         if not self._away:
-            self._away, self.outages = True, self.outages + 1
-            reason = (str(error).splitlines() or [type(error).__name__])[0][:200]
+            self._away = True
+            reason = first_line(error)[:200]
             print(
                 f"designrl: warning: MLflow at {self._uri} is not answering ({reason}); "
                 f"training goes on, {len(self._buffer)} metrics are kept and retried at "
@@ -321,7 +320,7 @@ class MlflowTracker:
                 return
             except Exception as error:
                 if time.monotonic() >= deadline:
-                    reason = (str(error).splitlines() or [type(error).__name__])[0][:200]
+                    reason = first_line(error)[:200]
                     raise ServiceError(
                         f"MLflow at {self._uri} did not take the end of run {self.run_id} "
                         f"as {status} ({reason}); {len(self._buffer)} metrics not logged"

@@ -163,12 +163,12 @@ def _train_with_ray(
     pool, runtime = make_pool(config)
     try:
         # Where the actors run: the cluster tests and the sweep summary read these back.
-        placements = [worker.split(":") for worker in pool.workers()]
+        placements = pool.placements()
         tracker.set_tags(
             {
                 "ray.address": runtime.address,
                 "ray.actor_nodes": ",".join(sorted({node for node, _ in placements})),
-                "ray.actor_pids": ",".join(pid for _, pid in placements),
+                "ray.actor_pids": ",".join(str(pid) for _, pid in placements),
             }
         )
         trainer = Trainer(config, space, pool, checkpoint_path, tracker, progress=progress)
