@@ -38,6 +38,21 @@ def clean_env(**extra: str) -> dict[str, str]:
     return env
 
 
+def run_designrl(
+    cwd: Path, *args: str, env: dict[str, str] | None = None, timeout: float = 900
+) -> subprocess.CompletedProcess[str]:
+    """``designrl ARGS`` as a subprocess in ``cwd``, by default without the user's MLflow
+    and Ray settings."""
+    return subprocess.run(
+        [sys.executable, "-m", "designrl.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        env=clean_env() if env is None else env,
+        timeout=timeout,
+    )
+
+
 def _wait_for(check, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

@@ -4,27 +4,26 @@ cluster started with ``ray start``, and tracked by a real ``mlflow server``."""
 from __future__ import annotations
 
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.servers import HEAD_IP, is_loopback, listening_addresses, mlflow_server, process_tree
+from tests.servers import (
+    HEAD_IP,
+    is_loopback,
+    listening_addresses,
+    mlflow_server,
+    process_tree,
+    run_designrl,
+)
 from tests.servers import ray_cluster as start_ray_cluster
 
 pytestmark = pytest.mark.slow
 
 
 def _train(cwd: Path, env: dict[str, str], *overrides: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "designrl.cli", "train", "experiment=quick", *overrides],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=900,
-    )
+    return run_designrl(cwd, "train", "experiment=quick", *overrides, env=env)
 
 
 def _alive(pid: int) -> bool:

@@ -6,9 +6,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +14,7 @@ import pytest
 
 from designrl.errors import UsageError
 from designrl.sweep import best_job, summary_tables, validate_sweep
+from tests.servers import run_designrl
 
 
 def _record(job: int, status: str = "FINISHED", **metrics: float) -> dict[str, Any]:
@@ -107,20 +106,8 @@ def test_a_bad_job_is_refused_before_anything_starts(overrides: list[str], messa
 # ---- real sweeps -----------------------------------------------------------------------
 
 
-def _designrl(cwd: Path, *args: str, timeout: float = 900) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("MLFLOW_", "RAY_"))}
-    return subprocess.run(
-        [sys.executable, "-m", "designrl.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=timeout,
-    )
-
-
 def _sweep(cwd: Path, *overrides: str) -> subprocess.CompletedProcess[str]:
-    result = _designrl(
+    result = run_designrl(
         cwd,
         "train",
         "-m",
@@ -230,7 +217,7 @@ def test_an_optuna_search_optimizes_the_declared_metric(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_an_unreachable_tracking_server_stops_the_sweep_before_any_job(tmp_path: Path) -> None:
-    result = _designrl(
+    result = run_designrl(
         tmp_path,
         "train",
         "-m",

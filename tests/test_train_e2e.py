@@ -3,26 +3,18 @@ SQLite MLflow store in a temporary folder, read back through the MLflow client."
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+
+from tests.servers import run_designrl
 
 pytestmark = pytest.mark.slow
 
 
 def train(cwd: Path, *overrides: str) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("MLFLOW_", "RAY_"))}
-    return subprocess.run(
-        [sys.executable, "-m", "designrl.cli", "train", "experiment=quick", *overrides],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=900,
-    )
+    return run_designrl(cwd, "train", "experiment=quick", *overrides)
 
 
 @pytest.fixture(scope="module")
@@ -100,30 +92,18 @@ def test_local_checkpoint_folder_and_no_stray_outputs(finished_run: tuple[Path, 
     assert not (cwd / "outputs").exists()
 
 
-def _designrl(cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("MLFLOW_", "RAY_"))}
-    return subprocess.run(
-        [sys.executable, "-m", "designrl.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=900,
-    )
-
-
 def test_select_reads_the_trained_network_from_its_run(finished_run: tuple[Path, str]) -> None:
     import json
 
     cwd, run_id = finished_run
-    result = _designrl(cwd, "select", f"checkpoint={run_id}", "terrain=high", "output=json")
+    result = run_designrl(cwd, "select", f"checkpoint={run_id}", "terrain=high", "output=json")
     assert result.returncode == 0, result.stderr[-2000:]
     record = json.loads(result.stdout)
     assert record["terrain"]["preset"] == "high" and record["mode"] == "sample"
     counts = sum(d["count"] for d in record["designs"]) + record["invalid_samples"]
     estimates = [d["estimate"] for d in record["designs"]]
     assert estimates == sorted(estimates, reverse=True) and counts <= 100
-    exhaustive = _designrl(
+    exhaustive = run_designrl(
         cwd,
         "select",
         f"checkpoint={run_id}",
@@ -147,7 +127,7 @@ def test_select_reads_the_trained_network_from_its_run(finished_run: tuple[Path,
         ),
         key=lambda m: m.creation_timestamp,
     )
-    by_model = _designrl(
+    by_model = run_designrl(
         cwd,
         "select",
         f"checkpoint=models:/{model.model_id}",
@@ -167,7 +147,7 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
     import json
 
     cwd, run_id = finished_run
-    result = _designrl(
+    result = run_designrl(
         cwd,
         "evaluate",
         f"checkpoint={run_id}",
