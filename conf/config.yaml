@@ -33,6 +33,22 @@ samples: 100       # select: M, the sampling tree's batch
 mode: sample       # select: sample (the paper's sampling tree) | exhaustive
 render: null       # simulate: gif | mp4, records the first trial headless (TinyRenderer)
 render_file: null  # simulate: path of the recording (default <design>_<terrain>_seed<N>.<ext>)
+gui: browser       # explore: browser (a web app on 127.0.0.1) | pybullet (PyBullet's window)
+
+explore:                         # designrl explore
+  host: 127.0.0.1                # loopback only; anything else is reachable by others, unauthenticated
+  port: null                     # null: 8765, or a free port when 8765 is taken
+  height_range: [0.0, 0.2]       # height slider (m); the network was trained on 0-0.15
+  density_range: [0.3, 8.0]      # density slider (blocks per square metre)
+  height: 0.03
+  density: 2.0
+  samples: 100                   # M of the sampling tree
+  shown: 10                      # designs in the chart
+  trials: 3                      # live-view trials per selected design
+  speed: 1.0                     # live view playback speed (1: real time)
+  frame_size: [320, 240]
+  max_upload_mb: 32
+  max_seconds: null              # gui=pybullet: close after this long (null: when closed)
 
 soak:                            # designrl bench soak
   minutes: 10

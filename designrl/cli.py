@@ -30,6 +30,7 @@ commands:
   train -m   a Hydra multirun sweep: train -m dqn.lr=1e-3,3e-4 seed=0,1 [hparams_search=...]
   select     ranked designs for a terrain from a trained network: checkpoint=... terrain=high
   evaluate   the selector against exhaustive simulation (Table 1, held-out measures, baselines)
+  explore    interactive explorer on http://127.0.0.1:8765/ [checkpoint=...] [gui=pybullet]
   bench sim  time the simulator against bare PyBullet (prints JSON)
   urdf [DIR] write the URDF of every valid design (default: urdf/)
 
@@ -328,6 +329,35 @@ def run_evaluate(overrides: Sequence[str]) -> int:
     return 0
 
 
+def run_explore(overrides: Sequence[str]) -> int:
+    """``designrl explore``: the web app (default) or PyBullet's own window (gui=pybullet)."""
+    from designrl.explorer.controls import check_explore_config
+    from designrl.factory import make_design_space
+    from designrl.inference import load_selector
+    from designrl.reference import reference_checkpoint
+
+    config = load_config(overrides)
+    if config.gui not in ("browser", "pybullet"):
+        raise UsageError(f"gui={config.gui!r}: allowed: browser, pybullet")
+    check_explore_config(config.explore)
+    space = make_design_space(config)
+    if config.gui == "pybullet":
+        from designrl.explorer.desktop import check_display
+
+        check_display()  # before loading anything: PyBullet exits the process without one
+    from designrl.explorer.session import ExplorerSession
+
+    selector = load_selector(config.checkpoint or str(reference_checkpoint()), config.logger)
+    session = ExplorerSession(config, space, selector)
+    if config.gui == "pybullet":
+        from designrl.explorer.desktop import run_desktop
+
+        return run_desktop(session)
+    from designrl.explorer.app import serve
+
+    return serve(session)
+
+
 def run_reference(overrides: Sequence[str]) -> int:
     """Ship a training checkpoint's network as the reference: ``designrl reference
     checkpoint=PATH [train_command='...']``."""
@@ -413,6 +443,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "train": run_train,
         "select": run_select,
         "evaluate": run_evaluate,
+        "explore": run_explore,
         "bench": run_bench,
         "urdf": run_urdf,
         "reference": run_reference,

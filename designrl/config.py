@@ -437,6 +437,43 @@ class SoakConfig:
 
 
 @dataclass
+class ExploreConfig:
+    """``designrl explore``: the interactive explorer (browser app or PyBullet window).
+
+    The sliders set a generated course's maximum block height and block density; a course
+    with density rho blocks per square metre has Poisson-disc spacing sqrt(0.7 / rho) m.
+
+    Attributes:
+        host: address the web app binds to (loopback: only this machine can reach it).
+        port: its port; null takes 8765, or a free port when 8765 is in use.
+        height_range: the height slider's range (m).
+        density_range: the density slider's range (blocks per square metre).
+        height, density: the sliders' starting positions.
+        samples: M of the sampling tree run on every slider change.
+        shown: how many ranked designs the chart shows.
+        trials: trials the live view drives each selected design for.
+        speed: playback speed of the live view relative to real time.
+        frame_size: live view width and height in pixels.
+        max_upload_mb: largest height-map file the upload accepts.
+        max_seconds: ``gui=pybullet`` closes its window after this long (null: when closed).
+    """
+
+    host: str = "127.0.0.1"
+    port: int | None = None
+    height_range: list[float] = field(default_factory=lambda: [0.0, 0.2])
+    density_range: list[float] = field(default_factory=lambda: [0.3, 8.0])
+    height: float = 0.03
+    density: float = 2.0
+    samples: int = 100
+    shown: int = 10
+    trials: int = 3
+    speed: float = 1.0
+    frame_size: list[int] = field(default_factory=lambda: [320, 240])
+    max_upload_mb: float = 32.0
+    max_seconds: float | None = None
+
+
+@dataclass
 class AppConfig:
     """Root config of every command.
 
@@ -454,6 +491,7 @@ class AppConfig:
         mode: ``select``: ``sample`` (the paper's sampling tree) or ``exhaustive``.
         render: ``simulate``: also record the first trial as ``gif`` or ``mp4``.
         render_file: where the recording goes (default ``<design>_<terrain>_seed<N>.<ext>``).
+        gui: ``explore``: ``browser`` (a local web app) or ``pybullet`` (PyBullet's window).
     """
 
     design_space: DesignSpaceConfig = field(default_factory=DesignSpaceConfig)
@@ -469,6 +507,7 @@ class AppConfig:
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     soak: SoakConfig = field(default_factory=SoakConfig)
+    explore: ExploreConfig = field(default_factory=ExploreConfig)
     experiment_name: str = "default"
     resume: str | None = None
     checkpoint: str | None = None
@@ -482,6 +521,7 @@ class AppConfig:
     seed: int = 0
     trials: int | None = None
     plot: str | None = None
+    gui: str = "browser"
 
 
 def register_configs() -> None:

@@ -6,7 +6,7 @@ from designrl.config import AppConfig
 from designrl.control import make_controller
 from designrl.design import DesignSpace
 from designrl.errors import UsageError
-from designrl.sim import Evaluator
+from designrl.sim import Evaluator, pybullet
 
 
 def make_design_space(config: AppConfig) -> DesignSpace:
@@ -16,10 +16,12 @@ def make_design_space(config: AppConfig) -> DesignSpace:
         raise UsageError(str(error)) from None
 
 
-def make_evaluator(config: AppConfig, space: DesignSpace) -> Evaluator:
-    """An evaluator with its own PyBullet client and the configured shared controller."""
+def make_evaluator(config: AppConfig, space: DesignSpace, gui: bool = False) -> Evaluator:
+    """An evaluator with its own PyBullet client (headless, or PyBullet's window with
+    ``gui``) and the configured shared controller."""
     try:
         controller = make_controller(config.controller, config.robot.leg, config.robot.wheel)
-        return Evaluator(space, config.robot, config.sim, controller)
+        mode = pybullet.GUI if gui else pybullet.DIRECT
+        return Evaluator(space, config.robot, config.sim, controller, connection_mode=mode)
     except ValueError as error:
         raise UsageError(str(error)) from None

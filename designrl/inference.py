@@ -37,6 +37,8 @@ class TrainedSelector:
     source: str
     episodes: int
     run_id: str | None = None  # the MLflow training run the network came from, if known
+    # The training distribution of courses as recorded (max_block_height, ...), if known.
+    training_terrain: dict[str, Any] | None = None
 
 
 def _space_from(recorded: dict[str, Any]) -> DesignSpace:
@@ -74,7 +76,10 @@ def _selector(
         raise UsageError(f"{source}: not a designrl Q-network ({error})") from None
     network.eval()
     torch.set_flush_denormal(True)  # trained weights produce denormals that stall CPU math
-    return TrainedSelector(network, space, observation, source, episodes, run_id)
+    terrain = config["train"].get("terrain")
+    return TrainedSelector(
+        network, space, observation, source, episodes, run_id, terrain if terrain else None
+    )
 
 
 def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSelector:

@@ -73,7 +73,7 @@ def record_rollout(
         raise UsageError(f"render file {path}: allowed formats {', '.join(FORMATS)}")
     frames: list[np.ndarray] = []
 
-    def grab(body: int, step: int) -> None:
+    def grab(body: int, step: int, distance: float) -> None:
         if step == 0:
             colorize(evaluator, body)
         if step % every == 0:

@@ -38,6 +38,8 @@ FAILURE_POLICIES = ("score", "retry")
 # A body this far below the floor has fallen off the course's edge.
 FALL_DEPTH = 0.5
 SPAWN_CLEARANCE = 0.03
+# on_step(body, step, distance travelled so far)
+StepCallback = Callable[[int, int, float], None]
 # Children per compound terrain body: PyBullet silently drops shapes past 16 in one array.
 BOXES_PER_BODY = 16
 
@@ -116,14 +118,17 @@ class Evaluator:
         robot: RobotConfig,
         sim: SimConfig,
         controller: Controller,
+        connection_mode: int = pybullet.DIRECT,
     ) -> None:
+        """``connection_mode``: DIRECT (headless, the default) or GUI (PyBullet's window,
+        which needs a display: see ``designrl.explorer.desktop``)."""
         check_sim_config(sim)
         self.space = space
         self.robot_config = robot
         self.sim = sim
         self.controller = controller
         with quiet_c_output():
-            self.client = BulletClient(connection_mode=pybullet.DIRECT)
+            self.client = BulletClient(connection_mode=connection_mode)
         self._configure_physics()
         self._cache = Path(tempfile.mkdtemp(prefix="designrl-urdf-"))
         self._terrain_key: str | None = None
@@ -318,11 +323,13 @@ class Evaluator:
         height_map: HeightMap,
         trials: int,
         seed: int,
-        on_step: Callable[[int, int], None] | None = None,
+        on_step: StepCallback | None = None,
     ) -> EvaluationResult:
         """Run ``trials`` trials of ``design`` on ``height_map``; deterministic in ``seed``.
 
-        ``on_step(body, step)`` is called after every control step (recording rollouts).
+        ``on_step(body, step, distance)`` is called after every control step with the
+        distance travelled so far (recordings, the live view). An exception it raises ends
+        the evaluation; the next one starts from the saved world as always.
         """
         if trials < 1:
             raise ValueError(f"trials={trials}: must be at least 1")
@@ -341,7 +348,7 @@ class Evaluator:
         self,
         robot: _LoadedRobot,
         rng: np.random.Generator,
-        on_step: Callable[[int, int], None] | None,
+        on_step: StepCallback | None,
     ) -> TrialResult:
         """One trial, run again from a new perturbed start if it fails and the policy is
         ``retry``; the result records how many attempts it took."""
@@ -386,7 +393,7 @@ class Evaluator:
         self,
         robot: _LoadedRobot,
         rng: np.random.Generator,
-        on_step: Callable[[int, int], None] | None = None,
+        on_step: StepCallback | None = None,
     ) -> TrialResult:
         self._reset(robot, rng)
         client, sim, body = self.client, self.sim, robot.body
@@ -419,7 +426,8 @@ class Evaluator:
             for _ in range(sim.physics_substeps):
                 client.stepSimulation()
             if on_step is not None:
-                on_step(body, step)
+                (now_x, _, _), _ = client.getBasePositionAndOrientation(body)
+                on_step(body, step, now_x - start_x)
         (x, y, z), _ = client.getBasePositionAndOrientation(body)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             return TrialResult(last_x - start_x, FAIL_NON_FINITE)

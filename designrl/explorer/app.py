@@ -1,0 +1,309 @@
+"""The explorer's web app: a JSON API, a server-sent event stream of the live view, and the
+static page, served by uvicorn on 127.0.0.1.
+
+Routes (every error is JSON ``{"error": "..."}`` with a 4xx status naming the problem; the
+app keeps running):
+
+- ``GET /``: the page. ``GET /api/info``: slider ranges, designs, the loaded network.
+- ``POST /api/select`` ``{height, density, seed, release}``: a new course and its ranked
+  designs; a released slider (``release: true``) also starts the top design in the live view.
+- ``POST /api/upload?name=&cell_size=&height_scale=`` (the file as the body): the same for an
+  uploaded height map.
+- ``POST /api/simulate`` ``{design}``: drive another design on the current terrain.
+- ``POST /api/stop``: stop the live view. ``POST /api/checkpoint`` ``{checkpoint}``: load
+  another network.
+- ``GET /api/live``: server-sent events, one per live-view change, frames as JPEG data URLs.
+  ``GET /api/live/frame.jpg``: the latest frame.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import logging
+import math
+import socket
+import sys
+from collections.abc import AsyncIterator, Awaitable, Callable
+from pathlib import Path
+from typing import Any
+
+from starlette.applications import Starlette
+from starlette.concurrency import run_in_threadpool
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+
+from designrl.config import AppConfig
+from designrl.errors import UsageError
+from designrl.explorer.controls import parse_controls
+from designrl.explorer.live import LiveSimulator
+from designrl.explorer.session import ExplorerSession, Terrain
+
+log = logging.getLogger(__name__)
+STATIC_DIR = Path(__file__).resolve().parent / "static"
+DEFAULT_PORT = 8765
+MAX_JSON_BYTES = 64 * 1024
+KEEPALIVE_S = 15.0
+
+
+class ApiError(Exception):
+    """A request the API refuses, with its status code."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+Handler = Callable[[Request], Awaitable[Response]]
+
+
+def _api(handler: Handler) -> Handler:
+    """Every refusal becomes ``{"error": ...}`` with its 4xx status; a bug becomes a 500
+    with its first line, logged with its traceback, and the next request is served."""
+
+    async def wrapped(request: Request) -> Response:
+        try:
+            return await handler(request)
+        except UsageError as error:
+            return JSONResponse({"error": str(error)}, status_code=400)
+        except ApiError as error:
+            return JSONResponse({"error": str(error)}, status_code=error.status)
+        except Exception as error:
+            log.exception("explorer request %s failed", request.url.path)
+            message = (str(error).splitlines() or [type(error).__name__])[0]
+            return JSONResponse({"error": f"internal error: {message}"}, status_code=500)
+
+    return wrapped
+
+
+async def _read_body(request: Request, limit: int) -> bytes:
+    """The body, refused with 413 once it passes ``limit`` bytes (not after reading it all)."""
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > limit:
+        raise ApiError(413, f"request body of {int(declared)} bytes is over {limit} bytes")
+    body = bytearray()
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > limit:
+            raise ApiError(413, f"request body is over the limit of {limit} bytes")
+    return bytes(body)
+
+
+def _reject_constant(name: str) -> Any:
+    raise UsageError(f"request body: {name} is not a number JSON allows")
+
+
+async def _json_object(request: Request) -> dict[str, Any]:
+    body = await _read_body(request, MAX_JSON_BYTES)
+    try:
+        payload = json.loads(body or b"{}", parse_constant=_reject_constant)
+    except (ValueError, UnicodeDecodeError) as error:
+        if isinstance(error, UsageError):
+            raise
+        raise UsageError(f"request body is not JSON ({error})") from None
+    if not isinstance(payload, dict):
+        raise UsageError(f"request body must be a JSON object, not {type(payload).__name__}")
+    return payload
+
+
+def _query_number(request: Request, key: str, default: float) -> float:
+    text = request.query_params.get(key)
+    if text is None or text == "":
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        raise UsageError(f"{key}={text!r}: must be a number") from None
+    if not math.isfinite(value):
+        raise UsageError(f"{key}={text!r}: must be a finite number")
+    return value
+
+
+def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
+    config = session.config
+    upload_limit = int(config.explore.max_upload_mb * 1024 * 1024)
+
+    def start_live(terrain: Terrain, view: dict[str, Any], seed: int) -> None:
+        """The released terrain's top design starts driving, replacing the stale run."""
+        if view["designs"]:
+            view["live_job"] = live.submit(view["designs"][0]["design"], terrain.height_map, seed)
+        else:
+            live.stop()
+            view["live_job"] = None
+
+    async def index(request: Request) -> Response:
+        return FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
+
+    @_api
+    async def info(request: Request) -> Response:
+        return JSONResponse(session.info())
+
+    @_api
+    async def select(request: Request) -> Response:
+        payload = await _json_object(request)
+        controls = parse_controls(payload, config.explore)
+        release = payload.get("release", True)
+        if not isinstance(release, bool):
+            raise UsageError(f"release={release!r}: must be true or false")
+
+        def work() -> dict[str, Any]:
+            terrain = session.generated(controls)
+            view = session.select(terrain, controls.seed, release)
+            if release:
+                start_live(terrain, view, controls.seed)
+            return view
+
+        view = await run_in_threadpool(work)
+        view["request"] = payload.get("request")
+        return JSONResponse(view)
+
+    @_api
+    async def upload(request: Request) -> Response:
+        name = request.query_params.get("name", "")
+        if not name:
+            raise UsageError("name: missing (the uploaded file's name, for its format)")
+        defaults = session.info()["upload"]
+        cell_size = _query_number(request, "cell_size", defaults["cell_size"])
+        height_scale = _query_number(request, "height_scale", defaults["height_scale"])
+        data = await _read_body(request, upload_limit)
+
+        def work() -> dict[str, Any]:
+            terrain = session.uploaded(name, data, cell_size, height_scale)
+            view = session.select(terrain, config.seed, True)
+            start_live(terrain, view, config.seed)
+            return view
+
+        return JSONResponse(await run_in_threadpool(work))
+
+    @_api
+    async def simulate(request: Request) -> Response:
+        payload = await _json_object(request)
+        text = payload.get("design")
+        if not isinstance(text, str):
+            raise UsageError(f"design={text!r}: give module letters, e.g. 'lwl'")
+        design = session.space.parse(text)
+        why = session.space.why_invalid(design)
+        if why:
+            raise UsageError(f"design={text!r}: {why}")
+        terrain = session.current
+        if terrain is None:
+            raise ApiError(409, "no terrain yet: move a slider or upload a height map first")
+        job = live.submit(str(design), terrain.height_map, config.seed)
+        return JSONResponse({"live_job": job, "design": str(design)})
+
+    @_api
+    async def stop(request: Request) -> Response:
+        live.stop()
+        return JSONResponse({"stopped": True})
+
+    @_api
+    async def checkpoint(request: Request) -> Response:
+        payload = await _json_object(request)
+        source = payload.get("checkpoint")
+        if not isinstance(source, str):
+            raise UsageError(f"checkpoint={source!r}: give a checkpoint file path or run id")
+        return JSONResponse(await run_in_threadpool(session.load_checkpoint, source))
+
+    async def live_frame(request: Request) -> Response:
+        state, frame = live.snapshot()
+        if frame is None:
+            return JSONResponse({"error": "no frame yet"}, status_code=404)
+        return Response(frame, media_type="image/jpeg", headers={"X-Live-Job": str(state.job)})
+
+    async def live_events(request: Request) -> Response:
+        async def events() -> AsyncIterator[str]:
+            version, sent_frame = -1, (0, -1)
+            yield "retry: 1000\n\n"
+            while not await request.is_disconnected():
+                await live.wait_for_change(version, KEEPALIVE_S)
+                state, frame = live.snapshot()
+                if state.version == version:
+                    yield ": keepalive\n\n"
+                    continue
+                version = state.version
+                payload = state.public()
+                if frame is not None and (state.job, state.frames) != sent_frame:
+                    sent_frame = (state.job, state.frames)
+                    payload["image"] = "data:image/jpeg;base64," + base64.b64encode(frame).decode()
+                yield f"data: {json.dumps(payload)}\n\n"
+
+        return StreamingResponse(
+            events(),
+            media_type="text/event-stream",
+            headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+        )
+
+    async def health(request: Request) -> Response:
+        return JSONResponse({"ok": True, "simulator_pid": live.pid, "restarts": live.restarts})
+
+    return Starlette(
+        routes=[
+            Route("/", index),
+            Route("/api/health", health),
+            Route("/api/info", info),
+            Route("/api/select", select, methods=["POST"]),
+            Route("/api/upload", upload, methods=["POST"]),
+            Route("/api/simulate", simulate, methods=["POST"]),
+            Route("/api/stop", stop, methods=["POST"]),
+            Route("/api/checkpoint", checkpoint, methods=["POST"]),
+            Route("/api/live", live_events),
+            Route("/api/live/frame.jpg", live_frame),
+            Mount("/static", StaticFiles(directory=STATIC_DIR), name="static"),
+        ]
+    )
+
+
+def bind(host: str, port: int | None) -> socket.socket:
+    """A listening socket: the configured port, or 8765, or any free one if 8765 is taken."""
+    candidates = [port] if port is not None else [DEFAULT_PORT, 0]
+    error: OSError | None = None
+    for candidate in candidates:
+        try:
+            family = socket.AF_INET6 if ":" in host else socket.AF_INET
+            sock = socket.socket(family, socket.SOCK_STREAM)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.bind((host, candidate))
+            sock.listen(128)
+            sock.set_inheritable(True)
+            return sock
+        except OSError as failure:
+            sock.close()
+            error = failure
+    shown = port if port is not None else DEFAULT_PORT
+    raise UsageError(f"explore.port={shown}: cannot listen on {host}:{shown} ({error})")
+
+
+def serve(session: ExplorerSession) -> int:
+    """Run the web app until interrupted (Ctrl-C); the simulator process goes with it."""
+    import torch
+    import uvicorn
+
+    config: AppConfig = session.config
+    explore = config.explore
+    sock = bind(explore.host, explore.port)
+    # Selection is a few small matrix products: one thread leaves the other core to the
+    # live view's simulator.
+    torch.set_num_threads(1)
+    live = LiveSimulator(config)
+    try:
+        live.start()
+        app = create_app(session, live)
+        host, port = sock.getsockname()[:2]
+        shown = f"[{host}]" if ":" in host else host
+        print(f"designrl explorer: http://{shown}:{port}/  (Ctrl-C to stop)", flush=True)
+        if host not in ("127.0.0.1", "::1", "localhost"):
+            print(
+                f"warning: listening on {host}, reachable by other machines with no authentication",
+                file=sys.stderr,
+                flush=True,
+            )
+        server = uvicorn.Server(
+            uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2)
+        )
+        server.run(sockets=[sock])
+    finally:
+        live.close()
+        sock.close()
+    return 0

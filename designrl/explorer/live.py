@@ -1,0 +1,370 @@
+"""The live view: a worker process drives one design on one terrain and streams frames.
+
+The worker owns a headless PyBullet evaluator and renders every control step with
+TinyRenderer, paced to ``speed`` x real time. The web server never simulates, so it keeps
+answering slider changes while a robot drives. Jobs are numbered; the number of the job
+that should run sits in shared memory, and the worker checks it after every control step,
+so a newer slider position cancels the stale simulation within one step (tens of ms)
+instead of after its 150 steps. A worker that dies is started again and its job re-run.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import multiprocessing
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from multiprocessing.sharedctypes import Synchronized
+from typing import Any
+
+from designrl.config import AppConfig
+from designrl.sim import Evaluator
+from designrl.terrain import HeightMap
+
+log = logging.getLogger(__name__)
+
+IDLE, STARTING, RUNNING, DONE, CANCELLED, ERROR = (
+    "idle",
+    "starting",
+    "running",
+    "done",
+    "cancelled",
+    "error",
+)
+
+
+@dataclass(frozen=True)
+class LiveJob:
+    """Drive ``design`` on ``height_map`` for ``trials`` trials (seeds seed, seed+1, ...)."""
+
+    job: int
+    design: str
+    height_map: HeightMap
+    trials: int
+    seed: int
+
+
+class _StaleJobError(Exception):
+    """Raised inside the evaluator's step callback when a newer job has been asked for."""
+
+
+# -- the worker process --------------------------------------------------------------------
+def _worker_main(
+    config: AppConfig,
+    jobs: multiprocessing.Queue[LiveJob | None],
+    events: multiprocessing.Queue[tuple[Any, ...]],
+    wanted: Synchronized[int],
+) -> None:
+    """Runs in the spawned process: take the newest job, drive it, send frames and results."""
+    from designrl.factory import make_design_space, make_evaluator
+
+    space = make_design_space(config)
+    with make_evaluator(config, space) as evaluator:
+        events.put(("ready",))
+        while True:
+            job = jobs.get()
+            # Only the newest queued job matters; older ones were replaced before they ran.
+            with contextlib.suppress(queue.Empty):
+                while job is not None:
+                    job = jobs.get_nowait()
+            if job is None:
+                return
+            if job.job == wanted.value:
+                _drive(evaluator, config, job, events, wanted)
+
+
+def _drive(
+    evaluator: Evaluator,
+    config: AppConfig,
+    job: LiveJob,
+    events: multiprocessing.Queue[tuple[Any, ...]],
+    wanted: Synchronized[int],
+) -> None:
+    """Drive the job's trials, one rendered JPEG frame per control step."""
+    from designrl.explorer.images import jpeg
+    from designrl.render import camera_frame, colorize
+
+    width, height = config.explore.frame_size
+    period = config.sim.control_dt / config.explore.speed
+    design = evaluator.space.parse(job.design)
+    events.put(("started", job.job))
+    for trial in range(job.trials):
+        clock = time.perf_counter()
+
+        def on_step(body: int, step: int, distance: float, trial: int = trial) -> None:
+            nonlocal clock
+            if wanted.value != job.job:
+                raise _StaleJobError
+            if step == 0:
+                colorize(evaluator, body)
+                clock = time.perf_counter()
+            frame = jpeg(camera_frame(evaluator, body, width, height))
+            # Paced to real time x speed; behind schedule, frames go out as fast as they render.
+            delay = clock + (step + 1) * period - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            events.put(("frame", job.job, trial, step, distance, frame, time.time()))
+
+        try:
+            result = evaluator.evaluate(design, job.height_map, 1, job.seed + trial, on_step)
+        except _StaleJobError:
+            events.put(("cancelled", job.job))
+            return
+        outcome = result.trials[0]
+        events.put(("trial", job.job, trial, outcome.distance, outcome.failure))
+    events.put(("done", job.job))
+
+
+# -- the server side -----------------------------------------------------------------------
+@dataclass
+class LiveState:
+    """What the page shows of the live view; ``version`` grows with every change."""
+
+    version: int = 0
+    job: int = 0
+    design: str | None = None
+    state: str = IDLE
+    trial: int = 0
+    step: int = 0
+    steps: int = 0
+    distance: float = 0.0
+    trials: list[dict[str, Any]] = field(default_factory=list)
+    frame: bytes | None = None
+    frames: int = 0  # frames of this job so far
+    fps: float = 0.0  # frames per second the worker delivered over the last second
+    message: str = ""
+
+    def public(self) -> dict[str, Any]:
+        """Everything but the frame, as JSON."""
+        return {
+            "version": self.version,
+            "job": self.job,
+            "design": self.design,
+            "state": self.state,
+            "trial": self.trial,
+            "step": self.step,
+            "steps": self.steps,
+            "distance": round(self.distance, 3),
+            "trials": list(self.trials),
+            "frames": self.frames,
+            "fps": round(self.fps, 2),
+            "message": self.message,
+        }
+
+
+class ChangeNotifier:
+    """Wakes asyncio waiters (the event streams) from the thread that reads the worker."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._waiters: set[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = set()
+
+    def notify(self) -> None:
+        with self._lock:
+            waiters = list(self._waiters)
+        for loop, event in waiters:
+            with contextlib.suppress(RuntimeError):  # a loop that has closed
+                loop.call_soon_threadsafe(event.set)
+
+    async def wait(self, is_newer: Any, timeout: float) -> None:
+        """Return when ``is_newer()`` holds or ``timeout`` passes; registered before the
+        check, so a change between the two is never missed."""
+        event = asyncio.Event()
+        entry = (asyncio.get_running_loop(), event)
+        with self._lock:
+            self._waiters.add(entry)
+        try:
+            if not is_newer():
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(event.wait(), timeout)
+        finally:
+            with self._lock:
+                self._waiters.discard(entry)
+
+
+class LiveSimulator:
+    """Owns the worker process, hands it jobs, and keeps the latest frame and results."""
+
+    def __init__(self, config: AppConfig, start_timeout: float = 60.0) -> None:
+        self.config = config
+        self.start_timeout = start_timeout
+        self.notifier = ChangeNotifier()
+        self._context = multiprocessing.get_context("spawn")  # no fork of a torch process
+        self._wanted = self._context.Value("q", 0)
+        self._lock = threading.Lock()
+        self._state = LiveState(steps=config.sim.control_steps)
+        self._job: LiveJob | None = None
+        self._next_job = 0
+        self._frame_times: list[float] = []
+        self._closing = threading.Event()
+        self.restarts = 0
+        self._process: Any = None
+        self._jobs: Any = None
+        self._events: Any = None
+        self._reader: threading.Thread | None = None
+
+    # -- lifecycle -------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the worker and wait until its simulator is built."""
+        self._spawn()
+        self._reader = threading.Thread(target=self._read_events, name="live-view", daemon=True)
+        self._reader.start()
+
+    def _spawn(self) -> None:
+        self._jobs = self._context.Queue()
+        self._events = self._context.Queue()
+        self._process = self._context.Process(
+            target=_worker_main,
+            args=(self.config, self._jobs, self._events, self._wanted),
+            name="designrl-live-view",
+            daemon=True,
+        )
+        self._process.start()
+        deadline = time.monotonic() + self.start_timeout
+        while time.monotonic() < deadline:
+            try:
+                if self._events.get(timeout=0.2)[0] == "ready":
+                    return
+            except queue.Empty:
+                if not self._process.is_alive():
+                    break
+        raise RuntimeError(
+            f"the live-view simulator did not start (exit code {self._process.exitcode})"
+        )
+
+    @property
+    def pid(self) -> int | None:
+        return self._process.pid if self._process is not None else None
+
+    def close(self) -> None:
+        self._closing.set()
+        self._wanted.value = -1  # the running drive stops at its next control step
+        with contextlib.suppress(Exception):
+            self._jobs.put(None)
+        if self._process is not None:
+            self._process.join(timeout=3)
+            if self._process.is_alive():
+                self._process.kill()
+                self._process.join(timeout=3)
+        if self._reader is not None:
+            self._reader.join(timeout=3)
+
+    # -- jobs ------------------------------------------------------------------------
+    def submit(self, design: str, height_map: HeightMap, seed: int = 0) -> int:
+        """Drive ``design`` on ``height_map``, cancelling whatever runs now; returns the job."""
+        with self._lock:
+            self._next_job += 1
+            job = LiveJob(self._next_job, design, height_map, self.config.explore.trials, seed)
+            self._job = job
+            self._wanted.value = job.job
+            self._frame_times.clear()
+            self._update(
+                job=job.job,
+                design=design,
+                state=STARTING,
+                trial=0,
+                step=0,
+                distance=0.0,
+                trials=[],
+                frames=0,
+                fps=0.0,
+                message="",
+            )
+        self._jobs.put(job)
+        return job.job
+
+    def stop(self) -> None:
+        """Cancel the running job and leave the worker idle."""
+        with self._lock:
+            self._job = None
+            self._wanted.value = 0
+            if self._state.state in (STARTING, RUNNING):
+                self._update(state=CANCELLED)
+
+    @property
+    def version(self) -> int:
+        return self._state.version  # an int read: no lock needed to see whether it moved
+
+    async def wait_for_change(self, version: int, timeout: float) -> None:
+        """Return once the state's version differs from ``version``, or after ``timeout``."""
+        await self.notifier.wait(lambda: self._state.version != version, timeout)
+
+    def snapshot(self) -> tuple[LiveState, bytes | None]:
+        with self._lock:
+            state = LiveState(**{**self._state.__dict__, "trials": list(self._state.trials)})
+        return state, state.frame
+
+    def _update(self, **changes: Any) -> None:
+        """Apply changes under the lock (the caller holds it) and wake the streams."""
+        for key, value in changes.items():
+            setattr(self._state, key, value)
+        self._state.version += 1
+        self.notifier.notify()
+
+    # -- the reader thread -----------------------------------------------------------
+    def _read_events(self) -> None:
+        while not self._closing.is_set():
+            try:
+                event = self._events.get(timeout=0.5)
+            except queue.Empty:
+                if not self._process.is_alive() and not self._closing.is_set():
+                    self._restart()
+                continue
+            except (EOFError, OSError):
+                if self._closing.is_set():
+                    return
+                self._restart()
+                continue
+            with self._lock:
+                self._apply(event)
+
+    def _apply(self, event: tuple[Any, ...]) -> None:
+        kind, job = event[0], event[1] if len(event) > 1 else None
+        if job != self._state.job:
+            return  # from a job that has been replaced
+        if kind == "started":
+            self._update(state=RUNNING)
+        elif kind == "frame":
+            _, _, trial, step, distance, frame, sent = event
+            now = time.time()
+            self._frame_times = [t for t in self._frame_times if now - t < 1.0] + [sent]
+            self._update(
+                trial=trial,
+                step=step + 1,
+                distance=float(distance),
+                frame=frame,
+                frames=self._state.frames + 1,
+                fps=float(len(self._frame_times)),
+            )
+        elif kind == "trial":
+            _, _, trial, distance, failure = event
+            trials = [*self._state.trials, {"distance": round(distance, 3), "failure": failure}]
+            self._update(trials=trials)
+        elif kind == "done":
+            self._update(state=DONE)
+        elif kind == "cancelled":
+            self._update(state=CANCELLED)
+
+    def _restart(self) -> None:
+        """The worker died (killed, or PyBullet crashed): start another, re-run the job."""
+        code = self._process.exitcode
+        log.warning("live-view simulator exited with code %s; starting another", code)
+        self.restarts += 1
+        try:
+            self._spawn()
+        except RuntimeError as error:
+            with self._lock:
+                self._update(state=ERROR, message=str(error))
+            time.sleep(1.0)
+            return
+        with self._lock:
+            job = self._job
+            message = f"the simulator stopped (exit code {code}) and was restarted"
+            if job is not None:
+                self._update(state=STARTING, message=message, frames=0, trials=[])
+        if job is not None:
+            self._jobs.put(job)
