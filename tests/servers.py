@@ -13,11 +13,13 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.request
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 BIN = Path(sys.executable).parent
 # Ray treats the literal 127.0.0.1 as "this machine" and swaps in the external IP when a
@@ -51,6 +53,59 @@ def run_designrl(
         env=clean_env() if env is None else env,
         timeout=timeout,
     )
+
+
+@dataclass
+class Explorer:
+    """A running ``designrl explore``: its URL and process (its own process group)."""
+
+    url: str
+    process: subprocess.Popen[str]
+    errors: IO[str]  # its stderr, in a temporary file so a full pipe can never block it
+
+    def stderr(self) -> str:
+        self.errors.seek(0)
+        return self.errors.read()
+
+    def stop(self, timeout: float = 30) -> int:
+        """Ctrl-C, as a user stops it; returns the exit code."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+        try:
+            return self.process.wait(timeout=timeout)
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.process.pid, signal.SIGKILL)
+
+
+@contextlib.contextmanager
+def explorer(cwd: Path, *args: str, timeout: float = 120) -> Iterator[Explorer]:
+    """``designrl explore explore.port=0 ARGS`` in ``cwd``, stopped (and its whole process
+    group gone) afterwards."""
+    with tempfile.TemporaryFile("w+") as errors:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "designrl.cli", "explore", "explore.port=0", *args],
+            cwd=cwd,
+            stdout=subprocess.PIPE,
+            stderr=errors,
+            text=True,
+            env=clean_env(),
+            start_new_session=True,
+        )
+        app = Explorer("", process, errors)
+        try:
+            assert process.stdout is not None
+            # The first line is the URL, printed once the app listens; a hung start is killed.
+            watchdog = threading.Timer(timeout, process.kill)
+            watchdog.start()
+            line = process.stdout.readline()
+            watchdog.cancel()
+            if "http://" not in line:
+                raise RuntimeError(f"explorer did not start: {line!r} {app.stderr()[-2000:]}")
+            app.url = "http://" + line.split("http://", 1)[1].split()[0]
+            yield app
+        finally:
+            app.stop()
 
 
 def _wait_for(check, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]

@@ -55,6 +55,15 @@ CASES = [
     ("samples zero", ["select", "samples=0"], "samples=0: must be between 1 and 100000"),
     ("select mode", ["select", "mode=greedy"], "mode='greedy': allowed: sample, exhaustive"),
     ("evaluate checkpoint", ["evaluate", "checkpoint=nothere.pt"], "nothere.pt"),
+    ("explore gui", ["explore", "gui=qt"], "gui='qt': allowed: browser, pybullet"),
+    ("explore height", ["explore", "explore.height=0.5"], "explore.height=0.5: must lie in"),
+    ("explore range", ["explore", "explore.height_range=[0.2,0.1]"], "explore.height_range="),
+    ("explore port", ["explore", "explore.port=70000"], "explore.port=70000: must be between"),
+    ("explore speed", ["explore", "explore.speed=0"], "explore.speed=0.0: must be between"),
+    ("explore frame", ["explore", "explore.frame_size=[5]"], "explore.frame_size=[5]"),
+    ("explore checkpoint", ["explore", "checkpoint=truncated.pt"], "truncated.pt"),
+    ("explore pickled", ["explore", "checkpoint=pickled.pt"], "pickled.pt"),
+    ("explore design space", ["explore", "design_space=asymmetric"], "design space"),
     ("unknown bench", ["bench", "speed"], "unknown benchmark 'speed' (allowed:"),
     ("soak minutes", ["bench", "soak", "soak.minutes=0"], "soak.minutes=0.0: must be positive"),
     ("unknown command", ["fly"], "unknown command 'fly' (allowed:"),
@@ -136,4 +145,12 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(
 
 def test_the_matrix_covers_every_command_and_at_least_25_inputs() -> None:
     assert len(CASES) >= 25
-    assert {c[1][0] for c in CASES} >= {"simulate", "rank", "train", "select", "evaluate", "bench"}
+    assert {c[1][0] for c in CASES} >= {
+        "simulate",
+        "rank",
+        "train",
+        "select",
+        "evaluate",
+        "explore",
+        "bench",
+    }

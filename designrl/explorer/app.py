@@ -19,6 +19,7 @@ app keeps running):
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import logging
 import math
@@ -236,7 +237,14 @@ def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
         )
 
     async def health(request: Request) -> Response:
-        return JSONResponse({"ok": True, "simulator_pid": live.pid, "restarts": live.restarts})
+        return JSONResponse(
+            {
+                "ok": True,
+                "simulator_pid": live.pid,
+                "restarts": live.restarts,
+                "cancelled": live.cancelled,
+            }
+        )
 
     return Starlette(
         routes=[
@@ -302,7 +310,10 @@ def serve(session: ExplorerSession) -> int:
         server = uvicorn.Server(
             uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2)
         )
-        server.run(sockets=[sock])
+        # uvicorn shuts down on Ctrl-C, then raises it again: a stopped explorer is a success.
+        with contextlib.suppress(KeyboardInterrupt):
+            server.run(sockets=[sock])
+        print("designrl explorer stopped", flush=True)
     finally:
         live.close()
         sock.close()

@@ -31,6 +31,11 @@ CHROMIUM_ARGS = (
 )
 
 
+# Where the measured drags release the slider (fractions of its range): low and high in
+# turn, so every release changes the course and most change the top design.
+SLIDER_FRACTIONS = (0.1, 0.75, 0.2, 0.9, 0.3, 0.6)
+
+
 def chromium_path() -> str:
     for candidate in (
         os.environ.get("DESIGNRL_CHROMIUM"),
@@ -116,8 +121,7 @@ def measure(url: str, releases: int, fps_seconds: float) -> dict[str, Any]:
         low, high = (float(page.locator("#height").get_attribute(a) or 0) for a in ("min", "max"))
         records = []
         for index in range(releases):
-            # Alternate between the low and high halves so every release changes the course.
-            fraction = (0.1 + 0.3 * (index % 4) / 3) if index % 2 == 0 else (0.6 + 0.1 * (index % 4))
+            fraction = SLIDER_FRACTIONS[index % len(SLIDER_FRACTIONS)]
             records.append(drag_slider(page, "height", low + fraction * (high - low)))
         # The live view of the last release: frames counted by the page over fps_seconds.
         page.wait_for_function("explorerStats.liveState === 'running'", timeout=60_000)

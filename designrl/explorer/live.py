@@ -62,6 +62,7 @@ def _worker_main(
     """Runs in the spawned process: take the newest job, drive it, send frames and results."""
     from designrl.factory import make_design_space, make_evaluator
 
+    events.cancel_join_thread()  # frames nobody reads any more must not block the exit
     space = make_design_space(config)
     with make_evaluator(config, space) as evaluator:
         events.put(("ready",))
@@ -202,6 +203,7 @@ class LiveSimulator:
         self._frame_times: list[float] = []
         self._closing = threading.Event()
         self.restarts = 0
+        self.cancelled = 0  # drives the worker stopped early because a newer job replaced them
         self._process: Any = None
         self._jobs: Any = None
         self._events: Any = None
@@ -215,8 +217,14 @@ class LiveSimulator:
         self._reader.start()
 
     def _spawn(self) -> None:
+        for old in (self._jobs, self._events):
+            if old is not None:  # a dead worker's queues: nothing in them is needed
+                old.close()
         self._jobs = self._context.Queue()
         self._events = self._context.Queue()
+        # Jobs are disposable (a dead worker's job is submitted again): never let a job
+        # that no worker will read keep this process from exiting.
+        self._jobs.cancel_join_thread()
         self._process = self._context.Process(
             target=_worker_main,
             args=(self.config, self._jobs, self._events, self._wanted),
@@ -324,6 +332,8 @@ class LiveSimulator:
 
     def _apply(self, event: tuple[Any, ...]) -> None:
         kind, job = event[0], event[1] if len(event) > 1 else None
+        if kind == "cancelled":
+            self.cancelled += 1
         if job != self._state.job:
             return  # from a job that has been replaced
         if kind == "started":

@@ -272,6 +272,10 @@ function showLive(live, fps) {
 
 // -- uploads and networks ----------------------------------------------------------------
 async function upload(file) {
+  if (file.size > info.upload.max_mb * 1024 * 1024) {
+    showMessage(`${file.name}: ${(file.size / 1048576).toFixed(1)} MB is over the ${info.upload.max_mb} MB limit`);
+    return;
+  }
   const params = new URLSearchParams({
     name: file.name,
     cell_size: $("cell-size").value,

@@ -1,0 +1,403 @@
+"""The explorer's app end to end over HTTP: a real ``designrl explore`` process (uvicorn, the
+reference network, a spawned PyBullet worker), its JSON API, its event stream of rendered
+frames, bad input of every kind, a killed simulator, Ctrl-C, and the desktop mode's
+display check (and, under Xvfb, its window)."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import shutil
+import signal
+import socket
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from tests.servers import (
+    Explorer,
+    clean_env,
+    explorer,
+    is_loopback,
+    listening_addresses,
+    process_tree,
+    run_designrl,
+)
+
+pytestmark = pytest.mark.slow
+REQUIRE_SYSTEM_TOOLS = os.environ.get("DESIGNRL_REQUIRE_SYSTEM_TOOLS") == "1"
+
+
+def call(app: Explorer, path: str, body: Any = None, raw: bytes | None = None) -> tuple[int, Any]:
+    """POST (with a body) or GET ``path``; returns the status and the decoded JSON."""
+    data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
+    request = urllib.request.Request(app.url + path.lstrip("/"), data=data)
+    if body is not None:
+        request.add_header("Content-Type", "application/json")
+    try:
+        with urllib.request.urlopen(request, timeout=60) as response:
+            return response.status, json.loads(response.read())
+    except urllib.error.HTTPError as error:
+        return error.code, json.loads(error.read())
+
+
+def events(app: Explorer, timeout: float = 60) -> Iterator[dict[str, Any]]:
+    """The live view's server-sent events, decoded."""
+    with urllib.request.urlopen(app.url + "api/live", timeout=timeout) as stream:
+        for line in stream:
+            if line.startswith(b"data: "):
+                yield json.loads(line[6:])
+
+
+def select(app: Explorer, height: float, release: bool = True, **extra: Any) -> dict[str, Any]:
+    status, view = call(
+        app,
+        "api/select",
+        {"height": height, "density": 2.0, "seed": 0, "release": release, **extra},
+    )
+    assert status == 200, view
+    return view
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Explorer]:
+    folder = tmp_path_factory.mktemp("explore")
+    with explorer(folder, "explore.max_upload_mb=0.5", "explore.speed=2") as running:
+        yield running
+
+
+def test_the_app_serves_the_page_on_loopback_only(app: Explorer) -> None:
+    with urllib.request.urlopen(app.url, timeout=30) as response:
+        page = response.read().decode()
+    assert "designrl explorer" in page and "/static/explorer.js" in page
+    with urllib.request.urlopen(app.url + "static/explorer.js", timeout=30) as response:
+        assert b"explorerStats" in response.read()
+    addresses = listening_addresses(process_tree(app.process.pid))
+    assert addresses, "the app listens on nothing"
+    assert all(is_loopback(host) for host, _ in addresses), addresses
+
+
+def test_a_slider_position_gives_a_course_its_image_and_ranked_designs(app: Explorer) -> None:
+    low = select(app, 0.02, release=False)
+    again = select(app, 0.02, release=False)
+    high = select(app, 0.15, release=False)
+    assert low["designs"] == again["designs"] and low["heightmap"] == again["heightmap"]
+    for view, height in ((low, 0.02), (high, 0.15)):
+        estimates = [d["estimate"] for d in view["designs"]]
+        assert estimates == sorted(estimates, reverse=True) and len(estimates) >= 3
+        assert 0.25 * height <= view["terrain"]["max_height_m"] <= height + 1e-6
+        assert sum(d["count"] for d in view["designs"]) + view["invalid_samples"] <= 100
+        png = base64.b64decode(view["heightmap"].split(",", 1)[1])
+        assert Image.open(io.BytesIO(png)).size == (640, 160)  # 16 x 4 m, 2 px per 5 cm cell
+    # Same seed and density: the same blocks, taller; the picture changes with them.
+    assert low["heightmap"] != high["heightmap"]
+    assert "outside_training" in high["terrain"] and not high["terrain"]["outside_training"]
+    far = select(app, 0.19, release=False)
+    assert "height 0.190 m" in far["terrain"]["outside_training"][0]
+
+
+def test_a_release_drives_the_top_design_and_a_newer_one_cancels_it(app: Explorer) -> None:
+    first = select(app, 0.02)
+    job, design = first["live_job"], first["designs"][0]["design"]
+    steps = []
+    for event in events(app):
+        if event["job"] == job and event.get("image"):
+            assert event["design"] == design
+            frame = Image.open(io.BytesIO(base64.b64decode(event["image"].split(",", 1)[1])))
+            assert frame.size == (320, 240)
+            steps.append(event["step"])
+        if len(steps) >= 5:
+            break
+    assert steps == sorted(steps) and steps[-1] > steps[0]
+    _, before = call(app, "api/health")
+    second = select(app, 0.15)
+    assert second["live_job"] > job
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        _, health = call(app, "api/health")
+        if health["cancelled"] > before["cancelled"]:
+            break
+        time.sleep(0.1)
+    # The stale drive stopped mid-trial: at speed 2 its 150 steps would take 6 s.
+    assert health["cancelled"] > before["cancelled"]
+    for event in events(app):
+        assert event["job"] >= second["live_job"]
+        if event.get("image") and event["step"] >= 3:
+            assert event["design"] == second["designs"][0]["design"]
+            assert event["distance"] != 0.0
+            break
+
+
+def test_a_clicked_design_drives_on_the_released_terrain(app: Explorer) -> None:
+    select(app, 0.05)
+    status, answer = call(app, "api/simulate", {"design": "lwl"})
+    assert status == 200 and answer["design"] == "lwl"
+    for event in events(app):
+        if event["job"] == answer["live_job"] and event.get("image"):
+            assert event["design"] == "lwl"
+            break
+    status, _ = call(app, "api/stop", {})
+    assert status == 200
+
+
+BAD_REQUESTS = [
+    ("height too high", "api/select", {"height": 5, "density": 2, "seed": 0}, 400, "height=5"),
+    ("height negative", "api/select", {"height": -1, "density": 2, "seed": 0}, 400, "height=-1"),
+    ("density zero", "api/select", {"height": 0.1, "density": 0, "seed": 0}, 400, "density=0"),
+    ("seed fraction", "api/select", {"height": 0.1, "density": 2, "seed": 1.5}, 400, "seed=1.5"),
+    ("seed negative", "api/select", {"height": 0.1, "density": 2, "seed": -3}, 400, "seed=-3"),
+    ("height text", "api/select", {"height": "tall", "density": 2, "seed": 0}, 400, "'tall'"),
+    ("height bool", "api/select", {"height": True, "density": 2, "seed": 0}, 400, "height=True"),
+    ("height missing", "api/select", {"density": 2, "seed": 0}, 400, "height: missing"),
+    (
+        "release text",
+        "api/select",
+        {"height": 0.1, "density": 2, "seed": 0, "release": "y"},
+        400,
+        "release='y'",
+    ),
+    ("not an object", "api/select", [1, 2], 400, "must be a JSON object"),
+    ("unknown design", "api/simulate", {"design": "lxl"}, 400, "'x'"),
+    ("invalid design", "api/simulate", {"design": "nln"}, 400, "nln"),
+    ("design missing", "api/simulate", {}, 400, "design=None"),
+    ("checkpoint missing", "api/checkpoint", {"checkpoint": "/no/such.pt"}, 400, "/no/such.pt"),
+    ("checkpoint empty", "api/checkpoint", {"checkpoint": " "}, 400, "checkpoint"),
+]
+
+
+@pytest.mark.parametrize(
+    ("name", "path", "body", "status", "text"), BAD_REQUESTS, ids=[b[0] for b in BAD_REQUESTS]
+)
+def test_bad_requests_are_refused_by_name_and_the_app_keeps_running(
+    app: Explorer, name: str, path: str, body: Any, status: int, text: str
+) -> None:
+    code, answer = call(app, path, body)
+    assert code == status, answer
+    assert text in answer["error"], answer
+    assert call(app, "api/health")[0] == 200
+
+
+@pytest.mark.parametrize(
+    ("raw", "text"),
+    [(b"{not json", "not JSON"), (b'{"height": NaN, "density": 2, "seed": 0}', "NaN")],
+    ids=["broken", "nan"],
+)
+def test_malformed_json_is_refused(app: Explorer, raw: bytes, text: str) -> None:
+    code, answer = call(app, "api/select", raw=raw)
+    assert code == 400 and text in answer["error"], answer
+
+
+def _upload(app: Explorer, name: str, data: bytes, **params: str) -> tuple[int, Any]:
+    query = urllib.parse.urlencode({"name": name, **params})
+    return call(app, f"api/upload?{query}", raw=data)
+
+
+def test_an_uploaded_height_map_is_read_ranked_and_driven(app: Explorer) -> None:
+    grid = np.zeros((40, 200))
+    grid[:, 100:110] = 0.12  # a 12 cm wall across the course, 9 m ahead of the start
+    text = "\n".join(",".join(f"{v:.3f}" for v in row) for row in grid).encode()
+    code, view = _upload(app, "wall.csv", text, cell_size="0.1")
+    assert code == 200, view
+    assert view["terrain"]["source"] == "upload" and view["terrain"]["file"] == "wall.csv"
+    assert view["terrain"]["max_height_m"] == pytest.approx(0.12)
+    assert view["terrain"]["cells"] == [200, 40] and view["designs"] and view["live_job"]
+
+
+@pytest.mark.parametrize(
+    ("name", "data", "params", "status", "text"),
+    [
+        ("map.tif", b"II*\x00", {}, 400, "unknown format '.tif'"),
+        ("fake.png", b"this is not a PNG", {}, 400, "'fake.png': not a readable PNG"),
+        ("words.csv", b"low,high\nmid,flat\n", {}, 400, "'words.csv': not a numeric grid"),
+        ("inf.csv", b"0,0,0\n0,inf,0\n0,0,0\n", {}, 400, "non-finite heights"),
+        ("empty.npy", b"", {}, 400, "empty"),
+        ("line.csv", b"1,2,3\n", {}, 400, "is not a 2-D grid"),
+        ("scale.csv", b"0,0\n0,0\n", {"cell_size": "-1"}, 400, "cell_size=-1"),
+        ("scale.csv", b"0,0\n0,0\n", {"height_scale": "x"}, 400, "height_scale='x'"),
+        ("", b"0,0\n0,0\n", {}, 400, "name: missing"),
+    ],
+    ids=["format", "not-png", "words", "inf", "empty", "1d", "cell", "scale", "no-name"],
+)
+def test_a_bad_upload_is_refused_by_name(
+    app: Explorer, name: str, data: bytes, params: dict[str, str], status: int, text: str
+) -> None:
+    code, answer = _upload(app, name, data, **params)
+    assert code == status, answer
+    assert text in answer["error"], answer
+    assert select(app, 0.05, release=False)["designs"]
+
+
+def test_an_upload_over_the_limit_is_refused_before_its_body_is_read(app: Explorer) -> None:
+    """The headers announce 2 MB against the 0.5 MB limit: the answer comes at once, without
+    the app waiting for (or reading) the body."""
+    host, port = app.url.split("//", 1)[1].rstrip("/").split(":")
+    with socket.create_connection((host, int(port)), timeout=30) as connection:
+        connection.sendall(
+            b"POST /api/upload?name=big.csv HTTP/1.1\r\nHost: x\r\n"
+            b"Content-Length: 2000000\r\n\r\n0,0,0,0,"
+        )
+        answer = ""
+        while not answer.endswith("}"):
+            chunk = connection.recv(65536).decode()
+            if not chunk:
+                break
+            answer += chunk
+    assert answer.startswith("HTTP/1.1 413"), answer
+    assert "request body of 2000000 bytes is over 524288 bytes" in answer
+    assert select(app, 0.05, release=False)["designs"]
+
+
+def _checkpoint_with_other_grid(folder: Path) -> Path:
+    """The reference network's config with a 25 x 10 observation grid and a network of
+    that shape: a valid checkpoint, for another observation grid."""
+    from designrl.checkpoint import load_checkpoint, save_checkpoint
+    from designrl.model import QNetwork
+    from designrl.reference import reference_checkpoint
+
+    payload = load_checkpoint(reference_checkpoint())
+    config = json.loads(payload["config"])
+    config["train"]["terrain"]["observation"]["shape"] = [25, 10]
+    dqn = config["dqn"]
+    from designrl.design import DesignSpace
+    from designrl.inference import _space_from
+
+    space: DesignSpace = _space_from(config["design_space"])
+    network = QNetwork(
+        [25, 10],
+        space.state_size,
+        space.n_modules,
+        dqn["conv_channels"],
+        dqn["kernel_size"],
+        dqn["hidden_sizes"],
+    )
+    path = folder / "other_grid.pt"
+    save_checkpoint(
+        {**payload, "config": json.dumps(config), "network": network.state_dict()}, path
+    )
+    return path
+
+
+def test_a_mismatched_checkpoint_is_refused_and_the_current_one_kept(
+    app: Explorer, tmp_path: Path
+) -> None:
+    _, before = call(app, "api/info")
+    code, answer = call(
+        app, "api/checkpoint", {"checkpoint": str(_checkpoint_with_other_grid(tmp_path))}
+    )
+    assert code == 400 and "observation grid" in answer["error"], answer
+    assert call(app, "api/info")[1]["network"] == before["network"]
+    assert select(app, 0.05, release=False)["designs"]
+    from designrl.reference import reference_checkpoint
+
+    code, network = call(app, "api/checkpoint", {"checkpoint": str(reference_checkpoint())})
+    assert code == 200 and network["episodes"] > 0
+
+
+def test_a_mismatched_checkpoint_at_start_is_one_line_exit_2(tmp_path: Path) -> None:
+    path = _checkpoint_with_other_grid(tmp_path)
+    result = run_designrl(tmp_path, "explore", f"checkpoint={path}", timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1 and "observation grid" in result.stderr
+
+
+def test_a_killed_simulator_is_restarted_and_its_drive_resumed(app: Explorer) -> None:
+    view = select(app, 0.05)
+    _, health = call(app, "api/health")
+    os.kill(health["simulator_pid"], signal.SIGKILL)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        _, after = call(app, "api/health")
+        if after["restarts"] > health["restarts"]:
+            break
+        time.sleep(0.2)
+    assert after["restarts"] == health["restarts"] + 1
+    assert after["simulator_pid"] != health["simulator_pid"]
+    # The drive starts again in the new simulator and its frames arrive.
+    for event in events(app):
+        restarted = "restarted" in event["message"] and event["job"] == view["live_job"]
+        if restarted and event.get("image") and event["step"] >= 2:
+            break
+
+
+def test_ctrl_c_stops_the_app_and_its_simulator(tmp_path: Path) -> None:
+    with explorer(tmp_path) as running:
+        _, health = call(running, "api/health")
+        worker = health["simulator_pid"]
+        select(running, 0.1)  # a drive is running when the user stops the app
+        started = time.monotonic()
+        assert running.stop() == 0, running.stderr()
+        assert time.monotonic() - started < 10
+        assert "Traceback" not in running.stderr()
+    assert (
+        not Path(f"/proc/{worker}").exists()
+        or "zombie" in Path(f"/proc/{worker}/status").read_text()
+    )
+
+
+def test_a_busy_port_is_one_line_exit_2(tmp_path: Path) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        result = run_designrl(tmp_path, "explore", f"explore.port={port}", timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1 and f"explore.port={port}: cannot listen" in result.stderr
+
+
+def test_desktop_mode_without_a_display_is_one_line_exit_2(tmp_path: Path) -> None:
+    env = {k: v for k, v in clean_env().items() if k != "DISPLAY"}
+    result = run_designrl(tmp_path, "explore", "gui=pybullet", env=env, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1
+    assert "gui=pybullet needs a display and DISPLAY is not set" in result.stderr
+    result = run_designrl(tmp_path, "explore", "gui=pybullet", env={**env, "DISPLAY": ":97"})
+    assert result.returncode == 2 and "cannot open the display DISPLAY=':97'" in result.stderr
+
+
+def test_desktop_mode_opens_the_pybullet_window_with_the_same_selection(tmp_path: Path) -> None:
+    xvfb = shutil.which("xvfb-run")
+    if xvfb is None:
+        if REQUIRE_SYSTEM_TOOLS:
+            pytest.fail("xvfb-run is not installed (apt-get install xvfb)")
+        pytest.skip("xvfb-run is not installed (apt-get install xvfb)")
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [
+            xvfb,
+            "-a",
+            sys.executable,
+            "-m",
+            "designrl.cli",
+            "explore",
+            "gui=pybullet",
+            "explore.max_seconds=12",
+            "explore.speed=4",
+            "explore.height=0.12",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=clean_env(),
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    lines = [line for line in result.stdout.splitlines() if "driving" in line]
+    assert lines and lines[0].startswith("tallest block 0.120 m, density 2.00 /m2, seed 0: ")
+    driven = lines[0].rsplit("driving ", 1)[1]
+    # The window's selection is the page's: the same course, the same sampling tree.
+    with explorer(tmp_path) as running:
+        view = select(running, 0.12, release=False)
+    assert driven == view["designs"][0]["design"]
+    assert any(" trial 1: " in line for line in result.stdout.splitlines()), result.stdout
