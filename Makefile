@@ -7,7 +7,7 @@ PYTHON ?= python3
 # Elsewhere, point pip at a CPU wheel index (PIP_INDEX_URL) or set TORCH_SPEC.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: install run test lint bench clean
+.PHONY: install system-deps run test lint bench clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,8 +28,27 @@ lint: install
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# The explorer's browser test drives Debian's Chromium and its desktop-mode test opens
+# PyBullet's window under Xvfb (with Mesa's software OpenGL): installed here when missing (as root, with apt-get).
+# Elsewhere those two tests say what is missing and are skipped (CI sets
+# DESIGNRL_REQUIRE_SYSTEM_TOOLS=1, which makes them fail instead).
+system-deps:
+	@missing=""; \
+	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
+	command -v xvfb-run >/dev/null 2>&1 || missing="$$missing xvfb libgl1-mesa-dri"; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing$$missing with apt-get"; \
+	    export DEBIAN_FRONTEND=noninteractive; \
+	    apt-get install -y -qq $$missing >/dev/null 2>&1 || \
+	      { apt-get update -qq && apt-get install -y -qq $$missing >/dev/null; }; \
+	  else \
+	    echo "note:$$missing not installed: the browser and desktop tests will be skipped"; \
+	  fi; \
+	fi
+
 # The whole suite, slow end-to-end and physics tests included (CI runs this).
-test: lint
+test: lint system-deps
 	$(BIN)/pytest
 
 bench: install

@@ -31,7 +31,8 @@ commands:
   select     ranked designs for a terrain from a trained network: checkpoint=... terrain=high
   evaluate   the selector against exhaustive simulation (Table 1, held-out measures, baselines)
   explore    interactive explorer on http://127.0.0.1:8765/ [checkpoint=...] [gui=pybullet]
-  bench sim  time the simulator against bare PyBullet (prints JSON)
+  bench sim  time the simulator against bare PyBullet (prints JSON); also pipeline, learning,
+             select, soak, explore (the explorer in headless Chromium)
   urdf [DIR] write the URDF of every valid design (default: urdf/)
 
 Overrides are Hydra's: terrain=<flat|low|mid|high|random>, terrain.file=PATH, trials=N, ...
@@ -400,6 +401,7 @@ def run_reference(overrides: Sequence[str]) -> int:
 
 def run_bench(argv: Sequence[str]) -> int:
     from designrl import bench, soak
+    from designrl.explorer.benchmark import bench_explore
 
     benches: dict[str, Callable[[Any], dict[str, Any]]] = {
         "sim": bench.bench_sim,
@@ -407,6 +409,7 @@ def run_bench(argv: Sequence[str]) -> int:
         "learning": bench.bench_learning,
         "select": bench.bench_select,
         "soak": soak.bench_soak,
+        "explore": bench_explore,
     }
     if not argv or argv[0] not in benches:
         given = argv[0] if argv else "(none)"

@@ -31,3 +31,13 @@ def evaluator() -> Iterator[Evaluator]:
     config = load_config([])
     with make_evaluator(config, make_design_space(config)) as evaluator:
         yield evaluator
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    """Figures that tests measured on the way (not asserted), shown at the end of the run."""
+    from tests.test_explorer_browser import FIGURES
+
+    if FIGURES:
+        terminalreporter.section("figures measured by the tests")
+        for name, value in FIGURES.items():
+            terminalreporter.write_line(f"{name}: {value}")

@@ -86,6 +86,7 @@ function afterPaint() {
 }
 
 async function showView(view, startedAt) {
+  window.explorerLastView = view;
   const image = $("heightmap");
   image.src = view.heightmap;
   drawRanking(view);
@@ -136,8 +137,8 @@ function robotSketch(design) {
   const ns = "http://www.w3.org/2000/svg";
   const svg = document.createElementNS(ns, "svg");
   svg.setAttribute("viewBox", "-0.42 -0.3 0.84 0.6");
-  svg.setAttribute("width", "64");
-  svg.setAttribute("height", "40");
+  svg.setAttribute("width", "48");
+  svg.setAttribute("height", "30");
   const mounts = design.mounts.slice().sort(
     (a, b) => Math.atan2(-a.y, a.x) - Math.atan2(-b.y, b.x));
   const body = document.createElementNS(ns, "polygon");
@@ -197,8 +198,12 @@ function drawRanking(view) {
     track.appendChild(fill);
     const value = document.createElement("span");
     value.className = "value";
-    value.innerHTML = `${d.estimate.toFixed(2)} m<small>sampled ${d.count} of ${view.samples}</small>`;
-    row.append(rank, sketch, name, track, value);
+    value.textContent = `${d.estimate.toFixed(2)} m`;
+    const sampled = document.createElement("span");
+    sampled.className = "sampled";
+    sampled.textContent = `${d.count}/${view.samples} ×`;
+    sampled.title = `sampled ${d.count} times in ${view.samples} samples`;
+    row.append(rank, sketch, name, track, value, sampled);
     row.addEventListener("click", () => drive(d.design));
     return row;
   });

@@ -1,0 +1,89 @@
+"""``designrl bench explore``: the explorer's speed as a user meets it.
+
+Starts ``designrl explore`` as its own process (as a user runs it), drives the page in
+headless Chromium (slider drags released at low and high heights), and reads what the page
+measured itself: milliseconds from each release to the new ranking painted. Then the live
+view's frame rate as the page receives it, and the renderer's own rate at 320 x 240 with
+no pacing (physics, TinyRenderer and JPEG encoding of every control step).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+from designrl.config import AppConfig
+from designrl.errors import UsageError
+from designrl.explorer.browser import chromium_path, measure
+
+RELEASES = 30
+FPS_SECONDS = 6.0
+TARGET_MEDIAN_MS = 200.0
+TARGET_FPS = 10.0
+
+
+def render_capacity(config: AppConfig, design: str = "lwl") -> dict[str, float]:
+    """Frames per second of one unpaced trial rendered like the live view renders it."""
+    from designrl.explorer.images import jpeg
+    from designrl.factory import make_design_space, make_evaluator
+    from designrl.render import camera_frame, colorize
+    from designrl.terrain import make_height_map
+
+    width, height = config.explore.frame_size
+    space = make_design_space(config)
+    height_map = make_height_map(config.terrain)
+    render_s: list[float] = []
+    with make_evaluator(config, space) as evaluator:
+        evaluator.evaluate(space.parse(design), height_map, 1, 0)  # builds terrain and robot
+
+        def on_step(body: int, step: int, distance: float) -> None:
+            if step == 0:
+                colorize(evaluator, body)
+            started = time.perf_counter()
+            jpeg(camera_frame(evaluator, body, width, height))
+            render_s.append(time.perf_counter() - started)
+
+        started = time.perf_counter()
+        evaluator.evaluate(space.parse(design), height_map, 1, 0, on_step)
+        elapsed = time.perf_counter() - started
+    return {
+        "frames_per_s": round(len(render_s) / elapsed, 1),
+        "render_and_jpeg_ms": round(1000 * sum(render_s) / len(render_s), 2),
+        "frame_size": [width, height],
+    }
+
+
+def bench_explore(config: AppConfig) -> dict[str, Any]:
+    chromium_path()  # fail before starting anything when there is no browser
+    command = [sys.executable, "-m", "designrl.cli", "explore", "explore.port=0"]
+    if config.checkpoint:
+        command.append(f"checkpoint={config.checkpoint}")
+    app = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
+    try:
+        assert app.stdout is not None
+        watchdog = threading.Timer(120, app.kill)
+        watchdog.start()
+        line = app.stdout.readline()
+        watchdog.cancel()
+        if "http://" not in line:
+            raise UsageError(f"designrl explore did not start (exit code {app.poll()})")
+        url = "http://" + line.split("http://", 1)[1].split()[0]
+        figures = measure(url, RELEASES, FPS_SECONDS)
+    finally:
+        app.terminate()
+        app.wait(timeout=30)
+    capacity = render_capacity(config)
+    median = figures["release_to_ranking_ms"]["median"]
+    return {
+        **figures,
+        "target_median_ms": TARGET_MEDIAN_MS,
+        "median_met": median < TARGET_MEDIAN_MS,
+        "render_capacity": capacity,
+        "target_fps": TARGET_FPS,
+        "fps_met": figures["live_view_fps_in_page"] >= TARGET_FPS,
+    }
