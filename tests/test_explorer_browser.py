@@ -3,10 +3,10 @@ moves the height slider from low to high on a running ``designrl explore``.
 
 Checked: the height map shown changes; the top-ranked design changes the way exhaustive
 simulation of both courses (``designrl rank``) says it should; the live view advances
-before and after; and the page's own release-to-ranking times are reported at the end of
-the run (the figure is ``designrl bench explore``'s; this test only reports it). The
-screenshot goes to the test folder, and to ``$DESIGNRL_SCREENSHOT_DIR`` when set (the
-README's picture is made that way).
+before and after; a clicked design drives; a bad upload is a message on the page. The
+page's own release-to-ranking times are reported at the end of the run (the figure is
+``designrl bench explore``'s; this test only reports it). The screenshots go to the test
+folder, and to ``$DESIGNRL_SCREENSHOT_DIR`` when set (the README's pictures are made so).
 """
 
 from __future__ import annotations
@@ -111,6 +111,21 @@ def test_moving_the_height_slider_changes_map_ranking_and_live_view(tmp_path: Pa
         assert page.locator("#message").inner_text() == ""
 
         _screenshot(page, tmp_path, "explorer-high.png")
+
+        # A click on another design drives it; a bad upload is a message on the page.
+        other = page.locator(".bar-row").nth(2)
+        clicked = other.get_attribute("data-design")
+        other.click()
+        page.wait_for_function(
+            f"document.querySelector('#live-design').textContent === 'design {clicked}'",
+            timeout=30_000,
+        )
+        bad = tmp_path / "not-a-map.png"
+        bad.write_bytes(b"this is not a PNG")
+        page.locator("#upload-box summary").click()
+        page.locator("#upload").set_input_files(str(bad))
+        page.wait_for_function("document.querySelector('#message').textContent !== ''")
+        assert "'not-a-map.png': not a readable PNG" in page.locator("#message").inner_text()
 
         # A few more releases for the latency report.
         for index in range(10):
