@@ -61,9 +61,7 @@ def bench_explore(config: AppConfig) -> dict[str, Any]:
     command = [sys.executable, "-m", "designrl.cli", "explore", "explore.port=0"]
     if config.checkpoint:
         command.append(f"checkpoint={config.checkpoint}")
-    app = subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
-    )
+    app = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
     try:
         assert app.stdout is not None
         watchdog = threading.Timer(120, app.kill)
