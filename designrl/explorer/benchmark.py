@@ -25,7 +25,7 @@ TARGET_MEDIAN_MS = 200.0
 TARGET_FPS = 10.0
 
 
-def render_capacity(config: AppConfig, design: str = "lwl") -> dict[str, float]:
+def render_capacity(config: AppConfig, design: str = "lwl") -> dict[str, Any]:
     """Frames per second of one unpaced trial rendered like the live view renders it."""
     from designrl.explorer.images import jpeg
     from designrl.factory import make_design_space, make_evaluator
