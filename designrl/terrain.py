@@ -207,7 +207,13 @@ def _read_grid(path: Path, height_scale: float) -> np.ndarray:
                         f"limit of {MAX_FILE_CELLS} cells"
                     )
                 pixels = np.asarray(image.convert("L"), dtype=np.float64)
-        except (UnidentifiedImageError, OSError, SyntaxError) as error:
+        except (
+            UnidentifiedImageError,
+            OSError,
+            SyntaxError,
+            Image.DecompressionBombError,
+        ) as error:
+            # A decompression bomb: a tiny file whose header claims billions of pixels.
             raise UsageError(f"terrain file {path}: not a readable PNG image ({error})") from None
         return pixels / 255.0 * height_scale
     text = path.read_text(errors="replace")

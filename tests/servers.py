@@ -13,7 +13,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -82,27 +81,14 @@ class Explorer:
 def explorer(cwd: Path, *args: str, timeout: float = 120) -> Iterator[Explorer]:
     """``designrl explore explore.port=0 ARGS`` in ``cwd``, stopped (and its whole process
     group gone) afterwards."""
+    from designrl.explorer.process import start_explorer
+
     with tempfile.TemporaryFile("w+") as errors:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "designrl.cli", "explore", "explore.port=0", *args],
-            cwd=cwd,
-            stdout=subprocess.PIPE,
-            stderr=errors,
-            text=True,
-            env=clean_env(),
-            start_new_session=True,
-        )
-        app = Explorer("", process, errors)
+        process, url = start_explorer(list(args), cwd, clean_env(), errors, timeout)
+        app = Explorer(url or "", process, errors)
         try:
-            assert process.stdout is not None
-            # The first line is the URL, printed once the app listens; a hung start is killed.
-            watchdog = threading.Timer(timeout, process.kill)
-            watchdog.start()
-            line = process.stdout.readline()
-            watchdog.cancel()
-            if "http://" not in line:
-                raise RuntimeError(f"explorer did not start: {line!r} {app.stderr()[-2000:]}")
-            app.url = "http://" + line.split("http://", 1)[1].split()[0]
+            if url is None:
+                raise RuntimeError(f"explorer did not start: {app.stderr()[-2000:]}")
             yield app
         finally:
             app.stop()

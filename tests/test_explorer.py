@@ -38,12 +38,23 @@ pytestmark = pytest.mark.slow
 REQUIRE_SYSTEM_TOOLS = os.environ.get("DESIGNRL_REQUIRE_SYSTEM_TOOLS") == "1"
 
 
-def call(app: Explorer, path: str, body: Any = None, raw: bytes | None = None) -> tuple[int, Any]:
-    """POST (with a body) or GET ``path``; returns the status and the decoded JSON."""
+def call(
+    app: Explorer,
+    path: str,
+    body: Any = None,
+    raw: bytes | None = None,
+    headers: dict[str, str] | None = None,
+) -> tuple[int, Any]:
+    """POST (with a body) or GET ``path``, as the page sends it (JSON, or for raw bodies the
+    upload header); returns the status and the decoded JSON."""
     data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
     request = urllib.request.Request(app.url + path.lstrip("/"), data=data)
     if body is not None:
         request.add_header("Content-Type", "application/json")
+    elif raw is not None:
+        request.add_header("X-Designrl", "1")
+    for key, value in (headers or {}).items():
+        request.add_header(key, value)
     try:
         with urllib.request.urlopen(request, timeout=60) as response:
             return response.status, json.loads(response.read())
@@ -51,10 +62,14 @@ def call(app: Explorer, path: str, body: Any = None, raw: bytes | None = None) -
         return error.code, json.loads(error.read())
 
 
-def events(app: Explorer, timeout: float = 60) -> Iterator[dict[str, Any]]:
-    """The live view's server-sent events, decoded."""
-    with urllib.request.urlopen(app.url + "api/live", timeout=timeout) as stream:
+def events(app: Explorer, within_s: float = 90) -> Iterator[dict[str, Any]]:
+    """The live view's server-sent events, decoded; the test fails if the loop reading them
+    has not stopped within ``within_s`` (keepalives would otherwise keep it waiting)."""
+    deadline = time.monotonic() + within_s
+    with urllib.request.urlopen(app.url + "api/live", timeout=within_s) as stream:
         for line in stream:
+            if time.monotonic() > deadline:
+                pytest.fail(f"the event the test waits for did not come within {within_s} s")
             if line.startswith(b"data: "):
                 yield json.loads(line[6:])
 
@@ -128,8 +143,11 @@ def test_a_release_drives_the_top_design_and_a_newer_one_cancels_it(app: Explore
         if health["cancelled"] > before["cancelled"]:
             break
         time.sleep(0.1)
-    # The stale drive stopped mid-trial: at speed 2 its 150 steps would take 6 s.
+    # The stale drive stopped in its first trial, a few steps after the last frame seen,
+    # not at the end of its 150 steps.
     assert health["cancelled"] > before["cancelled"]
+    assert health["last_cancel"]["job"] == job and health["last_cancel"]["trial"] == 0
+    assert steps[-1] <= health["last_cancel"]["step"] < 100, health["last_cancel"]
     for event in events(app):
         assert event["job"] >= second["live_job"]
         if event.get("image") and event["step"] >= 3:
@@ -148,6 +166,32 @@ def test_a_clicked_design_drives_on_the_released_terrain(app: Explorer) -> None:
             break
     status, _ = call(app, "api/stop", {})
     assert status == 200
+    # What the worker sent before it stopped is not shown after the stop.
+    for _ in range(2):
+        time.sleep(0.5)
+        for event in events(app):
+            assert event["state"] == "cancelled" and event["job"] == answer["live_job"]
+            break
+
+
+def test_concurrent_releases_leave_the_newest_one_driving(app: Explorer) -> None:
+    """Releases racing each other (slow new courses against quick ones): the live view ends
+    up on the release that arrived last among those that started a drive."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    heights = [0.01 + 0.011 * i for i in range(12)]
+    with ThreadPoolExecutor(6) as pool:
+        views = list(pool.map(lambda h: select(app, h, seed=7), heights))
+    jobs = [v["live_job"] for v in views if v["live_job"] is not None]
+    newest = max(jobs)
+    driving = next(v for v in views if v["live_job"] == newest)
+    for event in events(app):
+        assert event["job"] == newest, (event["job"], jobs)
+        if event.get("image"):
+            assert event["design"] == driving["designs"][0]["design"]
+            break
+    status, answer = call(app, "api/simulate", {"design": "www"})
+    assert status == 200 and answer["live_job"] > newest
 
 
 BAD_REQUESTS = [
@@ -172,6 +216,10 @@ BAD_REQUESTS = [
     ("design missing", "api/simulate", {}, 400, "design=None"),
     ("checkpoint missing", "api/checkpoint", {"checkpoint": "/no/such.pt"}, 400, "/no/such.pt"),
     ("checkpoint empty", "api/checkpoint", {"checkpoint": " "}, 400, "checkpoint"),
+    ("checkpoint run id", "api/checkpoint", {"checkpoint": "abc123"}, 400, "no such file"),
+    ("checkpoint model", "api/checkpoint", {"checkpoint": "models:/m/1"}, 400, "no such file"),
+    ("huge integer", "api/select", {"height": 10**400, "density": 2, "seed": 0}, 400, "range"),
+    ("huge seed", "api/select", {"height": 0.1, "density": 2, "seed": 10**30}, 400, "range"),
 ]
 
 
@@ -189,12 +237,63 @@ def test_bad_requests_are_refused_by_name_and_the_app_keeps_running(
 
 @pytest.mark.parametrize(
     ("raw", "text"),
-    [(b"{not json", "not JSON"), (b'{"height": NaN, "density": 2, "seed": 0}', "NaN")],
-    ids=["broken", "nan"],
+    [
+        (b"{not json", "not JSON"),
+        (b'{"height": NaN, "density": 2, "seed": 0}', "NaN"),
+        (b"[" * 30_000 + b"]" * 30_000, "nested too deeply"),
+    ],
+    ids=["broken", "nan", "nested"],
 )
 def test_malformed_json_is_refused(app: Explorer, raw: bytes, text: str) -> None:
-    code, answer = call(app, "api/select", raw=raw)
+    code, answer = call(app, "api/select", raw=raw, headers={"Content-Type": "application/json"})
     assert code == 400 and text in answer["error"], answer
+
+
+@pytest.mark.parametrize(
+    ("headers", "status", "text"),
+    [
+        ({"Origin": "http://evil.example"}, 403, "http://evil.example are not allowed"),
+        ({"Sec-Fetch-Site": "cross-site"}, 403, "cross-site requests are not allowed"),
+        ({"Content-Type": "text/plain"}, 415, "content type 'text/plain'"),
+    ],
+    ids=["foreign-origin", "cross-site", "simple-request"],
+)
+def test_requests_from_other_sites_are_refused(
+    app: Explorer, headers: dict[str, str], status: int, text: str
+) -> None:
+    """A page elsewhere can send simple POSTs to 127.0.0.1; none of them changes anything."""
+    body = json.dumps({"height": 0.1, "density": 2, "seed": 0}).encode()
+    code, answer = call(app, "api/select", raw=body, headers={**headers, "X-Designrl": "0"})
+    assert code == status and text in answer["error"], answer
+    assert call(app, "api/stop", raw=b"{}", headers={**headers, "X-Designrl": "0"})[0] == status
+
+
+def test_a_foreign_host_name_is_refused(app: Explorer) -> None:
+    """DNS rebinding: another name pointed at 127.0.0.1 reaches the app but is refused."""
+    request = urllib.request.Request(app.url + "api/info", headers={"Host": "evil.example"})
+    with pytest.raises(urllib.error.HTTPError) as refused:
+        urllib.request.urlopen(request, timeout=30)
+    assert refused.value.code == 400
+    assert call(app, "api/info")[0] == 200
+
+
+def _bomb_png() -> bytes:
+    """A PNG of a few dozen bytes whose header claims 20000 x 20000 pixels."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = zlib.crc32(kind + data)
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
+
+    header = struct.pack(">IIBBBBB", 20000, 20000, 8, 0, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IEND", b"")
+
+
+def _npy(array: np.ndarray) -> bytes:
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
 
 
 def _upload(app: Explorer, name: str, data: bytes, **params: str) -> tuple[int, Any]:
@@ -211,6 +310,10 @@ def test_an_uploaded_height_map_is_read_ranked_and_driven(app: Explorer) -> None
     assert view["terrain"]["source"] == "upload" and view["terrain"]["file"] == "wall.csv"
     assert view["terrain"]["max_height_m"] == pytest.approx(0.12)
     assert view["terrain"]["cells"] == [200, 40] and view["designs"] and view["live_job"]
+    for event in events(app):
+        if event["job"] == view["live_job"] and event.get("image") and event["step"] >= 2:
+            assert event["design"] == view["designs"][0]["design"]
+            break
 
 
 @pytest.mark.parametrize(
@@ -223,10 +326,26 @@ def test_an_uploaded_height_map_is_read_ranked_and_driven(app: Explorer) -> None
         ("empty.npy", b"", {}, 400, "empty"),
         ("line.csv", b"1,2,3\n", {}, 400, "is not a 2-D grid"),
         ("scale.csv", b"0,0\n0,0\n", {"cell_size": "-1"}, 400, "cell_size=-1"),
+        ("scale.csv", b"0,0\n0,0\n", {"cell_size": "1e308"}, 400, "cell_size=1e+308"),
         ("scale.csv", b"0,0\n0,0\n", {"height_scale": "x"}, 400, "height_scale='x'"),
+        ("bomb.png", _bomb_png(), {}, 400, "'bomb.png': not a readable PNG"),
+        ("wide.npy", _npy(np.zeros((600, 600), np.uint8)), {}, 400, "360000 cells; the"),
         ("", b"0,0\n0,0\n", {}, 400, "name: missing"),
     ],
-    ids=["format", "not-png", "words", "inf", "empty", "1d", "cell", "scale", "no-name"],
+    ids=[
+        "format",
+        "not-png",
+        "words",
+        "inf",
+        "empty",
+        "1d",
+        "cell",
+        "cell-huge",
+        "scale",
+        "bomb",
+        "too-many-cells",
+        "no-name",
+    ],
 )
 def test_a_bad_upload_is_refused_by_name(
     app: Explorer, name: str, data: bytes, params: dict[str, str], status: int, text: str
@@ -243,7 +362,7 @@ def test_an_upload_over_the_limit_is_refused_before_its_body_is_read(app: Explor
     host, port = app.url.split("//", 1)[1].rstrip("/").split(":")
     with socket.create_connection((host, int(port)), timeout=30) as connection:
         connection.sendall(
-            b"POST /api/upload?name=big.csv HTTP/1.1\r\nHost: x\r\n"
+            b"POST /api/upload?name=big.csv HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Designrl: 1\r\n"
             b"Content-Length: 2000000\r\n\r\n0,0,0,0,"
         )
         answer = ""
@@ -329,19 +448,42 @@ def test_a_killed_simulator_is_restarted_and_its_drive_resumed(app: Explorer) ->
             break
 
 
-def test_ctrl_c_stops_the_app_and_its_simulator(tmp_path: Path) -> None:
+def _gone(pid: int) -> bool:
+    """No such process, or only its exit status left (this container's PID 1 may not reap)."""
+    try:
+        return "zombie" in Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return True
+
+
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "term"])
+def test_stopping_the_app_stops_its_simulator(tmp_path: Path, stop_signal: int) -> None:
     with explorer(tmp_path) as running:
         _, health = call(running, "api/health")
         worker = health["simulator_pid"]
         select(running, 0.1)  # a drive is running when the user stops the app
         started = time.monotonic()
-        assert running.stop() == 0, running.stderr()
+        running.process.send_signal(stop_signal)
+        assert running.process.wait(timeout=30) == 0, running.stderr()
         assert time.monotonic() - started < 10
+        # Checked before the harness kills the process group: the app itself ended it.
+        deadline = time.monotonic() + 5
+        while not _gone(worker) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _gone(worker), "the simulator outlived the app"
         assert "Traceback" not in running.stderr()
-    assert (
-        not Path(f"/proc/{worker}").exists()
-        or "zombie" in Path(f"/proc/{worker}/status").read_text()
-    )
+
+
+def test_a_simulator_whose_app_was_killed_exits_by_itself(tmp_path: Path) -> None:
+    """SIGKILL leaves the app no chance to clean up; the orphaned simulator notices."""
+    with explorer(tmp_path) as running:
+        worker = call(running, "api/health")[1]["simulator_pid"]
+        os.kill(running.process.pid, signal.SIGKILL)
+        running.process.wait(timeout=30)
+        deadline = time.monotonic() + 10
+        while not _gone(worker) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _gone(worker), "the orphaned simulator is still running"
 
 
 def test_a_busy_port_is_one_line_exit_2(tmp_path: Path) -> None:
@@ -351,7 +493,8 @@ def test_a_busy_port_is_one_line_exit_2(tmp_path: Path) -> None:
         port = taken.getsockname()[1]
         result = run_designrl(tmp_path, "explore", f"explore.port={port}", timeout=120)
     assert result.returncode == 2, result.stderr
-    assert result.stderr.count("\n") == 1 and f"explore.port={port}: cannot listen" in result.stderr
+    assert result.stderr.count("\n") == 1
+    assert f"explore.host='127.0.0.1', explore.port={port}: cannot listen" in result.stderr
 
 
 def test_desktop_mode_without_a_display_is_one_line_exit_2(tmp_path: Path) -> None:
@@ -382,7 +525,7 @@ def test_desktop_mode_opens_the_pybullet_window_with_the_same_selection(tmp_path
             "designrl.cli",
             "explore",
             "gui=pybullet",
-            "explore.max_seconds=12",
+            "explore.max_seconds=25",
             "explore.speed=4",
             "explore.height=0.12",
         ],

@@ -20,17 +20,22 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import itertools
 import json
 import logging
 import math
+import signal
 import socket
 import sys
+import threading
 from collections.abc import AsyncIterator, Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
+from starlette.middleware import Middleware
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from starlette.routing import Mount, Route
@@ -100,10 +105,12 @@ async def _json_object(request: Request) -> dict[str, Any]:
     body = await _read_body(request, MAX_JSON_BYTES)
     try:
         payload = json.loads(body or b"{}", parse_constant=_reject_constant)
+    except UsageError:
+        raise
     except (ValueError, UnicodeDecodeError) as error:
-        if isinstance(error, UsageError):
-            raise
         raise UsageError(f"request body is not JSON ({error})") from None
+    except RecursionError:
+        raise UsageError("request body is nested too deeply") from None
     if not isinstance(payload, dict):
         raise UsageError(f"request body must be a JSON object, not {type(payload).__name__}")
     return payload
@@ -122,17 +129,61 @@ def _query_number(request: Request, key: str, default: float) -> float:
     return value
 
 
-def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
-    config = session.config
-    upload_limit = int(config.explore.max_upload_mb * 1024 * 1024)
+def _same_origin_only(request: Request) -> None:
+    """Only the explorer's own page may change its state.
 
-    def start_live(terrain: Terrain, view: dict[str, Any], seed: int) -> None:
-        """The released terrain's top design starts driving, replacing the stale run."""
-        if view["designs"]:
-            view["live_job"] = live.submit(view["designs"][0]["design"], terrain.height_map, seed)
-        else:
-            live.stop()
-            view["live_job"] = None
+    The app has no login, and a web page from anywhere can send simple POST requests to
+    127.0.0.1. A JSON content type (or, for uploads, the ``X-Designrl`` header) cannot be
+    sent cross-site without a CORS preflight, which this app never grants; a foreign
+    ``Origin`` is refused too.
+    """
+    origin = request.headers.get("origin")
+    host = request.headers.get("host", "")
+    if origin is not None and origin.split("://", 1)[-1] != host:
+        raise ApiError(403, f"requests from {origin} are not allowed (only this app's page)")
+    if request.headers.get("sec-fetch-site") == "cross-site":
+        raise ApiError(403, "cross-site requests are not allowed (only this app's page)")
+    kind = request.headers.get("content-type", "").split(";", 1)[0].strip().lower()
+    if kind != "application/json" and request.headers.get("x-designrl") != "1":
+        raise ApiError(
+            415,
+            f"content type {kind or '(none)'!r}: send application/json (uploads: X-Designrl: 1)",
+        )
+
+
+def create_app(
+    session: ExplorerSession, live: LiveSimulator, allowed_hosts: list[str] | None = None
+) -> Starlette:
+    """The app; ``allowed_hosts`` are the host names requests may name (default: loopback
+    names, plus the configured host)."""
+    config = session.config
+    allowed_hosts = allowed_hosts or ["127.0.0.1", "localhost", "::1", config.explore.host]
+    upload_limit = int(config.explore.max_upload_mb * 1024 * 1024)
+    # Releases start the live view in the order they arrived, whatever order their course
+    # generation finishes in: a slow older release never replaces a newer one.
+    order_lock = threading.Lock()
+    arrivals = itertools.count(1)
+    started = [0]
+
+    def arrival() -> int:
+        with order_lock:
+            return next(arrivals)
+
+    def start_live(terrain: Terrain, design: str | None, seed: int, number: int) -> int | None:
+        """Drive ``design`` on ``terrain`` (the released one becomes the current terrain),
+        replacing the stale run; returns the job, or None when a newer request drives."""
+        with order_lock:
+            if number < started[0]:
+                return None
+            started[0] = number
+            session.make_current(terrain)
+            if design is None:
+                live.stop()
+                return None
+            return live.submit(design, terrain.height_map, seed)
+
+    def top(view: dict[str, Any]) -> str | None:
+        return str(view["designs"][0]["design"]) if view["designs"] else None
 
     async def index(request: Request) -> Response:
         return FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
@@ -143,6 +194,8 @@ def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
 
     @_api
     async def select(request: Request) -> Response:
+        _same_origin_only(request)
+        number = arrival()
         payload = await _json_object(request)
         controls = parse_controls(payload, config.explore)
         release = payload.get("release", True)
@@ -151,9 +204,9 @@ def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
 
         def work() -> dict[str, Any]:
             terrain = session.generated(controls)
-            view = session.select(terrain, controls.seed, release)
+            view = session.select(terrain, controls.seed)
             if release:
-                start_live(terrain, view, controls.seed)
+                view["live_job"] = start_live(terrain, top(view), controls.seed, number)
             return view
 
         view = await run_in_threadpool(work)
@@ -162,6 +215,8 @@ def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
 
     @_api
     async def upload(request: Request) -> Response:
+        _same_origin_only(request)
+        number = arrival()
         name = request.query_params.get("name", "")
         if not name:
             raise UsageError("name: missing (the uploaded file's name, for its format)")
@@ -172,14 +227,16 @@ def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
 
         def work() -> dict[str, Any]:
             terrain = session.uploaded(name, data, cell_size, height_scale)
-            view = session.select(terrain, config.seed, True)
-            start_live(terrain, view, config.seed)
+            view = session.select(terrain, config.seed)
+            view["live_job"] = start_live(terrain, top(view), config.seed, number)
             return view
 
         return JSONResponse(await run_in_threadpool(work))
 
     @_api
     async def simulate(request: Request) -> Response:
+        _same_origin_only(request)
+        number = arrival()
         payload = await _json_object(request)
         text = payload.get("design")
         if not isinstance(text, str):
@@ -191,16 +248,18 @@ def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
         terrain = session.current
         if terrain is None:
             raise ApiError(409, "no terrain yet: move a slider or upload a height map first")
-        job = live.submit(str(design), terrain.height_map, config.seed)
+        job = start_live(terrain, str(design), config.seed, number)
         return JSONResponse({"live_job": job, "design": str(design)})
 
     @_api
     async def stop(request: Request) -> Response:
+        _same_origin_only(request)
         live.stop()
         return JSONResponse({"stopped": True})
 
     @_api
     async def checkpoint(request: Request) -> Response:
+        _same_origin_only(request)
         payload = await _json_object(request)
         source = payload.get("checkpoint")
         if not isinstance(source, str):
@@ -243,10 +302,14 @@ def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
                 "simulator_pid": live.pid,
                 "restarts": live.restarts,
                 "cancelled": live.cancelled,
+                "last_cancel": live.last_cancel,
             }
         )
 
     return Starlette(
+        # Answers only to the names this app is reached by: a DNS-rebinding page that
+        # points its own name at 127.0.0.1 is refused.
+        middleware=[Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)],
         routes=[
             Route("/", index),
             Route("/api/health", health),
@@ -259,7 +322,7 @@ def create_app(session: ExplorerSession, live: LiveSimulator) -> Starlette:
             Route("/api/live", live_events),
             Route("/api/live/frame.jpg", live_frame),
             Mount("/static", StaticFiles(directory=STATIC_DIR), name="static"),
-        ]
+        ],
     )
 
 
@@ -280,7 +343,11 @@ def bind(host: str, port: int | None) -> socket.socket:
             sock.close()
             error = failure
     shown = port if port is not None else DEFAULT_PORT
-    raise UsageError(f"explore.port={shown}: cannot listen on {host}:{shown} ({error})")
+    raise UsageError(f"explore.host={host!r}, explore.port={shown}: cannot listen there ({error})")
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
 
 
 def serve(session: ExplorerSession) -> int:
@@ -310,7 +377,9 @@ def serve(session: ExplorerSession) -> int:
         server = uvicorn.Server(
             uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2)
         )
-        # uvicorn shuts down on Ctrl-C, then raises it again: a stopped explorer is a success.
+        # uvicorn shuts down on Ctrl-C or SIGTERM, then raises the signal again. As
+        # KeyboardInterrupt both end here, so the simulator is always stopped with the app.
+        signal.signal(signal.SIGTERM, _interrupt)
         with contextlib.suppress(KeyboardInterrupt):
             server.run(sockets=[sock])
         print("designrl explorer stopped", flush=True)

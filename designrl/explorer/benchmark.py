@@ -1,25 +1,24 @@
 """``designrl bench explore``: the explorer's speed as a user meets it.
 
 Starts ``designrl explore`` as its own process (as a user runs it), drives the page in
-headless Chromium (slider drags released at low and high heights), and reads what the page
-measured itself: milliseconds from each release to the new ranking painted. Then the live
+headless Chromium (drags of the height slider, then of the density slider, each released at
+a position not used before), and reads what the page measured itself: milliseconds from each
+release to the new ranking painted. Then the live
 view's frame rate as the page receives it, and the renderer's own rate at 320 x 240 with
 no pacing (physics, TinyRenderer and JPEG encoding of every control step).
 """
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import threading
 import time
 from typing import Any
 
 from designrl.config import AppConfig
 from designrl.errors import UsageError
 from designrl.explorer.browser import chromium_path, measure
+from designrl.explorer.process import start_explorer
 
-RELEASES = 30
+RELEASES = 20  # per slider
 FPS_SECONDS = 6.0
 TARGET_MEDIAN_MS = 200.0
 TARGET_FPS = 10.0
@@ -58,25 +57,17 @@ def render_capacity(config: AppConfig, design: str = "lwl") -> dict[str, Any]:
 
 def bench_explore(config: AppConfig) -> dict[str, Any]:
     chromium_path()  # fail before starting anything when there is no browser
-    command = [sys.executable, "-m", "designrl.cli", "explore", "explore.port=0"]
-    if config.checkpoint:
-        command.append(f"checkpoint={config.checkpoint}")
-    app = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
+    args = [f"checkpoint={config.checkpoint}"] if config.checkpoint else []
+    app, url = start_explorer(args)
     try:
-        assert app.stdout is not None
-        watchdog = threading.Timer(120, app.kill)
-        watchdog.start()
-        line = app.stdout.readline()
-        watchdog.cancel()
-        if "http://" not in line:
+        if url is None:
             raise UsageError(f"designrl explore did not start (exit code {app.poll()})")
-        url = "http://" + line.split("http://", 1)[1].split()[0]
         figures = measure(url, RELEASES, FPS_SECONDS)
     finally:
-        app.terminate()
+        app.terminate()  # SIGTERM: the app stops its simulator and exits
         app.wait(timeout=30)
     capacity = render_capacity(config)
-    median = figures["release_to_ranking_ms"]["median"]
+    median = figures["all_releases_ms"]["median"]
     return {
         **figures,
         "target_median_ms": TARGET_MEDIAN_MS,

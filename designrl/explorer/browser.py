@@ -11,10 +11,11 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import statistics
 import time
 from collections.abc import Iterator
 from typing import Any
+
+import numpy as np
 
 from designrl.errors import UsageError
 
@@ -31,9 +32,12 @@ CHROMIUM_ARGS = (
 )
 
 
-# Where the measured drags release the slider (fractions of its range): low and high in
-# turn, so every release changes the course and most change the top design.
-SLIDER_FRACTIONS = (0.1, 0.75, 0.2, 0.9, 0.3, 0.6)
+def release_fractions(count: int) -> list[float]:
+    """Where the measured drags release a slider (fractions of its range): a low and a high
+    position in turn, no position twice, so every release asks for a course not made yet."""
+    lows = [0.02 + 0.42 * i / max(1, count // 2) for i in range((count + 1) // 2)]
+    highs = [0.98 - 0.42 * i / max(1, count // 2) for i in range(count // 2)]
+    return [lows[i // 2] if i % 2 == 0 else highs[i // 2] for i in range(count)]
 
 
 def chromium_path() -> str:
@@ -105,24 +109,40 @@ def wait_for_live(page: Any, job_at_least: int, step_at_least: int, timeout_s: f
 
 
 def summary(values: list[float]) -> dict[str, float]:
-    ordered = sorted(values)
     return {
-        "median": round(statistics.median(ordered), 1),
-        "p90": round(ordered[min(len(ordered) - 1, int(0.9 * len(ordered)))], 1),
-        "max": round(ordered[-1], 1),
-        "n": len(ordered),
+        "median": round(float(np.median(values)), 1),
+        "p90": round(float(np.percentile(values, 90)), 1),
+        "max": round(max(values), 1),
+        "n": len(values),
+    }
+
+
+def _drags(page: Any, slider: str, releases: int) -> list[dict[str, Any]]:
+    element = page.locator(f"#{slider}")
+    low, high = (float(element.get_attribute(a) or 0) for a in ("min", "max"))
+    return [
+        drag_slider(page, slider, low + fraction * (high - low))
+        for fraction in release_fractions(releases)
+    ]
+
+
+def _figures(records: list[dict[str, Any]]) -> dict[str, Any]:
+    return {
+        "release_to_ranking_ms": summary([r["ms"] for r in records]),
+        "release_to_heightmap_ms": summary(
+            [r["heightmap_ms"] for r in records if r.get("heightmap_ms") is not None]
+        ),
+        "server_ms": summary([r["server_ms"] for r in records]),
     }
 
 
 def measure(url: str, releases: int, fps_seconds: float) -> dict[str, Any]:
-    """Slider release to ranking on screen over ``releases`` drags of the height slider
-    between low and high positions, then the live view's frame rate in the page."""
+    """Slider release to ranking on screen: ``releases`` drags of the height slider, then of
+    the density slider (its top end makes the densest, slowest courses), each released at a
+    position not used before; then the live view's frame rate in the page."""
     with open_page(url) as page:
-        low, high = (float(page.locator("#height").get_attribute(a) or 0) for a in ("min", "max"))
-        records = []
-        for index in range(releases):
-            fraction = SLIDER_FRACTIONS[index % len(SLIDER_FRACTIONS)]
-            records.append(drag_slider(page, "height", low + fraction * (high - low)))
+        height = _drags(page, "height", releases)
+        density = _drags(page, "density", releases)
         # The live view of the last release: frames counted by the page over fps_seconds.
         page.wait_for_function("explorerStats.liveState === 'running'", timeout=60_000)
         start_frames, start = stats(page)["frames"], time.perf_counter()
@@ -130,10 +150,8 @@ def measure(url: str, releases: int, fps_seconds: float) -> dict[str, Any]:
         frames = stats(page)["frames"] - start_frames
         elapsed = time.perf_counter() - start
     return {
-        "release_to_ranking_ms": summary([r["ms"] for r in records]),
-        "release_to_heightmap_ms": summary(
-            [r["heightmap_ms"] for r in records if r.get("heightmap_ms") is not None]
-        ),
-        "server_select_ms": summary([r["server_ms"] for r in records]),
+        "height_slider": _figures(height),
+        "density_slider": _figures(density),
+        "all_releases_ms": summary([r["ms"] for r in height + density]),
         "live_view_fps_in_page": round(frames / elapsed, 2),
     }

@@ -76,8 +76,13 @@ def _number(payload: dict[str, Any], key: str) -> float:
     if key not in payload:
         raise UsageError(f"{key}: missing")
     value = payload[key]
-    # bool is an int in Python; a JSON true is not a slider position.
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    # bool is an int in Python; a JSON true is not a slider position. A 400-digit JSON
+    # integer is an int too, and too big for a float.
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise UsageError(f"{key}={value!r}: must be a finite number")
+    if isinstance(value, int) and abs(value) > 2**53:
+        raise UsageError(f"{key}={str(value)[:20]}...: out of range")
+    if not math.isfinite(value):
         raise UsageError(f"{key}={value!r}: must be a finite number")
     return float(value)
 

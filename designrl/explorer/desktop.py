@@ -19,6 +19,7 @@ from collections.abc import Callable
 
 from designrl.errors import UsageError
 from designrl.explorer.controls import TerrainControls
+from designrl.explorer.live import Pacer
 from designrl.explorer.session import ExplorerSession
 from designrl.factory import make_evaluator
 from designrl.sim import Evaluator, pybullet
@@ -95,11 +96,13 @@ def run_desktop(session: ExplorerSession) -> int:
         while True:
             controls, rank = read()
             terrain = session.generated(controls)
-            view = session.select(terrain, controls.seed, release=True)
+            view = session.select(terrain, controls.seed)
             designs = [d["design"] for d in view["designs"]]
             if not designs:
                 print("  no valid design sampled for this course", flush=True)
                 time.sleep(0.2)
+                if deadline is not None and time.monotonic() > deadline:
+                    raise _TimeUpError
                 continue
             design = designs[min(rank, len(designs)) - 1]
             ranking = ", ".join(f"{d['design']} {d['estimate']:.2f} m" for d in view["designs"][:5])
@@ -112,8 +115,10 @@ def run_desktop(session: ExplorerSession) -> int:
             _drive(session, evaluator, terrain.height_map, design, ranking, shown, read, deadline)
     except _TimeUpError:
         pass
-    except pybullet.error:  # the user closed the window
-        pass
+    except pybullet.error as error:
+        if "not connected" not in str(error).lower():
+            raise  # a real PyBullet failure, not the user closing the window
+
     finally:
         with contextlib.suppress(Exception):
             evaluator.close()
@@ -133,27 +138,27 @@ def _drive(
     """Drive one design trial after trial until a slider moves (or time is up)."""
     client = evaluator.client
     design = session.space.parse(design_text)
-    period = session.config.sim.control_dt / session.config.explore.speed
+    pacer = Pacer(session.config.sim.control_dt / session.config.explore.speed)
+
+    def interrupted() -> bool:
+        if deadline is not None and time.monotonic() > deadline:
+            raise _TimeUpError
+        return read() != shown
+
+    def on_step(body: int, step: int, distance: float) -> None:
+        if step == 0:
+            pacer.restart()  # the clock starts when the robot does, not at the build
+            client.removeAllUserDebugItems()
+            client.addUserDebugText(
+                f"{design_text}: {ranking}", (0.0, 2.3, 0.6), (0.1, 0.1, 0.1), 1.2
+            )
+        (x, y, _), _ = client.getBasePositionAndOrientation(body)
+        client.resetDebugVisualizerCamera(2.5, -40, -30, (x, y, 0.1))
+        if not pacer.wait(step, interrupted):
+            raise _SliderMovedError
+
     trial = 0
     while True:
-        clock = time.perf_counter()
-
-        def on_step(body: int, step: int, distance: float, clock: float = clock) -> None:
-            if deadline is not None and time.monotonic() > deadline:
-                raise _TimeUpError
-            if read() != shown:
-                raise _SliderMovedError
-            if step == 0:
-                client.removeAllUserDebugItems()
-                client.addUserDebugText(
-                    f"{design_text}: {ranking}", (0.0, 2.3, 0.6), (0.1, 0.1, 0.1), 1.2
-                )
-            (x, y, _), _ = client.getBasePositionAndOrientation(body)
-            client.resetDebugVisualizerCamera(2.5, -40, -30, (x, y, 0.1))
-            delay = clock + (step + 1) * period - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-
         try:
             result = evaluator.evaluate(design, height_map, 1, trial, on_step)
         except _SliderMovedError:

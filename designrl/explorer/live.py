@@ -17,6 +17,7 @@ import multiprocessing
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from multiprocessing.sharedctypes import Synchronized
 from typing import Any
@@ -52,6 +53,35 @@ class _StaleJobError(Exception):
     """Raised inside the evaluator's step callback when a newer job has been asked for."""
 
 
+class Pacer:
+    """Holds a drive to ``speed`` x real time: one control step per ``period`` seconds.
+
+    Behind schedule it does not wait (frames go out as fast as they render). It sleeps in
+    short slices and asks ``should_stop`` between them, so even at a slow playback speed a
+    cancel is seen within about 20 ms.
+    """
+
+    SLICE_S = 0.02
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self.clock = time.perf_counter()
+
+    def restart(self) -> None:
+        self.clock = time.perf_counter()
+
+    def wait(self, step: int, should_stop: Callable[[], bool]) -> bool:
+        """Wait until step ``step`` is due; returns False (at once) if told to stop."""
+        due = self.clock + (step + 1) * self.period
+        while True:
+            if should_stop():
+                return False
+            delay = due - time.perf_counter()
+            if delay <= 0:
+                return True
+            time.sleep(min(delay, self.SLICE_S))
+
+
 # -- the worker process --------------------------------------------------------------------
 def _worker_main(
     config: AppConfig,
@@ -59,23 +89,53 @@ def _worker_main(
     events: multiprocessing.Queue[tuple[Any, ...]],
     wanted: Synchronized[int],
 ) -> None:
-    """Runs in the spawned process: take the newest job, drive it, send frames and results."""
+    """Runs in the spawned process: take the wanted job, drive it, send frames and results.
+
+    It exits when told to (``None``) and also when the app is gone: a parent killed by a
+    signal never says so, and an orphaned simulator would run on for ever.
+    """
     from designrl.factory import make_design_space, make_evaluator
 
     events.cancel_join_thread()  # frames nobody reads any more must not block the exit
+    parent = multiprocessing.parent_process()
     space = make_design_space(config)
+    driven = 0  # the last job driven: a job queued twice is not driven twice
     with make_evaluator(config, space) as evaluator:
         events.put(("ready",))
         while True:
-            job = jobs.get()
-            # Only the newest queued job matters; older ones were replaced before they ran.
+            try:
+                queued = [jobs.get(timeout=1.0)]
+            except queue.Empty:
+                if parent is not None and not parent.is_alive():
+                    return
+                continue
             with contextlib.suppress(queue.Empty):
-                while job is not None:
-                    job = jobs.get_nowait()
-            if job is None:
+                while True:
+                    queued.append(jobs.get_nowait())
+            if None in queued:
                 return
-            if job.job == wanted.value:
-                _drive(evaluator, config, job, events, wanted)
+            # Only the job the app wants now is driven; the others were replaced.
+            for job in queued:
+                if job is not None and job.job == wanted.value and job.job > driven:
+                    driven = job.job
+                    _drive_safely(evaluator, config, job, events, wanted)
+                    break
+
+
+def _drive_safely(
+    evaluator: Evaluator,
+    config: AppConfig,
+    job: LiveJob,
+    events: multiprocessing.Queue[tuple[Any, ...]],
+    wanted: Synchronized[int],
+) -> None:
+    """A drive that fails (a design PyBullet cannot load, a terrain too big) is reported as
+    that job's error; the worker stays up for the next one."""
+    try:
+        _drive(evaluator, config, job, events, wanted)
+    except Exception as error:
+        message = (str(error).splitlines() or [type(error).__name__])[0]
+        events.put(("error", job.job, f"the simulation failed: {message}"))
 
 
 def _drive(
@@ -90,30 +150,30 @@ def _drive(
     from designrl.render import camera_frame, colorize
 
     width, height = config.explore.frame_size
-    period = config.sim.control_dt / config.explore.speed
+    pacer = Pacer(config.sim.control_dt / config.explore.speed)
     design = evaluator.space.parse(job.design)
+
+    def stale() -> bool:
+        return bool(wanted.value != job.job)
+
     events.put(("started", job.job))
     for trial in range(job.trials):
-        clock = time.perf_counter()
 
         def on_step(body: int, step: int, distance: float, trial: int = trial) -> None:
-            nonlocal clock
-            if wanted.value != job.job:
-                raise _StaleJobError
+            if stale():
+                raise _StaleJobError(step)
             if step == 0:
                 colorize(evaluator, body)
-                clock = time.perf_counter()
+                pacer.restart()  # the clock starts when the robot does, not at the build
             frame = jpeg(camera_frame(evaluator, body, width, height))
-            # Paced to real time x speed; behind schedule, frames go out as fast as they render.
-            delay = clock + (step + 1) * period - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
+            if not pacer.wait(step, stale):
+                raise _StaleJobError(step)
             events.put(("frame", job.job, trial, step, distance, frame, time.time()))
 
         try:
             result = evaluator.evaluate(design, job.height_map, 1, job.seed + trial, on_step)
-        except _StaleJobError:
-            events.put(("cancelled", job.job))
+        except _StaleJobError as stop:
+            events.put(("cancelled", job.job, trial, stop.args[0]))
             return
         outcome = result.trials[0]
         events.put(("trial", job.job, trial, outcome.distance, outcome.failure))
@@ -180,7 +240,8 @@ class ChangeNotifier:
             self._waiters.add(entry)
         try:
             if not is_newer():
-                with contextlib.suppress(TimeoutError):
+                # asyncio's own TimeoutError: the builtin one only from Python 3.11 on.
+                with contextlib.suppress(asyncio.TimeoutError):
                     await asyncio.wait_for(event.wait(), timeout)
         finally:
             with self._lock:
@@ -204,6 +265,10 @@ class LiveSimulator:
         self._closing = threading.Event()
         self.restarts = 0
         self.cancelled = 0  # drives the worker stopped early because a newer job replaced them
+        self.last_cancel: dict[str, Any] | None = None  # the job, trial and step it stopped at
+        self._stopped = False
+        self._rerun: set[int] = set()  # jobs already re-run after a crash
+        self._spawn_failures = 0
         self._process: Any = None
         self._jobs: Any = None
         self._events: Any = None
@@ -240,9 +305,11 @@ class LiveSimulator:
             except queue.Empty:
                 if not self._process.is_alive():
                     break
-        raise RuntimeError(
-            f"the live-view simulator did not start (exit code {self._process.exitcode})"
-        )
+        code = self._process.exitcode
+        if self._process.is_alive():  # too slow to start: not left running beside the next
+            self._process.kill()
+            self._process.join(timeout=5)
+        raise RuntimeError(f"the live-view simulator did not start (exit code {code})")
 
     @property
     def pid(self) -> int | None:
@@ -263,11 +330,14 @@ class LiveSimulator:
 
     # -- jobs ------------------------------------------------------------------------
     def submit(self, design: str, height_map: HeightMap, seed: int = 0) -> int:
-        """Drive ``design`` on ``height_map``, cancelling whatever runs now; returns the job."""
+        """Drive ``design`` on ``height_map``, cancelling whatever runs now; returns the job.
+
+        Numbered and queued under one lock, so jobs enter the queue in number order."""
         with self._lock:
             self._next_job += 1
             job = LiveJob(self._next_job, design, height_map, self.config.explore.trials, seed)
             self._job = job
+            self._stopped = False
             self._wanted.value = job.job
             self._frame_times.clear()
             self._update(
@@ -282,13 +352,14 @@ class LiveSimulator:
                 fps=0.0,
                 message="",
             )
-        self._jobs.put(job)
+            self._jobs.put(job)
         return job.job
 
     def stop(self) -> None:
         """Cancel the running job and leave the worker idle."""
         with self._lock:
             self._job = None
+            self._stopped = True  # what the stopped drive still sends is not shown
             self._wanted.value = 0
             if self._state.state in (STARTING, RUNNING):
                 self._update(state=CANCELLED)
@@ -317,25 +388,32 @@ class LiveSimulator:
     def _read_events(self) -> None:
         while not self._closing.is_set():
             try:
-                event = self._events.get(timeout=0.5)
-            except queue.Empty:
-                if not self._process.is_alive() and not self._closing.is_set():
+                try:
+                    event = self._events.get(timeout=0.5)
+                except queue.Empty:
+                    if not self._process.is_alive() and not self._closing.is_set():
+                        self._restart()
+                    continue
+                except (EOFError, OSError):
+                    if self._closing.is_set():
+                        return
                     self._restart()
-                continue
-            except (EOFError, OSError):
-                if self._closing.is_set():
-                    return
-                self._restart()
-                continue
-            with self._lock:
-                self._apply(event)
+                    continue
+                with self._lock:
+                    self._apply(event)
+            except Exception as error:  # a bug here must not silently freeze the live view
+                log.exception("live view: reading the simulator's events failed")
+                with self._lock:
+                    self._update(state=ERROR, message=f"live view failed: {error}")
+                time.sleep(1.0)
 
     def _apply(self, event: tuple[Any, ...]) -> None:
         kind, job = event[0], event[1] if len(event) > 1 else None
         if kind == "cancelled":
             self.cancelled += 1
-        if job != self._state.job:
-            return  # from a job that has been replaced
+            self.last_cancel = {"job": job, "trial": event[2], "step": event[3]}
+        if job != self._state.job or self._stopped:
+            return  # from a job that has been replaced or stopped
         if kind == "started":
             self._update(state=RUNNING)
         elif kind == "frame":
@@ -358,23 +436,35 @@ class LiveSimulator:
             self._update(state=DONE)
         elif kind == "cancelled":
             self._update(state=CANCELLED)
+        elif kind == "error":
+            self._update(state=ERROR, message=event[2])
 
     def _restart(self) -> None:
-        """The worker died (killed, or PyBullet crashed): start another, re-run the job."""
+        """The worker died (killed, or PyBullet crashed): start another and re-run the drive
+        it was on, once; a drive that kills the simulator twice is reported, not retried."""
         code = self._process.exitcode
         log.warning("live-view simulator exited with code %s; starting another", code)
         self.restarts += 1
         try:
             self._spawn()
         except RuntimeError as error:
+            self._spawn_failures += 1
             with self._lock:
                 self._update(state=ERROR, message=str(error))
-            time.sleep(1.0)
+            time.sleep(min(30.0, 2.0**self._spawn_failures))  # back off; try again later
             return
+        self._spawn_failures = 0
         with self._lock:
             job = self._job
+            if job is None or self._state.state not in (STARTING, RUNNING):
+                return  # nothing was driving: nothing to re-run
+            if job.job in self._rerun:
+                self._update(
+                    state=ERROR,
+                    message=f"the simulator stopped twice on this drive (exit code {code})",
+                )
+                return
+            self._rerun.add(job.job)
             message = f"the simulator stopped (exit code {code}) and was restarted"
-            if job is not None:
-                self._update(state=STARTING, message=message, frames=0, trials=[])
-        if job is not None:
+            self._update(state=STARTING, message=message, frames=0, trials=[])
             self._jobs.put(job)

@@ -35,14 +35,22 @@ from designrl.terrain import FILE_SUFFIXES, HeightMap, generate_height_map, load
 from designrl.terrain import observation_grid as make_observation_grid
 
 TERRAIN_CACHE = 64  # generated courses kept, so dragging back and forth costs nothing
+# The live view builds a box per plateau of an uploaded map (about 10 us per cell on a
+# noisy map), so uploads are held to sizes it builds in seconds; `designrl rank
+# terrain.file=...` takes maps up to the terrain module's own limit.
+MAX_UPLOAD_CELLS = 512 * 512
+CELL_SIZE_RANGE = (0.005, 5.0)
+HEIGHT_SCALE_MAX = 100.0
 
 
 @dataclass(frozen=True)
 class Terrain:
-    """The terrain a selection was made for, and how it is described on the page."""
+    """The terrain a selection was made for, how it is described on the page, and how long
+    it took to make (generate or read)."""
 
     height_map: HeightMap
     description: dict[str, Any]
+    build_ms: float = 0.0
 
 
 def _trained_ranges(selector: TrainedSelector) -> dict[str, list[float]] | None:
@@ -72,11 +80,22 @@ class ExplorerSession:
 
     # -- the network -----------------------------------------------------------------
     def load_checkpoint(self, source: str) -> dict[str, Any]:
-        """Swap in another network; a file that is not one, or one trained for another
-        design space or observation grid, is refused and the current one kept."""
-        if not source.strip():
-            raise UsageError("checkpoint: give a checkpoint file path or an MLflow run id")
-        selector = load_selector(source.strip(), self.config.logger)
+        """Swap in another network from a checkpoint file on this machine; a file that is not
+        one, or one trained for another design space or observation grid, is refused and the
+        current one kept.
+
+        Files only: an MLflow model URI would be loaded with MLflow's pickle-based loader,
+        and a run id would open (or create) a tracking store; both stay command-line
+        choices (``designrl explore checkpoint=...``)."""
+        source = source.strip()
+        if not source:
+            raise UsageError("checkpoint: give the path of a checkpoint file on this machine")
+        if not Path(source).expanduser().is_file():
+            raise UsageError(
+                f"checkpoint={source!r}: no such file (the page loads checkpoint files; for an "
+                "MLflow run or model start designrl explore checkpoint=<run id or models:/...>)"
+            )
+        selector = load_selector(source, self.config.logger)
         check_compatible(selector, self.space, self.config.terrain.observation)
         with self._lock:
             self.selector = selector
@@ -106,6 +125,8 @@ class ExplorerSession:
             "designs": [self.describe(d) for d in self.space.valid_designs()],
             "samples": explore.samples,
             "trials": explore.trials,
+            "control_steps": self.config.sim.control_steps,
+            "control_dt": self.config.sim.control_dt,
             "upload": {
                 "formats": list(FILE_SUFFIXES),
                 "max_mb": explore.max_upload_mb,
@@ -129,6 +150,7 @@ class ExplorerSession:
 
     # -- terrains --------------------------------------------------------------------
     def generated(self, controls: TerrainControls) -> Terrain:
+        started = time.perf_counter()
         with self._lock:
             height_map = self._courses.get(controls)
             if height_map is None:
@@ -161,6 +183,7 @@ class ExplorerSession:
                 "max_height_m": round(height_map.max_height, 4),
                 "outside_training": outside,
             },
+            (time.perf_counter() - started) * 1000,
         )
 
     def uploaded(self, name: str, data: bytes, cell_size: float, height_scale: float) -> Terrain:
@@ -173,9 +196,13 @@ class ExplorerSession:
             )
         if not data:
             raise UsageError(f"uploaded file {name!r}: empty")
-        for key, value in (("cell_size", cell_size), ("height_scale", height_scale)):
-            if not np.isfinite(value) or value <= 0:
-                raise UsageError(f"{key}={value}: must be a positive number")
+        low, high = CELL_SIZE_RANGE
+        if not low <= cell_size <= high:
+            raise UsageError(f"cell_size={cell_size:g}: must be between {low:g} and {high:g} m")
+        if not 0 < height_scale <= HEIGHT_SCALE_MAX:
+            raise UsageError(
+                f"height_scale={height_scale:g}: must be above 0 and at most {HEIGHT_SCALE_MAX:g}"
+            )
         with tempfile.TemporaryDirectory(prefix="designrl-upload-") as folder:
             path = Path(folder) / f"upload{suffix}"
             path.write_bytes(data)
@@ -185,11 +212,19 @@ class ExplorerSession:
                 file_cell_size=cell_size,
                 file_height_scale=height_scale,
             )
+            started = time.perf_counter()
             try:
                 height_map = load_height_map(terrain_config)
             except UsageError as error:
                 # The message names the temporary copy; the user knows the file by its name.
                 raise UsageError(str(error).replace(str(path), repr(name))) from None
+        cells = height_map.shape[0] * height_map.shape[1]
+        if cells > MAX_UPLOAD_CELLS:
+            raise UsageError(
+                f"uploaded file {name!r}: {height_map.shape[1]} x {height_map.shape[0]} = {cells} "
+                f"cells; the explorer takes up to {MAX_UPLOAD_CELLS} (512 x 512): downsample it "
+                "(or rank it with designrl rank terrain.file=...)"
+            )
         return Terrain(
             height_map,
             {
@@ -201,12 +236,17 @@ class ExplorerSession:
                 "max_height_m": round(height_map.max_height, 4),
                 "outside_training": [],
             },
+            (time.perf_counter() - started) * 1000,
         )
 
     # -- selection -------------------------------------------------------------------
-    def select(self, terrain: Terrain, seed: int, release: bool) -> dict[str, Any]:
-        """The page's view of a terrain: its image, the ranked designs and timings. A
-        released slider (``release``) also makes it the terrain the live view drives on."""
+    def make_current(self, terrain: Terrain) -> None:
+        """The terrain a clicked design drives on: the last one released."""
+        with self._lock:
+            self.current = terrain
+
+    def select(self, terrain: Terrain, seed: int) -> dict[str, Any]:
+        """The page's view of a terrain: its image, the ranked designs and timings."""
         started = time.perf_counter()
         explore = self.config.explore
         selector = self.selector
@@ -222,9 +262,6 @@ class ExplorerSession:
         scale = max(explore.height_range[1], terrain.height_map.max_height)
         image = base64.b64encode(height_map_png(terrain.height_map, scale)).decode()
         drawn = time.perf_counter()
-        if release:
-            with self._lock:
-                self.current = terrain
         return {
             "terrain": terrain.description,
             "heightmap": f"data:image/png;base64,{image}",
@@ -241,6 +278,7 @@ class ExplorerSession:
             "distinct_designs": len(ranked),
             "invalid_samples": invalid,
             "timing_ms": {
+                "course": round(terrain.build_ms, 2),
                 "select": round((selected - started) * 1000, 2),
                 "image": round((drawn - selected) * 1000, 2),
             },

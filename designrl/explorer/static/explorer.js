@@ -17,7 +17,7 @@ let applied = 0;           // number of the newest response shown
 let previewBusy = false;
 let previewPending = false;
 let liveDesign = null;
-let lastEstimate = {};     // design -> estimate on the shown terrain
+let releasedEstimate = {}; // design -> estimate on the terrain the live view drives on
 
 function showMessage(text) {
   $("message").textContent = text || "";
@@ -58,9 +58,9 @@ async function requestSelection(release, startedAt) {
     if (number < applied) return;  // an older answer overtaken by a newer one
     applied = number;
     showMessage("");
-    await showView(view, release ? startedAt : null);
+    await showView(view, release, release ? startedAt : null);
   } catch (error) {
-    showMessage(error.message);
+    if (number >= applied) showMessage(error.message);  // not for a request already replaced
   }
 }
 
@@ -74,8 +74,10 @@ async function preview() {
   previewBusy = false;
 }
 
-function release() {
-  const startedAt = performance.now();
+function release(event) {
+  // The clock starts when the browser saw the release (event.timeStamp, on the same clock
+  // as performance.now()), so time the page spent busy before handling it is counted.
+  const startedAt = event && event.timeStamp ? event.timeStamp : performance.now();
   previewPending = false;
   requestSelection(true, startedAt);
 }
@@ -85,11 +87,12 @@ function afterPaint() {
   return new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve)));
 }
 
-async function showView(view, startedAt) {
+async function showView(view, released, startedAt) {
   window.explorerLastView = view;
   const image = $("heightmap");
   image.src = view.heightmap;
   drawRanking(view);
+  if (released) releasedEstimate = Object.fromEntries(view.designs.map((d) => [d.design, d.estimate]));
   describeTerrain(view);
   if (startedAt === null) return;
   await afterPaint();
@@ -100,13 +103,14 @@ async function showView(view, startedAt) {
   stats.releases.push({
     ms: rankingMs,
     heightmap_ms: heightmapMs,
-    server_ms: view.timing_ms.select + view.timing_ms.image,
+    server_ms: view.timing_ms.course + view.timing_ms.select + view.timing_ms.image,
     top,
     height: view.terrain.height,
   });
   $("timing").textContent =
     `slider release to this ranking: ${rankingMs.toFixed(0)} ms ` +
-    `(selection ${view.timing_ms.select.toFixed(1)} ms on the server)`;
+    `(course ${view.timing_ms.course.toFixed(1)} ms and selection ` +
+    `${view.timing_ms.select.toFixed(1)} ms on the server)`;
 }
 
 function describeTerrain(view) {
@@ -174,7 +178,6 @@ function robotSketch(design) {
 
 function drawRanking(view) {
   const designs = view.designs;
-  lastEstimate = Object.fromEntries(designs.map((d) => [d.design, d.estimate]));
   stats.ranking = designs.map((d) => d.design);
   const best = Math.max(0.01, ...designs.map((d) => d.estimate));
   const rows = designs.map((d, index) => {
@@ -265,7 +268,7 @@ function showLive(live, fps) {
     item.textContent = `trial ${i + 1}: ${t.distance.toFixed(2)} m` + (t.failure ? ` (${t.failure})` : "");
     return item;
   }));
-  const estimate = lastEstimate[live.design];
+  const estimate = releasedEstimate[live.design];
   if (live.trials.length && estimate !== undefined) {
     const mean = live.trials.reduce((sum, t) => sum + t.distance, 0) / live.trials.length;
     $("live-compare").textContent =
@@ -286,15 +289,19 @@ async function upload(file) {
     cell_size: $("cell-size").value,
     height_scale: $("height-scale").value,
   });
+  const number = ++sequence;
   try {
-    const response = await fetch(`/api/upload?${params}`, { method: "POST", body: file });
+    const response = await fetch(`/api/upload?${params}`, {
+      method: "POST", body: file, headers: { "X-Designrl": "1" },
+    });
     const payload = await response.json().catch(() => ({ error: `HTTP ${response.status}` }));
     if (!response.ok) throw new Error(payload.error || `HTTP ${response.status}`);
-    applied = ++sequence;
+    if (number < applied) return;
+    applied = number;
     showMessage("");
-    await showView(payload, null);
+    await showView(payload, true, null);
   } catch (error) {
-    showMessage(error.message);
+    if (number >= applied) showMessage(error.message);
   }
 }
 
@@ -335,6 +342,9 @@ async function start() {
     $("seed").value = Math.floor(Math.random() * 100000);
     release();
   });
+  $("steps-text").textContent =
+    `${info.control_steps} control steps (${(info.control_steps * info.control_dt).toFixed(1)} s)`;
+  $("samples-text").textContent = `n/${info.samples}`;
   $("cell-size").value = info.upload.cell_size;
   $("height-scale").value = info.upload.height_scale;
   $("upload-hint").textContent =
