@@ -133,7 +133,7 @@ def load_selector(source: str, logger: LoggerConfig) -> TrainedSelector:
     from designrl.tracking import download_checkpoint
 
     with tempfile.TemporaryDirectory(prefix="designrl-select-") as folder:
-        local = download_checkpoint(logger, source, Path(folder))
+        local = download_checkpoint(logger, source, Path(folder), key="checkpoint")
         return selector_from_checkpoint(local, source=f"MLflow run {source}")
 
 

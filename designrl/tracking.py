@@ -345,8 +345,11 @@ def q_network_signature(grid_shape: tuple[int, int], state_size: int, n_actions:
     )
 
 
-def download_checkpoint(config: LoggerConfig, run_id: str, destination: Path) -> Path:
-    """The latest checkpoint artifact of an MLflow run."""
+def download_checkpoint(
+    config: LoggerConfig, run_id: str, destination: Path, key: str = "resume"
+) -> Path:
+    """The latest checkpoint artifact of an MLflow run; ``key`` is the setting that named
+    the run, for the message when it has none."""
     from mlflow.exceptions import MlflowException
     from mlflow.tracking import MlflowClient
 
@@ -356,6 +359,6 @@ def download_checkpoint(config: LoggerConfig, run_id: str, destination: Path) ->
         local = client.download_artifacts(run_id, "checkpoints/checkpoint.pt", str(destination))
     except MlflowException as error:
         raise UsageError(
-            f"resume={run_id!r}: no checkpoint in that MLflow run ({str(error).splitlines()[0]})"
+            f"{key}={run_id!r}: no checkpoint in that MLflow run ({str(error).splitlines()[0]})"
         ) from None
     return Path(local)
