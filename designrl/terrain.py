@@ -175,7 +175,7 @@ def generate_height_map(config: TerrainConfig) -> HeightMap:
     return HeightMap(heights, config.cell_size, origin)
 
 
-def _read_grid(path: Path, height_scale: float) -> np.ndarray:
+def _read_grid(path: Path, height_scale: float, max_cells: int) -> np.ndarray:
     """Read a file into a float grid, rows = y (top row = largest y), columns = x."""
     suffix = path.suffix.lower()
     if suffix == ".npy":
@@ -191,9 +191,9 @@ def _read_grid(path: Path, height_scale: float) -> np.ndarray:
             raise UsageError(f"terrain file {path}: an .npz archive, not a single .npy array")
         if grid.dtype.kind not in "fiub":
             raise UsageError(f"terrain file {path}: dtype {grid.dtype} is not numeric")
-        if grid.size > MAX_FILE_CELLS:
+        if grid.size > max_cells:
             raise UsageError(
-                f"terrain file {path}: {grid.size} cells is over the limit of {MAX_FILE_CELLS}"
+                f"terrain file {path}: {grid.size} cells is over the limit of {max_cells}"
             )
         return np.asarray(grid, dtype=np.float64) * height_scale
     if suffix == ".png":
@@ -201,10 +201,10 @@ def _read_grid(path: Path, height_scale: float) -> np.ndarray:
 
         try:
             with Image.open(path) as image:
-                if image.width * image.height > MAX_FILE_CELLS:
+                if image.width * image.height > max_cells:
                     raise UsageError(
                         f"terrain file {path}: {image.width}x{image.height} pixels is over the "
-                        f"limit of {MAX_FILE_CELLS} cells"
+                        f"limit of {max_cells} cells"
                     )
                 pixels = np.asarray(image.convert("L"), dtype=np.float64)
         except (
@@ -227,8 +227,9 @@ def _read_grid(path: Path, height_scale: float) -> np.ndarray:
     return grid * height_scale
 
 
-def load_height_map(config: TerrainConfig) -> HeightMap:
-    """A height map from ``config.file``; rejects anything that is not a finite 2-D grid."""
+def load_height_map(config: TerrainConfig, max_cells: int = MAX_FILE_CELLS) -> HeightMap:
+    """A height map from ``config.file``; rejects anything that is not a finite 2-D grid,
+    and grids over ``max_cells`` (``.npy`` and ``.png`` by their headers, before decoding)."""
     assert config.file is not None
     path = Path(config.file).expanduser()
     if path.suffix.lower() not in FILE_SUFFIXES:
@@ -241,7 +242,7 @@ def load_height_map(config: TerrainConfig) -> HeightMap:
     if config.file_cell_size <= 0:
         raise UsageError(f"terrain.file_cell_size={config.file_cell_size}: must be positive")
     try:
-        grid = _read_grid(path, config.file_height_scale)
+        grid = _read_grid(path, config.file_height_scale, max_cells)
     except PermissionError:
         raise UsageError(f"terrain file {path}: not readable (permission denied)") from None
     except UnicodeDecodeError:
@@ -250,10 +251,8 @@ def load_height_map(config: TerrainConfig) -> HeightMap:
         raise UsageError(
             f"terrain file {path}: shape {grid.shape} is not a 2-D grid of at least 2 x 2 cells"
         )
-    if grid.size > MAX_FILE_CELLS:
-        raise UsageError(
-            f"terrain file {path}: {grid.size} cells is over the limit of {MAX_FILE_CELLS}"
-        )
+    if grid.size > max_cells:
+        raise UsageError(f"terrain file {path}: {grid.size} cells is over the limit of {max_cells}")
     if not np.all(np.isfinite(grid)):
         raise UsageError(f"terrain file {path}: contains non-finite heights (NaN or inf)")
     if np.abs(grid).max() > MAX_ABS_HEIGHT:

@@ -268,6 +268,52 @@ def test_requests_from_other_sites_are_refused(
     assert call(app, "api/stop", raw=b"{}", headers={**headers, "X-Designrl": "0"})[0] == status
 
 
+@pytest.mark.parametrize("host", ["localhost", "[::1]", "127.0.0.1"])
+def test_the_loopback_names_are_served(app: Explorer, host: str) -> None:
+    port = app.url.rstrip("/").rsplit(":", 1)[1]
+    request = urllib.request.Request(app.url + "api/info", headers={"Host": f"{host}:{port}"})
+    with urllib.request.urlopen(request, timeout=30) as response:
+        assert response.status == 200
+
+
+def test_allowed_host_names_follow_the_bound_address() -> None:
+    from designrl.explorer.app import allowed_hosts
+
+    assert allowed_hosts("0.0.0.0") == ["*"] and allowed_hosts("::") == ["*"]
+    assert "[fd00::5]" in allowed_hosts("fd00::5") and "10.1.2.3" in allowed_hosts("10.1.2.3")
+    assert "evil.example" not in allowed_hosts("127.0.0.1")
+
+
+def test_a_failed_drive_is_an_error_and_the_simulator_stays_up() -> None:
+    """A drive the simulator cannot run (here a design it cannot parse, as from a bug) is
+    reported as that drive's error; the same worker drives the next one."""
+    from designrl.cli import load_config
+    from designrl.explorer.live import ERROR, RUNNING, LiveSimulator
+    from designrl.terrain import make_height_map
+
+    config = load_config(["explore.speed=4"])
+    live = LiveSimulator(config)
+    live.start()
+    try:
+        worker = live.pid
+        height_map = make_height_map(config.terrain)
+        live.submit("lxl", height_map)
+        deadline = time.monotonic() + 30
+        while live.snapshot()[0].state != ERROR and time.monotonic() < deadline:
+            time.sleep(0.05)
+        state = live.snapshot()[0]
+        assert state.state == ERROR and "the simulation failed" in state.message, state
+        live.submit("lwl", height_map)
+        while live.snapshot()[0].frames < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        state = live.snapshot()[0]
+        assert state.state == RUNNING and state.frames >= 3 and live.pid == worker
+        assert live.restarts == 0
+    finally:
+        live.close()
+    assert _gone(worker)
+
+
 def test_a_foreign_host_name_is_refused(app: Explorer) -> None:
     """DNS rebinding: another name pointed at 127.0.0.1 reaches the app but is refused."""
     request = urllib.request.Request(app.url + "api/info", headers={"Host": "evil.example"})
@@ -329,7 +375,13 @@ def test_an_uploaded_height_map_is_read_ranked_and_driven(app: Explorer) -> None
         ("scale.csv", b"0,0\n0,0\n", {"cell_size": "1e308"}, 400, "cell_size=1e+308"),
         ("scale.csv", b"0,0\n0,0\n", {"height_scale": "x"}, 400, "height_scale='x'"),
         ("bomb.png", _bomb_png(), {}, 400, "'bomb.png': not a readable PNG"),
-        ("wide.npy", _npy(np.zeros((600, 600), np.uint8)), {}, 400, "360000 cells; the"),
+        (
+            "wide.npy",
+            _npy(np.zeros((600, 600), np.uint8)),
+            {},
+            400,
+            "360000 cells is over the limit of 262144",
+        ),
         ("", b"0,0\n0,0\n", {}, 400, "name: missing"),
     ],
     ids=[
@@ -458,12 +510,19 @@ def _gone(pid: int) -> bool:
 
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "term"])
 def test_stopping_the_app_stops_its_simulator(tmp_path: Path, stop_signal: int) -> None:
+    """Ctrl-C as a terminal sends it (to the whole process group, the simulator too) or a
+    SIGTERM, with a page's event stream open and a drive running."""
     with explorer(tmp_path) as running:
         _, health = call(running, "api/health")
         worker = health["simulator_pid"]
-        select(running, 0.1)  # a drive is running when the user stops the app
+        select(running, 0.1)
+        stream = urllib.request.urlopen(running.url + "api/live", timeout=30)
+        stream.readline()
         started = time.monotonic()
-        running.process.send_signal(stop_signal)
+        if stop_signal == signal.SIGINT:
+            os.killpg(running.process.pid, signal.SIGINT)
+        else:
+            running.process.send_signal(stop_signal)
         assert running.process.wait(timeout=30) == 0, running.stderr()
         assert time.monotonic() - started < 10
         # Checked before the harness kills the process group: the app itself ended it.
@@ -471,13 +530,22 @@ def test_stopping_the_app_stops_its_simulator(tmp_path: Path, stop_signal: int) 
         while not _gone(worker) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert _gone(worker), "the simulator outlived the app"
-        assert "Traceback" not in running.stderr()
+        assert "Traceback" not in running.stderr() and "ERROR" not in running.stderr()
+        assert "starting another" not in running.stderr()
+        stream.close()
 
 
-def test_a_simulator_whose_app_was_killed_exits_by_itself(tmp_path: Path) -> None:
-    """SIGKILL leaves the app no chance to clean up; the orphaned simulator notices."""
+@pytest.mark.parametrize("driving", [False, True], ids=["idle", "driving"])
+def test_a_simulator_whose_app_was_killed_exits_by_itself(tmp_path: Path, driving: bool) -> None:
+    """SIGKILL leaves the app no chance to clean up; the orphaned simulator notices, idle
+    or in the middle of a drive (3 trials would take 37 s)."""
     with explorer(tmp_path) as running:
         worker = call(running, "api/health")[1]["simulator_pid"]
+        if driving:
+            view = select(running, 0.1)
+            for event in events(running):
+                if event["job"] == view["live_job"] and event.get("image"):
+                    break
         os.kill(running.process.pid, signal.SIGKILL)
         running.process.wait(timeout=30)
         deadline = time.monotonic() + 10

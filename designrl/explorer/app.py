@@ -32,6 +32,7 @@ from collections.abc import AsyncIterator, Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
+import uvicorn
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.middleware import Middleware
@@ -138,8 +139,8 @@ def _same_origin_only(request: Request) -> None:
     ``Origin`` is refused too.
     """
     origin = request.headers.get("origin")
-    host = request.headers.get("host", "")
-    if origin is not None and origin.split("://", 1)[-1] != host:
+    host = request.headers.get("host", "").lower()
+    if origin is not None and origin.split("://", 1)[-1].lower() != host:
         raise ApiError(403, f"requests from {origin} are not allowed (only this app's page)")
     if request.headers.get("sec-fetch-site") == "cross-site":
         raise ApiError(403, "cross-site requests are not allowed (only this app's page)")
@@ -151,13 +152,23 @@ def _same_origin_only(request: Request) -> None:
         )
 
 
+def allowed_hosts(bound: str) -> list[str]:
+    """Host names requests may use: the loopback names and the bound address. Bound to every
+    interface, any name (others reach it by this machine's names; the origin checks still
+    hold)."""
+    if bound in ("0.0.0.0", "::", ""):
+        return ["*"]
+    names = ["127.0.0.1", "localhost", "[::1]", bound.lower()]
+    return [*names, f"[{bound.lower()}]"] if ":" in bound else names
+
+
 def create_app(
-    session: ExplorerSession, live: LiveSimulator, allowed_hosts: list[str] | None = None
+    session: ExplorerSession, live: LiveSimulator, shutting_down: threading.Event | None = None
 ) -> Starlette:
-    """The app; ``allowed_hosts`` are the host names requests may name (default: loopback
-    names, plus the configured host)."""
+    """The app. ``shutting_down``, once set, ends the event streams, so a page left open
+    does not hold up the server's exit."""
     config = session.config
-    allowed_hosts = allowed_hosts or ["127.0.0.1", "localhost", "::1", config.explore.host]
+    shutting_down = shutting_down or threading.Event()
     upload_limit = int(config.explore.max_upload_mb * 1024 * 1024)
     # Releases start the live view in the order they arrived, whatever order their course
     # generation finishes in: a slow older release never replaces a newer one.
@@ -248,7 +259,7 @@ def create_app(
         terrain = session.current
         if terrain is None:
             raise ApiError(409, "no terrain yet: move a slider or upload a height map first")
-        job = start_live(terrain, str(design), config.seed, number)
+        job = await run_in_threadpool(start_live, terrain, str(design), config.seed, number)
         return JSONResponse({"live_job": job, "design": str(design)})
 
     @_api
@@ -276,8 +287,10 @@ def create_app(
         async def events() -> AsyncIterator[str]:
             version, sent_frame = -1, (0, -1)
             yield "retry: 1000\n\n"
-            while not await request.is_disconnected():
+            while not shutting_down.is_set() and not await request.is_disconnected():
                 await live.wait_for_change(version, KEEPALIVE_S)
+                if shutting_down.is_set():
+                    break
                 state, frame = live.snapshot()
                 if state.version == version:
                     yield ": keepalive\n\n"
@@ -309,7 +322,9 @@ def create_app(
     return Starlette(
         # Answers only to the names this app is reached by: a DNS-rebinding page that
         # points its own name at 127.0.0.1 is refused.
-        middleware=[Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)],
+        middleware=[
+            Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts(config.explore.host))
+        ],
         routes=[
             Route("/", index),
             Route("/api/health", health),
@@ -350,10 +365,26 @@ def _interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
+class _Server(uvicorn.Server):
+    """uvicorn's server, which also ends the open event streams when asked to stop: it
+    waits for open connections, and a live view's stream never ends by itself."""
+
+    def __init__(
+        self, config: uvicorn.Config, shutting_down: threading.Event, live: LiveSimulator
+    ) -> None:
+        super().__init__(config)
+        self.shutting_down = shutting_down
+        self.live = live
+
+    def handle_exit(self, sig: int, frame: Any) -> None:
+        self.shutting_down.set()
+        self.live.notifier.notify()
+        super().handle_exit(sig, frame)
+
+
 def serve(session: ExplorerSession) -> int:
     """Run the web app until interrupted (Ctrl-C); the simulator process goes with it."""
     import torch
-    import uvicorn
 
     config: AppConfig = session.config
     explore = config.explore
@@ -362,9 +393,10 @@ def serve(session: ExplorerSession) -> int:
     # live view's simulator.
     torch.set_num_threads(1)
     live = LiveSimulator(config)
+    shutting_down = threading.Event()
     try:
         live.start()
-        app = create_app(session, live)
+        app = create_app(session, live, shutting_down)
         host, port = sock.getsockname()[:2]
         shown = f"[{host}]" if ":" in host else host
         print(f"designrl explorer: http://{shown}:{port}/  (Ctrl-C to stop)", flush=True)
@@ -374,8 +406,10 @@ def serve(session: ExplorerSession) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-        server = uvicorn.Server(
-            uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2)
+        server = _Server(
+            uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2),
+            shutting_down,
+            live,
         )
         # uvicorn shuts down on Ctrl-C or SIGTERM, then raises the signal again. As
         # KeyboardInterrupt both end here, so the simulator is always stopped with the app.

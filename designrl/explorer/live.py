@@ -15,11 +15,11 @@ import contextlib
 import logging
 import multiprocessing
 import queue
+import signal
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from multiprocessing.sharedctypes import Synchronized
 from typing import Any
 
 from designrl.config import AppConfig
@@ -87,13 +87,15 @@ def _worker_main(
     config: AppConfig,
     jobs: multiprocessing.Queue[LiveJob | None],
     events: multiprocessing.Queue[tuple[Any, ...]],
-    wanted: Synchronized[int],
+    wanted: Any,
 ) -> None:
     """Runs in the spawned process: take the wanted job, drive it, send frames and results.
 
     It exits when told to (``None``) and also when the app is gone: a parent killed by a
     signal never says so, and an orphaned simulator would run on for ever.
     """
+    # Ctrl-C in a terminal reaches the whole process group; the app stops this worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from designrl.factory import make_design_space, make_evaluator
 
     events.cancel_join_thread()  # frames nobody reads any more must not block the exit
@@ -118,8 +120,10 @@ def _worker_main(
             for job in queued:
                 if job is not None and job.job == wanted.value and job.job > driven:
                     driven = job.job
-                    _drive_safely(evaluator, config, job, events, wanted)
+                    _drive_safely(evaluator, config, job, events, wanted, parent)
                     break
+            if parent is not None and not parent.is_alive():
+                return
 
 
 def _drive_safely(
@@ -127,12 +131,13 @@ def _drive_safely(
     config: AppConfig,
     job: LiveJob,
     events: multiprocessing.Queue[tuple[Any, ...]],
-    wanted: Synchronized[int],
+    wanted: Any,
+    parent: Any,
 ) -> None:
     """A drive that fails (a design PyBullet cannot load, a terrain too big) is reported as
     that job's error; the worker stays up for the next one."""
     try:
-        _drive(evaluator, config, job, events, wanted)
+        _drive(evaluator, config, job, events, wanted, parent)
     except Exception as error:
         message = (str(error).splitlines() or [type(error).__name__])[0]
         events.put(("error", job.job, f"the simulation failed: {message}"))
@@ -143,9 +148,11 @@ def _drive(
     config: AppConfig,
     job: LiveJob,
     events: multiprocessing.Queue[tuple[Any, ...]],
-    wanted: Synchronized[int],
+    wanted: Any,
+    parent: Any,
 ) -> None:
-    """Drive the job's trials, one rendered JPEG frame per control step."""
+    """Drive the job's trials, one rendered JPEG frame per control step. It stops when a
+    newer job is wanted, and when the app is gone (killed, it could not say so)."""
     from designrl.explorer.images import jpeg
     from designrl.render import camera_frame, colorize
 
@@ -154,7 +161,7 @@ def _drive(
     design = evaluator.space.parse(job.design)
 
     def stale() -> bool:
-        return bool(wanted.value != job.job)
+        return bool(wanted.value != job.job) or (parent is not None and not parent.is_alive())
 
     events.put(("started", job.job))
     for trial in range(job.trials):
@@ -256,7 +263,9 @@ class LiveSimulator:
         self.start_timeout = start_timeout
         self.notifier = ChangeNotifier()
         self._context = multiprocessing.get_context("spawn")  # no fork of a torch process
-        self._wanted = self._context.Value("q", 0)
+        # The number of the job that should run. No lock: one writer (this process, under
+        # self._lock), and a worker killed while holding a shared lock would hang the app.
+        self._wanted = self._context.Value("q", 0, lock=False)
         self._lock = threading.Lock()
         self._state = LiveState(steps=config.sim.control_steps)
         self._job: LiveJob | None = None
@@ -282,14 +291,15 @@ class LiveSimulator:
         self._reader.start()
 
     def _spawn(self) -> None:
-        for old in (self._jobs, self._events):
-            if old is not None:  # a dead worker's queues: nothing in them is needed
-                old.close()
-        self._jobs = self._context.Queue()
-        self._events = self._context.Queue()
-        # Jobs are disposable (a dead worker's job is submitted again): never let a job
-        # that no worker will read keep this process from exiting.
-        self._jobs.cancel_join_thread()
+        with self._lock:  # submit() puts jobs under the same lock: never into a closed queue
+            for old in (self._jobs, self._events):
+                if old is not None:  # a dead worker's queues: nothing in them is needed
+                    old.close()
+            self._jobs = self._context.Queue()
+            self._events = self._context.Queue()
+            # Jobs are disposable (a dead worker's job is submitted again): never let a job
+            # that no worker will read keep this process from exiting.
+            self._jobs.cancel_join_thread()
         self._process = self._context.Process(
             target=_worker_main,
             args=(self.config, self._jobs, self._events, self._wanted),
@@ -442,9 +452,14 @@ class LiveSimulator:
     def _restart(self) -> None:
         """The worker died (killed, or PyBullet crashed): start another and re-run the drive
         it was on, once; a drive that kills the simulator twice is reported, not retried."""
+        if self._closing.is_set():
+            return  # the app is stopping: no new simulator
         code = self._process.exitcode
         log.warning("live-view simulator exited with code %s; starting another", code)
         self.restarts += 1
+        with self._lock:  # the drive that was running when the worker died, if any
+            active = self._state.state in (STARTING, RUNNING)
+            crashed = self._job if active else None
         try:
             self._spawn()
         except RuntimeError as error:
@@ -457,7 +472,12 @@ class LiveSimulator:
         with self._lock:
             job = self._job
             if job is None or self._state.state not in (STARTING, RUNNING):
-                return  # nothing was driving: nothing to re-run
+                return  # nothing is driving: nothing to run
+            if job is not crashed:
+                # A newer job came while the worker was down: it runs now (a copy already
+                # in the new queue is not driven twice).
+                self._jobs.put(job)
+                return
             if job.job in self._rerun:
                 self._update(
                     state=ERROR,

@@ -29,7 +29,7 @@ from designrl.explorer.controls import (
     spacing_for,
 )
 from designrl.explorer.images import HEIGHT_COLOURS, height_map_png
-from designrl.inference import TrainedSelector, check_compatible, load_selector
+from designrl.inference import TrainedSelector, check_compatible, selector_from_checkpoint
 from designrl.selection import sampling_tree
 from designrl.terrain import FILE_SUFFIXES, HeightMap, generate_height_map, load_height_map
 from designrl.terrain import observation_grid as make_observation_grid
@@ -95,7 +95,7 @@ class ExplorerSession:
                 f"checkpoint={source!r}: no such file (the page loads checkpoint files; for an "
                 "MLflow run or model start designrl explore checkpoint=<run id or models:/...>)"
             )
-        selector = load_selector(source, self.config.logger)
+        selector = selector_from_checkpoint(Path(source).expanduser())
         check_compatible(selector, self.space, self.config.terrain.observation)
         with self._lock:
             self.selector = selector
@@ -153,13 +153,15 @@ class ExplorerSession:
         started = time.perf_counter()
         with self._lock:
             height_map = self._courses.get(controls)
-            if height_map is None:
-                height_map = generate_height_map(course_config(controls, self.config.terrain))
+            if height_map is not None:
+                self._courses.move_to_end(controls)
+        if height_map is None:
+            # Generated outside the lock: a slow dense course holds up nobody else.
+            height_map = generate_height_map(course_config(controls, self.config.terrain))
+            with self._lock:
                 self._courses[controls] = height_map
                 if len(self._courses) > TERRAIN_CACHE:
                     self._courses.popitem(last=False)
-            else:
-                self._courses.move_to_end(controls)
         trained = _trained_ranges(self.selector)
         outside = []
         if trained is not None:
@@ -214,17 +216,10 @@ class ExplorerSession:
             )
             started = time.perf_counter()
             try:
-                height_map = load_height_map(terrain_config)
+                height_map = load_height_map(terrain_config, max_cells=MAX_UPLOAD_CELLS)
             except UsageError as error:
                 # The message names the temporary copy; the user knows the file by its name.
                 raise UsageError(str(error).replace(str(path), repr(name))) from None
-        cells = height_map.shape[0] * height_map.shape[1]
-        if cells > MAX_UPLOAD_CELLS:
-            raise UsageError(
-                f"uploaded file {name!r}: {height_map.shape[1]} x {height_map.shape[0]} = {cells} "
-                f"cells; the explorer takes up to {MAX_UPLOAD_CELLS} (512 x 512): downsample it "
-                "(or rank it with designrl rank terrain.file=...)"
-            )
         return Terrain(
             height_map,
             {
@@ -241,9 +236,9 @@ class ExplorerSession:
 
     # -- selection -------------------------------------------------------------------
     def make_current(self, terrain: Terrain) -> None:
-        """The terrain a clicked design drives on: the last one released."""
-        with self._lock:
-            self.current = terrain
+        """The terrain a clicked design drives on: the last one released (one assignment,
+        atomic: no lock, so the event loop never waits for a course being generated)."""
+        self.current = terrain
 
     def select(self, terrain: Terrain, seed: int) -> dict[str, Any]:
         """The page's view of a terrain: its image, the ranked designs and timings."""
