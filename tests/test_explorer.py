@@ -612,3 +612,36 @@ def test_desktop_mode_opens_the_pybullet_window_with_the_same_selection(tmp_path
         view = select(running, 0.12, release=False)
     assert driven == view["designs"][0]["design"]
     assert any(" trial 1: " in line for line in result.stdout.splitlines()), result.stdout
+
+
+def test_check_by_simulation_gives_designrl_ranks_numbers(app: Explorer, tmp_path: Path) -> None:
+    """ "Check by simulation" simulates every valid design on the released course in the
+    worker; its results are exactly what ``designrl rank`` finds for that course."""
+    from designrl.explorer.controls import spacing_for
+
+    select(app, 0.12, seed=3)
+    status, answer = call(app, "api/check", {})
+    assert status == 200 and answer["designs"] == 12
+    progress = []
+    for event in events(app, within_s=240):
+        if event["job"] != answer["live_job"]:
+            continue
+        assert event["check"] and event["design"] is None
+        progress.append(event["progress"][0])
+        if event["state"] == "done":
+            simulated = event["simulated"]
+            break
+    assert progress == sorted(progress) and progress[-1] == 12 and len(set(progress)) > 2
+    spacing = spacing_for(2.0)
+    result = run_designrl(
+        tmp_path,
+        "rank",
+        "terrain.max_block_height=[0.12,0.12]",
+        f"terrain.min_block_distance=[{spacing!r},{spacing!r}]",
+        "terrain.seed=3",
+        "output=json",
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    ranked = {d["design"]: d["mean"] for d in json.loads(result.stdout)["designs"]}
+    assert {d: r["mean"] for d, r in simulated.items()} == pytest.approx(ranked, abs=1e-3)

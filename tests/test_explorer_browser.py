@@ -3,7 +3,8 @@ moves the height slider from low to high on a running ``designrl explore``.
 
 Checked: the height map shown changes; the top-ranked design changes the way exhaustive
 simulation of both courses (``designrl rank``) says it should; the live view advances
-before and after; a clicked design drives; a bad upload is a message on the page. The
+before and after; "check by simulation" marks every bar; a clicked design drives; a bad
+upload is a message on the page. The
 page's own release-to-ranking times are reported at the end of the run (the figure is
 ``designrl bench explore``'s; this test only reports it). The screenshots go to the test
 folder, and to ``$DESIGNRL_SCREENSHOT_DIR`` when set (the README's pictures are made so).
@@ -110,6 +111,15 @@ def test_moving_the_height_slider_changes_map_ranking_and_live_view(tmp_path: Pa
         assert distance.endswith(" m") and distance != "0.00 m"
         assert page.locator("#message").inner_text() == ""
 
+        # "Check by simulation": every design simulated on this course, shown on the bars.
+        page.locator("#check").click()
+        page.wait_for_function(
+            "document.querySelector('#check-result').textContent.startsWith(\"Simulation's best\")",
+            timeout=240_000,
+        )
+        assert page.locator(".sim-tick").count() == page.locator(".bar-row").count()
+        checked = page.locator("#check-result").inner_text()
+        assert f"The network's top design {high['top']} is simulation's #" in checked
         _screenshot(page, tmp_path, "explorer-high.png")
 
         # A click on another design drives it; a bad upload is a message on the page.

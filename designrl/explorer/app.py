@@ -10,6 +10,8 @@ app keeps running):
 - ``POST /api/upload?name=&cell_size=&height_scale=`` (the file as the body): the same for an
   uploaded height map.
 - ``POST /api/simulate`` ``{design}``: drive another design on the current terrain.
+- ``POST /api/check``: simulate every valid design on the current terrain (3 trials each,
+  as ``designrl rank``), results streamed as they come, to check the network's ranking.
 - ``POST /api/stop``: stop the live view. ``POST /api/checkpoint`` ``{checkpoint}``: load
   another network.
 - ``GET /api/live``: server-sent events, one per live-view change, frames as JPEG data URLs.
@@ -180,18 +182,21 @@ def create_app(
         with order_lock:
             return next(arrivals)
 
-    def start_live(terrain: Terrain, design: str | None, seed: int, number: int) -> int | None:
-        """Drive ``design`` on ``terrain`` (the released one becomes the current terrain),
-        replacing the stale run; returns the job, or None when a newer request drives."""
+    def start_live(
+        terrain: Terrain, design: str | None, seed: int, number: int, check: bool = False
+    ) -> int | None:
+        """Drive ``design`` on ``terrain`` (the released one becomes the current terrain), or
+        check the ranking there, replacing the stale run; returns the job, or None when a
+        newer request drives."""
         with order_lock:
             if number < started[0]:
                 return None
             started[0] = number
             session.make_current(terrain)
-            if design is None:
+            if design is None and not check:
                 live.stop()
                 return None
-            return live.submit(design, terrain.height_map, seed)
+            return live.submit(design, terrain.height_map, seed, check)
 
     def top(view: dict[str, Any]) -> str | None:
         return str(view["designs"][0]["design"]) if view["designs"] else None
@@ -263,6 +268,17 @@ def create_app(
         return JSONResponse({"live_job": job, "design": str(design)})
 
     @_api
+    async def check(request: Request) -> Response:
+        """Simulate every valid design on the current terrain, as ``designrl rank`` would."""
+        _same_origin_only(request)
+        number = arrival()
+        terrain = session.current
+        if terrain is None:
+            raise ApiError(409, "no terrain yet: move a slider or upload a height map first")
+        job = await run_in_threadpool(start_live, terrain, None, config.seed, number, True)
+        return JSONResponse({"live_job": job, "designs": len(session.space.valid_designs())})
+
+    @_api
     async def stop(request: Request) -> Response:
         _same_origin_only(request)
         live.stop()
@@ -332,6 +348,7 @@ def create_app(
             Route("/api/select", select, methods=["POST"]),
             Route("/api/upload", upload, methods=["POST"]),
             Route("/api/simulate", simulate, methods=["POST"]),
+            Route("/api/check", check, methods=["POST"]),
             Route("/api/stop", stop, methods=["POST"]),
             Route("/api/checkpoint", checkpoint, methods=["POST"]),
             Route("/api/live", live_events),

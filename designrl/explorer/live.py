@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from designrl.config import AppConfig
+from designrl.design import DesignSpace
 from designrl.sim import Evaluator
 from designrl.terrain import HeightMap
 
@@ -40,13 +41,16 @@ IDLE, STARTING, RUNNING, DONE, CANCELLED, ERROR = (
 
 @dataclass(frozen=True)
 class LiveJob:
-    """Drive ``design`` on ``height_map`` for ``trials`` trials (seeds seed, seed+1, ...)."""
+    """Drive ``design`` on ``height_map`` for ``trials`` trials (seeds seed, seed+1, ...);
+    or, with ``check``, simulate every valid design (``trials`` trials each, seed ``seed``,
+    as ``designrl rank`` does) to check the network's ranking."""
 
     job: int
-    design: str
+    design: str | None
     height_map: HeightMap
     trials: int
     seed: int
+    check: bool = False
 
 
 class _StaleJobError(Exception):
@@ -137,7 +141,10 @@ def _drive_safely(
     """A drive that fails (a design PyBullet cannot load, a terrain too big) is reported as
     that job's error; the worker stays up for the next one."""
     try:
-        _drive(evaluator, config, job, events, wanted, parent)
+        if job.check:
+            _check(evaluator, job, events, wanted, parent)
+        else:
+            _drive(evaluator, config, job, events, wanted, parent)
     except Exception as error:
         message = (str(error).splitlines() or [type(error).__name__])[0]
         events.put(("error", job.job, f"the simulation failed: {message}"))
@@ -158,10 +165,10 @@ def _drive(
 
     width, height = config.explore.frame_size
     pacer = Pacer(config.sim.control_dt / config.explore.speed)
-    design = evaluator.space.parse(job.design)
+    design = evaluator.space.parse(job.design or "")
 
     def stale() -> bool:
-        return bool(wanted.value != job.job) or (parent is not None and not parent.is_alive())
+        return _stale(job, wanted, parent)
 
     events.put(("started", job.job))
     for trial in range(job.trials):
@@ -187,6 +194,37 @@ def _drive(
     events.put(("done", job.job))
 
 
+def _stale(job: LiveJob, wanted: Any, parent: Any) -> bool:
+    """A newer job is wanted, or the app is gone."""
+    return bool(wanted.value != job.job) or (parent is not None and not parent.is_alive())
+
+
+def _check(
+    evaluator: Evaluator,
+    job: LiveJob,
+    events: multiprocessing.Queue[tuple[Any, ...]],
+    wanted: Any,
+    parent: Any,
+) -> None:
+    """Simulate every valid design on the job's terrain, unrendered, sending each result."""
+
+    def on_step(body: int, step: int, distance: float) -> None:
+        if _stale(job, wanted, parent):
+            raise _StaleJobError(step)
+
+    designs = evaluator.space.valid_designs()
+    events.put(("started", job.job))
+    for index, design in enumerate(designs):
+        try:
+            result = evaluator.evaluate(design, job.height_map, job.trials, job.seed, on_step)
+        except _StaleJobError as stop:
+            events.put(("cancelled", job.job, index, stop.args[0]))
+            return
+        figures = (round(result.mean, 4), round(result.min, 4), round(result.max, 4))
+        events.put(("simulated", job.job, str(design), *figures, index + 1, len(designs)))
+    events.put(("done", job.job))
+
+
 # -- the server side -----------------------------------------------------------------------
 @dataclass
 class LiveState:
@@ -205,6 +243,9 @@ class LiveState:
     frames: int = 0  # frames of this job so far
     fps: float = 0.0  # frames per second the worker delivered over the last second
     message: str = ""
+    check: bool = False  # a check of the ranking by simulation, not a drive
+    simulated: dict[str, dict[str, float]] = field(default_factory=dict)
+    progress: list[int] = field(default_factory=lambda: [0, 0])  # designs simulated, of
 
     def public(self) -> dict[str, Any]:
         """Everything but the frame, as JSON."""
@@ -221,6 +262,9 @@ class LiveState:
             "frames": self.frames,
             "fps": round(self.fps, 2),
             "message": self.message,
+            "check": self.check,
+            "simulated": dict(self.simulated),
+            "progress": list(self.progress),
         }
 
 
@@ -276,6 +320,7 @@ class LiveSimulator:
         self.cancelled = 0  # drives the worker stopped early because a newer job replaced them
         self.last_cancel: dict[str, Any] | None = None  # the job, trial and step it stopped at
         self._stopped = False
+        self._designs = DesignSpace.from_config(config.design_space).valid_designs()
         self._rerun: set[int] = set()  # jobs already re-run after a crash
         self._spawn_failures = 0
         self._process: Any = None
@@ -339,13 +384,17 @@ class LiveSimulator:
             self._reader.join(timeout=3)
 
     # -- jobs ------------------------------------------------------------------------
-    def submit(self, design: str, height_map: HeightMap, seed: int = 0) -> int:
-        """Drive ``design`` on ``height_map``, cancelling whatever runs now; returns the job.
+    def submit(
+        self, design: str | None, height_map: HeightMap, seed: int = 0, check: bool = False
+    ) -> int:
+        """Drive ``design`` on ``height_map`` (or with ``check`` simulate every design there),
+        cancelling whatever runs now; returns the job.
 
         Numbered and queued under one lock, so jobs enter the queue in number order."""
         with self._lock:
             self._next_job += 1
-            job = LiveJob(self._next_job, design, height_map, self.config.explore.trials, seed)
+            trials = self.config.sim.trials if check else self.config.explore.trials
+            job = LiveJob(self._next_job, design, height_map, trials, seed, check)
             self._job = job
             self._stopped = False
             self._wanted.value = job.job
@@ -361,6 +410,9 @@ class LiveSimulator:
                 frames=0,
                 fps=0.0,
                 message="",
+                check=check,
+                simulated={},
+                progress=[0, len(self._designs) if check else 0],
             )
             self._jobs.put(job)
         return job.job
@@ -448,6 +500,10 @@ class LiveSimulator:
             self._update(state=CANCELLED)
         elif kind == "error":
             self._update(state=ERROR, message=event[2])
+        elif kind == "simulated":
+            _, _, design, mean, low, high, done, total = event
+            simulated = {**self._state.simulated, design: {"mean": mean, "min": low, "max": high}}
+            self._update(simulated=simulated, progress=[done, total])
 
     def _restart(self) -> None:
         """The worker died (killed, or PyBullet crashed): start another and re-run the drive
@@ -486,5 +542,5 @@ class LiveSimulator:
                 return
             self._rerun.add(job.job)
             message = f"the simulator stopped (exit code {code}) and was restarted"
-            self._update(state=STARTING, message=message, frames=0, trials=[])
+            self._update(state=STARTING, message=message, frames=0, trials=[], simulated={})
             self._jobs.put(job)

@@ -18,6 +18,7 @@ let previewBusy = false;
 let previewPending = false;
 let liveDesign = null;
 let releasedEstimate = {}; // design -> estimate on the terrain the live view drives on
+let simulated = {};        // design -> {mean, min, max} from "check by simulation"
 
 function showMessage(text) {
   $("message").textContent = text || "";
@@ -92,7 +93,11 @@ async function showView(view, released, startedAt) {
   const image = $("heightmap");
   image.src = view.heightmap;
   drawRanking(view);
-  if (released) releasedEstimate = Object.fromEntries(view.designs.map((d) => [d.design, d.estimate]));
+  if (released) {
+    releasedEstimate = Object.fromEntries(view.designs.map((d) => [d.design, d.estimate]));
+    simulated = {};  // a check belongs to the terrain it was run on
+    $("check-result").textContent = "";
+  }
   describeTerrain(view);
   if (startedAt === null) return;
   await afterPaint();
@@ -179,7 +184,8 @@ function robotSketch(design) {
 function drawRanking(view) {
   const designs = view.designs;
   stats.ranking = designs.map((d) => d.design);
-  const best = Math.max(0.01, ...designs.map((d) => d.estimate));
+  const best = Math.max(
+    0.01, ...designs.map((d) => d.estimate), ...Object.values(simulated).map((r) => r.mean));
   const rows = designs.map((d, index) => {
     const row = document.createElement("div");
     row.className = "bar-row" + (d.design === liveDesign ? " live" : "");
@@ -199,6 +205,19 @@ function drawRanking(view) {
     fill.style.width = `${Math.max(0, (100 * d.estimate) / best).toFixed(1)}%`;
     fill.style.background = designColour(d.slots);
     track.appendChild(fill);
+    const check = simulated[d.design];
+    if (check) {
+      // The simulated mean as a tick, its min-max as a thin band.
+      const band = document.createElement("span");
+      band.className = "sim-band";
+      band.style.left = `${Math.max(0, (100 * check.min) / best).toFixed(1)}%`;
+      band.style.width = `${Math.max(0, (100 * (check.max - check.min)) / best).toFixed(1)}%`;
+      const tick = document.createElement("span");
+      tick.className = "sim-tick";
+      tick.style.left = `${Math.max(0, (100 * check.mean) / best).toFixed(1)}%`;
+      track.append(band, tick);
+      row.title = `simulated ${check.mean.toFixed(2)} m (${check.min.toFixed(2)}-${check.max.toFixed(2)}); ` + row.title;
+    }
     const value = document.createElement("span");
     value.className = "value";
     value.textContent = `${d.estimate.toFixed(2)} m`;
@@ -246,14 +265,34 @@ function connectLive() {
   source.onerror = () => { $("live-state").textContent = "reconnecting to the simulator…"; };
 }
 
+function showCheck(live) {
+  // Results of "check by simulation" arrive one design at a time: redraw the bars with them.
+  if (!live.check || !window.explorerLastView) return;
+  simulated = live.simulated;
+  drawRanking(window.explorerLastView);
+  const [done, total] = live.progress;
+  if (live.state === "done" && done === total) {
+    const order = Object.keys(simulated).sort((a, b) => simulated[b].mean - simulated[a].mean);
+    const top = window.explorerLastView.designs.length ? window.explorerLastView.designs[0].design : null;
+    const place = top ? order.indexOf(top) + 1 : 0;
+    $("check-result").textContent =
+      `Simulation's best: ${order[0]} ${simulated[order[0]].mean.toFixed(2)} m. ` +
+      (top ? `The network's top design ${top} is simulation's #${place} of ${order.length}. ` : "") +
+      "Ticks: simulated means; grey bands: min-max of the trials.";
+  } else {
+    $("check-result").textContent = `simulating every design: ${done} of ${total}…`;
+  }
+}
+
 function showLive(live, fps) {
+  if (live.check) { showCheck(live); }
   if (live.design !== liveDesign) {
     liveDesign = live.design;
     for (const row of document.querySelectorAll(".bar-row")) {
       row.classList.toggle("live", row.dataset.design === liveDesign);
     }
   }
-  $("live-design").textContent = live.design ? `design ${live.design}` : "";
+  $("live-design").textContent = live.check ? "checking the ranking" : (live.design ? `design ${live.design}` : "");
   $("live-distance").textContent = live.design ? `${live.distance.toFixed(2)} m` : "–";
   $("live-progress").textContent = live.design
     ? `trial ${Math.min(live.trial + 1, info.trials)}/${info.trials} · step ${live.step}/${live.steps} · ${fps} fps`
@@ -262,6 +301,12 @@ function showLive(live, fps) {
     idle: "idle", starting: "building the robot and the course…", running: "driving",
     done: "done: every trial driven", cancelled: "stopped", error: "simulator error",
   };
+  if (live.check) {
+    Object.assign(words, {
+      starting: "starting the check…", running: "simulating every design (no rendering)",
+      done: "checked: every design simulated", cancelled: "check stopped",
+    });
+  }
   $("live-state").textContent = (words[live.state] || live.state) + (live.message ? ` (${live.message})` : "");
   $("live-trials").replaceChildren(...live.trials.map((t, i) => {
     const item = document.createElement("li");
@@ -354,6 +399,7 @@ async function start() {
     if (event.target.files.length) upload(event.target.files[0]);
   });
   $("load-checkpoint").addEventListener("click", loadCheckpoint);
+  $("check").addEventListener("click", () => postJson("/api/check", {}).catch((e) => showMessage(e.message)));
   $("stop").addEventListener("click", () => postJson("/api/stop", {}).catch((e) => showMessage(e.message)));
   const stops = info.height_colours.map(([s, c]) => `rgb(${c.join(",")}) ${s * 100}%`);
   $("legend").style.background = `linear-gradient(to right, ${stops.join(", ")})`;
