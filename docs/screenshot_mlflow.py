@@ -20,16 +20,7 @@ import time
 import urllib.request
 from pathlib import Path
 
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-
+from designrl.explorer.browser import CHROMIUM_ARGS, chromium_path
 
 # The run table's columns: what a sweep varies and what it compares.
 SHOWN_COLUMNS = (
@@ -69,7 +60,7 @@ def main(store: Path, out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
         with sync_playwright() as playwright:
             browser = playwright.chromium.launch(
-                executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS
+                executable_path=chromium_path(), args=list(CHROMIUM_ARGS)
             )
             page = browser.new_page(viewport={"width": 1600, "height": 900})
             runs = f"{base}/#/experiments/{experiment.experiment_id}/runs"

@@ -74,6 +74,16 @@ def events(app: Explorer, within_s: float = 90) -> Iterator[dict[str, Any]]:
                 yield json.loads(line[6:])
 
 
+def wait_for_health(app: Explorer, key: str, above: int, timeout_s: float) -> dict[str, Any]:
+    """``/api/health`` once its counter ``key`` has passed ``above`` (or at the timeout)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        _, health = call(app, "api/health")
+        if health[key] > above or time.monotonic() > deadline:
+            return dict(health)
+        time.sleep(0.1)
+
+
 def select(app: Explorer, height: float, release: bool = True, **extra: Any) -> dict[str, Any]:
     status, view = call(
         app,
@@ -137,12 +147,7 @@ def test_a_release_drives_the_top_design_and_a_newer_one_cancels_it(app: Explore
     _, before = call(app, "api/health")
     second = select(app, 0.15)
     assert second["live_job"] > job
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        _, health = call(app, "api/health")
-        if health["cancelled"] > before["cancelled"]:
-            break
-        time.sleep(0.1)
+    health = wait_for_health(app, "cancelled", before["cancelled"], 10)
     # The stale drive stopped in its first trial, a few steps after the last frame seen,
     # not at the end of its 150 steps.
     assert health["cancelled"] > before["cancelled"]
@@ -485,12 +490,7 @@ def test_a_killed_simulator_is_restarted_and_its_drive_resumed(app: Explorer) ->
     view = select(app, 0.05)
     _, health = call(app, "api/health")
     os.kill(health["simulator_pid"], signal.SIGKILL)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        _, after = call(app, "api/health")
-        if after["restarts"] > health["restarts"]:
-            break
-        time.sleep(0.2)
+    after = wait_for_health(app, "restarts", health["restarts"], 60)
     assert after["restarts"] == health["restarts"] + 1
     assert after["simulator_pid"] != health["simulator_pid"]
     # The drive starts again in the new simulator and its frames arrive.

@@ -45,7 +45,7 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from designrl.config import AppConfig
-from designrl.errors import UsageError
+from designrl.errors import UsageError, first_line
 from designrl.explorer.controls import parse_controls
 from designrl.explorer.live import LiveSimulator
 from designrl.explorer.session import ExplorerSession, Terrain
@@ -81,8 +81,7 @@ def _api(handler: Handler) -> Handler:
             return JSONResponse({"error": str(error)}, status_code=error.status)
         except Exception as error:
             log.exception("explorer request %s failed", request.url.path)
-            message = (str(error).splitlines() or [type(error).__name__])[0]
-            return JSONResponse({"error": f"internal error: {message}"}, status_code=500)
+            return JSONResponse({"error": f"internal error: {first_line(error)}"}, status_code=500)
 
     return wrapped
 

@@ -24,6 +24,7 @@ from typing import Any
 
 from designrl.config import AppConfig
 from designrl.design import DesignSpace
+from designrl.errors import first_line
 from designrl.sim import Evaluator
 from designrl.terrain import HeightMap
 
@@ -87,6 +88,23 @@ class Pacer:
 
 
 # -- the worker process --------------------------------------------------------------------
+@dataclass(frozen=True)
+class _WorkerLink:
+    """The worker's side of the app: where its events go, the number of the job the app
+    wants now, and the app process itself (to notice it is gone)."""
+
+    events: multiprocessing.Queue[tuple[Any, ...]]
+    wanted: Any  # a shared int
+    parent: Any  # multiprocessing.parent_process()
+
+    def app_gone(self) -> bool:
+        return self.parent is not None and not self.parent.is_alive()
+
+    def stale(self, job: LiveJob) -> bool:
+        """A newer job is wanted, or the app is gone (killed, it could not say so)."""
+        return bool(self.wanted.value != job.job) or self.app_gone()
+
+
 def _worker_main(
     config: AppConfig,
     jobs: multiprocessing.Queue[LiveJob | None],
@@ -103,17 +121,15 @@ def _worker_main(
     from designrl.factory import make_design_space, make_evaluator
 
     events.cancel_join_thread()  # frames nobody reads any more must not block the exit
-    parent = multiprocessing.parent_process()
+    link = _WorkerLink(events, wanted, multiprocessing.parent_process())
     space = make_design_space(config)
     driven = 0  # the last job driven: a job queued twice is not driven twice
     with make_evaluator(config, space) as evaluator:
         events.put(("ready",))
-        while True:
+        while not link.app_gone():
             try:
                 queued = [jobs.get(timeout=1.0)]
             except queue.Empty:
-                if parent is not None and not parent.is_alive():
-                    return
                 continue
             with contextlib.suppress(queue.Empty):
                 while True:
@@ -124,42 +140,25 @@ def _worker_main(
             for job in queued:
                 if job is not None and job.job == wanted.value and job.job > driven:
                     driven = job.job
-                    _drive_safely(evaluator, config, job, events, wanted, parent)
+                    _run_safely(evaluator, config, job, link)
                     break
-            if parent is not None and not parent.is_alive():
-                return
 
 
-def _drive_safely(
-    evaluator: Evaluator,
-    config: AppConfig,
-    job: LiveJob,
-    events: multiprocessing.Queue[tuple[Any, ...]],
-    wanted: Any,
-    parent: Any,
-) -> None:
-    """A drive that fails (a design PyBullet cannot load, a terrain too big) is reported as
+def _run_safely(evaluator: Evaluator, config: AppConfig, job: LiveJob, link: _WorkerLink) -> None:
+    """A job that fails (a design PyBullet cannot load, a terrain too big) is reported as
     that job's error; the worker stays up for the next one."""
     try:
         if job.check:
-            _check(evaluator, job, events, wanted, parent)
+            _check(evaluator, job, link)
         else:
-            _drive(evaluator, config, job, events, wanted, parent)
+            _drive(evaluator, config, job, link)
     except Exception as error:
-        message = (str(error).splitlines() or [type(error).__name__])[0]
-        events.put(("error", job.job, f"the simulation failed: {message}"))
+        link.events.put(("error", job.job, f"the simulation failed: {first_line(error)}"))
 
 
-def _drive(
-    evaluator: Evaluator,
-    config: AppConfig,
-    job: LiveJob,
-    events: multiprocessing.Queue[tuple[Any, ...]],
-    wanted: Any,
-    parent: Any,
-) -> None:
-    """Drive the job's trials, one rendered JPEG frame per control step. It stops when a
-    newer job is wanted, and when the app is gone (killed, it could not say so)."""
+def _drive(evaluator: Evaluator, config: AppConfig, job: LiveJob, link: _WorkerLink) -> None:
+    """Drive the job's trials, one rendered JPEG frame per control step, until done or
+    stale."""
     from designrl.explorer.images import jpeg
     from designrl.render import camera_frame, colorize
 
@@ -168,9 +167,9 @@ def _drive(
     design = evaluator.space.parse(job.design or "")
 
     def stale() -> bool:
-        return _stale(job, wanted, parent)
+        return link.stale(job)
 
-    events.put(("started", job.job))
+    link.events.put(("started", job.job))
     for trial in range(job.trials):
 
         def on_step(body: int, step: int, distance: float, trial: int = trial) -> None:
@@ -182,47 +181,36 @@ def _drive(
             frame = jpeg(camera_frame(evaluator, body, width, height))
             if not pacer.wait(step, stale):
                 raise _StaleJobError(step)
-            events.put(("frame", job.job, trial, step, distance, frame, time.time()))
+            link.events.put(("frame", job.job, trial, step, distance, frame, time.time()))
 
         try:
             result = evaluator.evaluate(design, job.height_map, 1, job.seed + trial, on_step)
         except _StaleJobError as stop:
-            events.put(("cancelled", job.job, trial, stop.args[0]))
+            link.events.put(("cancelled", job.job, trial, stop.args[0]))
             return
         outcome = result.trials[0]
-        events.put(("trial", job.job, trial, outcome.distance, outcome.failure))
-    events.put(("done", job.job))
+        link.events.put(("trial", job.job, trial, outcome.distance, outcome.failure))
+    link.events.put(("done", job.job))
 
 
-def _stale(job: LiveJob, wanted: Any, parent: Any) -> bool:
-    """A newer job is wanted, or the app is gone."""
-    return bool(wanted.value != job.job) or (parent is not None and not parent.is_alive())
-
-
-def _check(
-    evaluator: Evaluator,
-    job: LiveJob,
-    events: multiprocessing.Queue[tuple[Any, ...]],
-    wanted: Any,
-    parent: Any,
-) -> None:
+def _check(evaluator: Evaluator, job: LiveJob, link: _WorkerLink) -> None:
     """Simulate every valid design on the job's terrain, unrendered, sending each result."""
 
     def on_step(body: int, step: int, distance: float) -> None:
-        if _stale(job, wanted, parent):
+        if link.stale(job):
             raise _StaleJobError(step)
 
     designs = evaluator.space.valid_designs()
-    events.put(("started", job.job))
+    link.events.put(("started", job.job))
     for index, design in enumerate(designs):
         try:
             result = evaluator.evaluate(design, job.height_map, job.trials, job.seed, on_step)
         except _StaleJobError as stop:
-            events.put(("cancelled", job.job, index, stop.args[0]))
+            link.events.put(("cancelled", job.job, index, stop.args[0]))
             return
         figures = (round(result.mean, 4), round(result.min, 4), round(result.max, 4))
-        events.put(("simulated", job.job, str(design), *figures, index + 1, len(designs)))
-    events.put(("done", job.job))
+        link.events.put(("simulated", job.job, str(design), *figures, index + 1, len(designs)))
+    link.events.put(("done", job.job))
 
 
 # -- the server side -----------------------------------------------------------------------
