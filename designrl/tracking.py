@@ -359,6 +359,6 @@ def download_checkpoint(
         local = client.download_artifacts(run_id, "checkpoints/checkpoint.pt", str(destination))
     except MlflowException as error:
         raise UsageError(
-            f"{key}={run_id!r}: no checkpoint in that MLflow run ({str(error).splitlines()[0]})"
+            f"{key}={run_id!r}: no checkpoint in that MLflow run ({first_line(error)})"
         ) from None
     return Path(local)

@@ -304,14 +304,14 @@ def test_a_failed_drive_is_an_error_and_the_simulator_stays_up() -> None:
         height_map = make_height_map(config.terrain)
         live.submit("lxl", height_map)
         deadline = time.monotonic() + 30
-        while live.snapshot()[0].state != ERROR and time.monotonic() < deadline:
+        while live.snapshot().state != ERROR and time.monotonic() < deadline:
             time.sleep(0.05)
-        state = live.snapshot()[0]
+        state = live.snapshot()
         assert state.state == ERROR and "the simulation failed" in state.message, state
         live.submit("lwl", height_map)
-        while live.snapshot()[0].frames < 3 and time.monotonic() < deadline:
+        while live.snapshot().frames < 3 and time.monotonic() < deadline:
             time.sleep(0.05)
-        state = live.snapshot()[0]
+        state = live.snapshot()
         assert state.state == RUNNING and state.frames >= 3 and live.pid == worker
         assert live.restarts == 0
     finally:

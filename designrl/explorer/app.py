@@ -197,6 +197,12 @@ def create_app(
                 return None
             return live.submit(design, terrain.height_map, seed, check)
 
+    def current_terrain() -> Terrain:
+        """The terrain a click or a check runs on: the last one released."""
+        if session.current is None:
+            raise ApiError(409, "no terrain yet: move a slider or upload a height map first")
+        return session.current
+
     def top(view: dict[str, Any]) -> str | None:
         return str(view["designs"][0]["design"]) if view["designs"] else None
 
@@ -235,9 +241,8 @@ def create_app(
         name = request.query_params.get("name", "")
         if not name:
             raise UsageError("name: missing (the uploaded file's name, for its format)")
-        defaults = session.info()["upload"]
-        cell_size = _query_number(request, "cell_size", defaults["cell_size"])
-        height_scale = _query_number(request, "height_scale", defaults["height_scale"])
+        cell_size = _query_number(request, "cell_size", config.terrain.file_cell_size)
+        height_scale = _query_number(request, "height_scale", config.terrain.file_height_scale)
         data = await _read_body(request, upload_limit)
 
         def work() -> dict[str, Any]:
@@ -260,9 +265,7 @@ def create_app(
         why = session.space.why_invalid(design)
         if why:
             raise UsageError(f"design={text!r}: {why}")
-        terrain = session.current
-        if terrain is None:
-            raise ApiError(409, "no terrain yet: move a slider or upload a height map first")
+        terrain = current_terrain()
         job = await run_in_threadpool(start_live, terrain, str(design), config.seed, number)
         return JSONResponse({"live_job": job, "design": str(design)})
 
@@ -271,9 +274,7 @@ def create_app(
         """Simulate every valid design on the current terrain, as ``designrl rank`` would."""
         _same_origin_only(request)
         number = arrival()
-        terrain = session.current
-        if terrain is None:
-            raise ApiError(409, "no terrain yet: move a slider or upload a height map first")
+        terrain = current_terrain()
         job = await run_in_threadpool(start_live, terrain, None, config.seed, number, True)
         return JSONResponse({"live_job": job, "designs": len(session.space.valid_designs())})
 
@@ -289,14 +290,15 @@ def create_app(
         payload = await _json_object(request)
         source = payload.get("checkpoint")
         if not isinstance(source, str):
-            raise UsageError(f"checkpoint={source!r}: give a checkpoint file path or run id")
+            raise UsageError(f"checkpoint={source!r}: give the path of a checkpoint file")
         return JSONResponse(await run_in_threadpool(session.load_checkpoint, source))
 
     async def live_frame(request: Request) -> Response:
-        state, frame = live.snapshot()
-        if frame is None:
+        state = live.snapshot()
+        if state.frame is None:
             return JSONResponse({"error": "no frame yet"}, status_code=404)
-        return Response(frame, media_type="image/jpeg", headers={"X-Live-Job": str(state.job)})
+        headers = {"X-Live-Job": str(state.job)}
+        return Response(state.frame, media_type="image/jpeg", headers=headers)
 
     async def live_events(request: Request) -> Response:
         async def events() -> AsyncIterator[str]:
@@ -306,15 +308,16 @@ def create_app(
                 await live.wait_for_change(version, KEEPALIVE_S)
                 if shutting_down.is_set():
                     break
-                state, frame = live.snapshot()
+                state = live.snapshot()
                 if state.version == version:
                     yield ": keepalive\n\n"
                     continue
                 version = state.version
                 payload = state.public()
-                if frame is not None and (state.job, state.frames) != sent_frame:
+                if state.frame is not None and (state.job, state.frames) != sent_frame:
                     sent_frame = (state.job, state.frames)
-                    payload["image"] = "data:image/jpeg;base64," + base64.b64encode(frame).decode()
+                    image = base64.b64encode(state.frame).decode()
+                    payload["image"] = f"data:image/jpeg;base64,{image}"
                 yield f"data: {json.dumps(payload)}\n\n"
 
         return StreamingResponse(

@@ -89,7 +89,7 @@ def drag_slider(page: Any, slider: str, value: float, steps: int = 8) -> dict[st
     page's record of that release (``ms``: release to ranking painted) once it is shown."""
     element = page.locator(f"#{slider}")
     box = element.bounding_box()
-    low, high, now = (float(element.get_attribute(a) or 0) for a in ("min", "max", "value"))
+    low, high = (float(element.get_attribute(a) or 0) for a in ("min", "max"))
     now = float(element.input_value())
     before = len(stats(page)["releases"])
     y = box["y"] + box["height"] / 2

@@ -422,10 +422,10 @@ class LiveSimulator:
         """Return once the state's version differs from ``version``, or after ``timeout``."""
         await self.notifier.wait(lambda: self._state.version != version, timeout)
 
-    def snapshot(self) -> tuple[LiveState, bytes | None]:
+    def snapshot(self) -> LiveState:
+        """A copy of the state, taken under the lock (its frame included)."""
         with self._lock:
-            state = LiveState(**{**self._state.__dict__, "trials": list(self._state.trials)})
-        return state, state.frame
+            return LiveState(**{**self._state.__dict__, "trials": list(self._state.trials)})
 
     def _update(self, **changes: Any) -> None:
         """Apply changes under the lock (the caller holds it) and wake the streams."""

@@ -8,7 +8,7 @@
 "use strict";
 
 const $ = (id) => document.getElementById(id);
-const stats = { releases: [], frames: 0, liveJob: null, lastStep: 0, ranking: null, errors: 0 };
+const stats = { releases: [], frames: 0, liveJob: null, lastStep: 0, liveState: null };
 window.explorerStats = stats;
 
 let info = null;
@@ -22,7 +22,6 @@ let simulated = {};        // design -> {mean, min, max} from "check by simulati
 
 function showMessage(text) {
   $("message").textContent = text || "";
-  if (text) stats.errors += 1;
 }
 
 function controls() {
@@ -183,7 +182,6 @@ function robotSketch(design) {
 
 function drawRanking(view) {
   const designs = view.designs;
-  stats.ranking = designs.map((d) => d.design);
   const best = Math.max(
     0.01, ...designs.map((d) => d.estimate), ...Object.values(simulated).map((r) => r.mean));
   const rows = designs.map((d, index) => {
