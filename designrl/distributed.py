@@ -110,12 +110,20 @@ class RayActorPool:
         # The config goes by value: a restarted actor must not depend on an object-store copy.
         self._actors: list[Any] = [remote.remote(config, i) for i in range(num_actors)]
         self._limit = in_flight_per_actor
-        self._in_flight: dict[Any, tuple[EpisodeRequest, int]] = {}
+        # ref -> (request, actor index, dispatch number)
+        self._in_flight: dict[Any, tuple[EpisodeRequest, int, int]] = {}
         self._load = [0] * num_actors
         self._queue: list[EpisodeRequest] = []
         self._restarts = 0
         self._resubmitted = 0
-        self._failed_since_success = [False] * num_actors
+        # Restarts are counted from failed evaluations. Per actor: dispatches up to this
+        # number are accounted for, having run on an incarnation seen alive (a success) or
+        # seen dying (a counted restart). A failure above it is a new death. A bare "failed
+        # since the last success" flag counted one death twice when the old incarnation's
+        # late failure arrived after the new incarnation's first success.
+        self._dispatched = 0
+        self._last_dispatch = [0] * num_actors
+        self._accounted_through = [0] * num_actors
 
     @property
     def num_workers(self) -> int:
@@ -140,7 +148,9 @@ class RayActorPool:
                 return
             request = self._queue.pop(0)
             ref = self._actors[index].run.remote(request)
-            self._in_flight[ref] = (request, index)
+            self._dispatched += 1
+            self._last_dispatch[index] = self._dispatched
+            self._in_flight[ref] = (request, index, self._dispatched)
             self._load[index] += 1
 
     def wait(self, timeout: float) -> list[EpisodeResult]:
@@ -153,16 +163,17 @@ class RayActorPool:
             ready = list(dict.fromkeys([*ready, *more]))
         results = []
         for ref in ready:
-            request, index = self._in_flight.pop(ref)
+            request, index, number = self._in_flight.pop(ref)
             self._load[index] -= 1
             try:
                 results.append(ray.get(ref))
-                self._failed_since_success[index] = False
+                self._accounted_through[index] = max(self._accounted_through[index], number)
             except (RayActorError, ActorUnavailableError):
                 # The actor died with this evaluation; Ray restarts it. Run it again.
-                if not self._failed_since_success[index]:
+                if number > self._accounted_through[index]:
                     self._restarts += 1
-                    self._failed_since_success[index] = True
+                    # Everything sent to it so far may have died with it: the same death.
+                    self._accounted_through[index] = self._last_dispatch[index]
                 self._resubmitted += 1
                 self._queue.insert(0, request)
         self._dispatch()
