@@ -20,7 +20,7 @@ import time
 import urllib.request
 from pathlib import Path
 
-from designrl.explorer.browser import CHROMIUM_ARGS, chromium_path
+from designrl.apps.bench.browser import CHROMIUM_ARGS, chromium_path
 
 # The run table's columns: what a sweep varies and what it compares.
 SHOWN_COLUMNS = (

@@ -1,4 +1,4 @@
-"""Shared fixtures: the composed default config and one evaluator per test session."""
+"""Shared fixtures: the composed default config and one simulator per test session."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from designrl.cli import load_config
-from designrl.config import AppConfig
-from designrl.design import DesignSpace
-from designrl.factory import make_design_space, make_evaluator
-from designrl.sim import Evaluator
+from designrl.config.loading import load_config
+from designrl.config.schema import AppConfig
+from designrl.sim.design import DesignSpace
+from designrl.sim.factory import make_design_space, make_simulator
+from designrl.sim.simulator import Simulator
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -27,10 +27,10 @@ def space() -> DesignSpace:
 
 
 @pytest.fixture(scope="session")
-def evaluator() -> Iterator[Evaluator]:
+def simulator() -> Iterator[Simulator]:
     config = load_config([])
-    with make_evaluator(config, make_design_space(config)) as evaluator:
-        yield evaluator
+    with make_simulator(config, make_design_space(config)) as simulator:
+        yield simulator
 
 
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:

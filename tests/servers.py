@@ -45,7 +45,7 @@ def run_designrl(
     """``designrl ARGS`` as a subprocess in ``cwd``, by default without the user's MLflow
     and Ray settings."""
     return subprocess.run(
-        [sys.executable, "-m", "designrl.cli", *args],
+        [sys.executable, "-m", "designrl", *args],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -81,7 +81,7 @@ class Explorer:
 def explorer(cwd: Path, *args: str, timeout: float = 120) -> Iterator[Explorer]:
     """``designrl explore explore.port=0 ARGS`` in ``cwd``, stopped (and its whole process
     group gone) afterwards."""
-    from designrl.explorer.process import start_explorer
+    from designrl.apps.explorer.process import start_explorer
 
     with tempfile.TemporaryFile("w+") as errors:
         process, url = start_explorer(list(args), cwd, clean_env(), errors, timeout)

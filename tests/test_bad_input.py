@@ -118,7 +118,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(
 ) -> None:
     before = _listing(folder)
     result = subprocess.run(
-        [sys.executable, "-m", "designrl.cli", *args],
+        [sys.executable, "-m", "designrl", *args],
         cwd=folder,
         capture_output=True,
         text=True,

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-DESIGNRL = [sys.executable, "-m", "designrl.cli"]
+DESIGNRL = [sys.executable, "-m", "designrl"]
 
 
 def run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -199,10 +199,10 @@ def test_bad_train_input_fails_before_any_simulation(
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A real (barely trained) checkpoint from two in-process episodes."""
-    from designrl.cli import load_config
-    from designrl.factory import make_design_space
-    from designrl.rollout import LocalPool
-    from designrl.training import Trainer
+    from designrl.config.loading import load_config
+    from designrl.rl.builder import make_trainer
+    from designrl.rl.episodes import LocalPool
+    from designrl.sim.factory import make_design_space
 
     folder = tmp_path_factory.mktemp("ckpt")
     config = load_config(
@@ -214,7 +214,7 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
             "train.eval_terrains=0",
         ]
     )
-    trainer = Trainer(
+    trainer = make_trainer(
         config, make_design_space(config), LocalPool(config), folder / "checkpoint.pt"
     )
     trainer.run()

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from designrl.cli import CONF_DIR, load_config
-from designrl.config import AppConfig, TerrainConfig
-from designrl.design import DesignSpace
+from designrl.config.loading import CONF_DIR, load_config
+from designrl.config.schema import AppConfig, TerrainConfig
 from designrl.errors import UsageError
+from designrl.sim.design import DesignSpace
 
 GROUPS = sorted(p.name for p in Path(CONF_DIR).iterdir() if p.is_dir())
 OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((Path(CONF_DIR) / g).glob("*.yaml"))]

@@ -3,9 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from designrl.cli import load_config
-from designrl.design import Design, DesignSpace
+from designrl.config.loading import load_config
 from designrl.errors import UsageError
+from designrl.sim.design import Design, DesignSpace
 
 PAPER_VALID = "lll llw lwl lww wll wlw wwl www lnl lnw wnl wnw".split()
 

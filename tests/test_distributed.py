@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import time
@@ -9,8 +10,9 @@ from dataclasses import replace
 
 import pytest
 
-from designrl.cli import load_config
-from designrl.rollout import EpisodeRequest, course_seed
+from designrl.config.loading import load_config
+from designrl.rl.episodes import EpisodeRequest, RolloutWorker, course_seed
+from designrl.sim.factory import SimulatorSettings
 
 ray = pytest.importorskip("ray")
 
@@ -19,7 +21,7 @@ QUICK = ["experiment=quick", "sim.control_steps=20", "logger=none"]
 
 @pytest.fixture(scope="module")
 def runtime():  # type: ignore[no-untyped-def]
-    from designrl.distributed import connect
+    from designrl.runtime.ray_pool import connect
 
     info = connect(load_config(["ray.num_cpus=2"]).ray)
     yield info
@@ -37,10 +39,10 @@ def _requests(config, count: int) -> list[EpisodeRequest]:  # type: ignore[no-un
 
 
 def test_actors_return_every_episode_once_in_completion_order(runtime) -> None:  # type: ignore[no-untyped-def]
-    from designrl.distributed import RayActorPool
+    from designrl.runtime.ray_pool import RayActorPool
 
     config = load_config(QUICK)
-    pool = RayActorPool(config, 2, 2)
+    pool = RayActorPool(functools.partial(RolloutWorker, SimulatorSettings.of(config)), 2, 2)
     try:
         for request in _requests(config, 10):
             pool.submit(request)
@@ -55,10 +57,10 @@ def test_actors_return_every_episode_once_in_completion_order(runtime) -> None: 
 
 
 def test_an_evaluation_lost_with_a_killed_actor_is_run_again(runtime) -> None:  # type: ignore[no-untyped-def]
-    from designrl.distributed import RayActorPool
+    from designrl.runtime.ray_pool import RayActorPool
 
     config = load_config(QUICK)
-    pool = RayActorPool(config, 2, 2)
+    pool = RayActorPool(functools.partial(RolloutWorker, SimulatorSettings.of(config)), 2, 2)
     try:
         pids = [int(w.split(":")[-1]) for w in pool.workers()]
         for request in _requests(config, 12):

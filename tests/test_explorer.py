@@ -282,7 +282,7 @@ def test_the_loopback_names_are_served(app: Explorer, host: str) -> None:
 
 
 def test_allowed_host_names_follow_the_bound_address() -> None:
-    from designrl.explorer.app import allowed_hosts
+    from designrl.apps.explorer.app import allowed_hosts
 
     assert allowed_hosts("0.0.0.0") == ["*"] and allowed_hosts("::") == ["*"]
     assert "[fd00::5]" in allowed_hosts("fd00::5") and "10.1.2.3" in allowed_hosts("10.1.2.3")
@@ -292,9 +292,9 @@ def test_allowed_host_names_follow_the_bound_address() -> None:
 def test_a_failed_drive_is_an_error_and_the_simulator_stays_up() -> None:
     """A drive the simulator cannot run (here a design it cannot parse, as from a bug) is
     reported as that drive's error; the same worker drives the next one."""
-    from designrl.cli import load_config
-    from designrl.explorer.live import ERROR, RUNNING, LiveSimulator
-    from designrl.terrain import make_height_map
+    from designrl.apps.explorer.live import ERROR, RUNNING, LiveSimulator
+    from designrl.config.loading import load_config
+    from designrl.sim.terrain import make_height_map
 
     config = load_config(["explore.speed=4"])
     live = LiveSimulator(config)
@@ -436,16 +436,16 @@ def test_an_upload_over_the_limit_is_refused_before_its_body_is_read(app: Explor
 def _checkpoint_with_other_grid(folder: Path) -> Path:
     """The reference network's config with a 25 x 10 observation grid and a network of
     that shape: a valid checkpoint, for another observation grid."""
-    from designrl.checkpoint import load_checkpoint, save_checkpoint
-    from designrl.model import QNetwork
-    from designrl.reference import reference_checkpoint
+    from designrl.rl.checkpoint import load_checkpoint, save_checkpoint
+    from designrl.rl.network import QNetwork
+    from designrl.select.reference import reference_checkpoint
 
     payload = load_checkpoint(reference_checkpoint())
     config = json.loads(payload["config"])
     config["train"]["terrain"]["observation"]["shape"] = [25, 10]
     dqn = config["dqn"]
-    from designrl.design import DesignSpace
-    from designrl.inference import _space_from
+    from designrl.select.selector import _space_from
+    from designrl.sim.design import DesignSpace
 
     space: DesignSpace = _space_from(config["design_space"])
     network = QNetwork(
@@ -473,7 +473,7 @@ def test_a_mismatched_checkpoint_is_refused_and_the_current_one_kept(
     assert code == 400 and "observation grid" in answer["error"], answer
     assert call(app, "api/info")[1]["network"] == before["network"]
     assert select(app, 0.05, release=False)["designs"]
-    from designrl.reference import reference_checkpoint
+    from designrl.select.reference import reference_checkpoint
 
     code, network = call(app, "api/checkpoint", {"checkpoint": str(reference_checkpoint())})
     assert code == 200 and network["episodes"] > 0
@@ -590,7 +590,7 @@ def test_desktop_mode_opens_the_pybullet_window_with_the_same_selection(tmp_path
             "-a",
             sys.executable,
             "-m",
-            "designrl.cli",
+            "designrl",
             "explore",
             "gui=pybullet",
             "explore.max_seconds=25",
@@ -617,7 +617,7 @@ def test_desktop_mode_opens_the_pybullet_window_with_the_same_selection(tmp_path
 def test_check_by_simulation_gives_designrl_ranks_numbers(app: Explorer, tmp_path: Path) -> None:
     """ "Check by simulation" simulates every valid design on the released course in the
     worker; its results are exactly what ``designrl rank`` finds for that course."""
-    from designrl.explorer.controls import spacing_for
+    from designrl.apps.explorer.controls import spacing_for
 
     select(app, 0.12, seed=3)
     status, answer = call(app, "api/check", {})

@@ -22,8 +22,8 @@ from typing import Any
 
 import pytest
 
-from designrl.explorer.browser import drag_slider, open_page, stats, wait_for_live
-from designrl.explorer.controls import spacing_for
+from designrl.apps.bench.browser import drag_slider, open_page, stats, wait_for_live
+from designrl.apps.explorer.controls import spacing_for
 from tests.servers import explorer, run_designrl
 
 pytestmark = pytest.mark.slow
@@ -36,7 +36,7 @@ def _browser_available() -> None:
     try:
         import playwright  # noqa: F401
 
-        from designrl.explorer.browser import chromium_path
+        from designrl.apps.bench.browser import chromium_path
 
         chromium_path()
     except Exception as error:  # ImportError, or UsageError naming the missing browser

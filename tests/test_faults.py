@@ -33,7 +33,7 @@ def _train(
     cwd: Path, env: dict[str, str], *overrides: str, timeout: float = 900
 ) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [sys.executable, "-m", "designrl.cli", "train", "experiment=quick", *overrides],
+        [sys.executable, "-m", "designrl", "train", "experiment=quick", *overrides],
         cwd=cwd,
         env=env,
         stdout=subprocess.PIPE,
@@ -173,7 +173,7 @@ def test_a_blown_up_simulation_never_puts_nan_into_replay_the_network_or_mlflow(
     import torch
     from mlflow.tracking import MlflowClient
 
-    from designrl.checkpoint import load_checkpoint
+    from designrl.rl.checkpoint import load_checkpoint
 
     # Stiff position control with one physics step per control step: trials fly off,
     # flip and launch (tests/test_sim.py shows the same setting on its own).
@@ -200,7 +200,7 @@ def test_a_short_soak_kills_actors_and_loses_no_episode(tmp_path: Path) -> None:
     import json
 
     result = subprocess.run(
-        [sys.executable, "-m", "designrl.cli", "bench", "soak", "soak.minutes=0.6",
+        [sys.executable, "-m", "designrl", "bench", "soak", "soak.minutes=0.6",
          "soak.kill_interval_s=10", "soak.sample_interval_s=2", "logger=none"],
         cwd=tmp_path, capture_output=True, text=True, env=clean_env(), timeout=600,
     )  # fmt: skip

@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from designrl.config import DQNConfig
-from designrl.learner import DQNLearner, LinearSchedule, boltzmann_probabilities
-from designrl.model import QNetwork
-from designrl.replay import ReplaySample
+from designrl.config.schema import DQNConfig
+from designrl.rl.learner import DQNLearner, LinearSchedule
+from designrl.rl.network import QNetwork
+from designrl.rl.policy import boltzmann_probabilities
+from designrl.rl.replay import ReplaySample
 
 
 def _network(config: DQNConfig) -> QNetwork:

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from designrl.metrics import (
+from designrl.evaluate.measures import (
     average_ranks,
     kendall,
     mean_absolute_error,

@@ -14,9 +14,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from designrl.cli import load_config
-from designrl.factory import make_design_space, make_evaluator
-from designrl.terrain import generate_height_map
+from designrl.config.loading import load_config
+from designrl.sim.factory import make_design_space, make_simulator
+from designrl.sim.terrain import generate_height_map
 
 SEEDS = (0, 1, 2)
 TRIALS = 3
@@ -28,19 +28,19 @@ _worker = {}
 def _init(overrides: tuple[str, ...]) -> None:
     config = load_config(list(overrides))
     space = make_design_space(config)
-    _worker.update(config=config, space=space, evaluator=make_evaluator(config, space))
+    _worker.update(config=config, space=space, simulator=make_simulator(config, space))
 
 
 def _mean_distances(job: tuple[str, float | None, int]) -> dict[str, float]:
     """Mean distance of every valid design on one course (a preset, or a fixed block height)."""
     preset, height, seed = job
-    config, space, evaluator = _worker["config"], _worker["space"], _worker["evaluator"]
+    config, space, simulator = _worker["config"], _worker["space"], _worker["simulator"]
     terrain = replace(load_config([f"terrain={preset}"]).terrain, seed=seed)
     if height is not None:
         terrain = replace(terrain, max_block_height=[height, height])
     height_map = generate_height_map(terrain)
     return {
-        str(d): evaluator.evaluate(d, height_map, TRIALS, config.seed).mean
+        str(d): simulator.simulate(d, height_map, TRIALS, config.seed).mean
         for d in space.valid_designs()
     }
 

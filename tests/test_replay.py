@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from designrl.replay import PrioritizedReplay, SumTree, Transition
+from designrl.rl.replay import PrioritizedReplay, SumTree, Transition
 
 
 def _transition(i: int, reward: float = 0.0) -> Transition:

@@ -5,10 +5,10 @@ from pathlib import Path
 import pybullet
 import pytest
 
-from designrl.config import AppConfig
-from designrl.design import DesignSpace
-from designrl.robot import describe_robot, write_urdfs
-from designrl.sim import Evaluator
+from designrl.config.schema import AppConfig
+from designrl.sim.design import DesignSpace
+from designrl.sim.robot import describe_robot, write_urdfs
+from designrl.sim.simulator import Simulator
 
 REPO = Path(__file__).resolve().parent.parent
 JOINTS_PER_MODULE = {"leg": 3, "wheel": 2, "none": 0}
@@ -40,15 +40,15 @@ def test_urdf_uses_primitive_shapes_only(space: DesignSpace, app_config: AppConf
 
 @pytest.mark.parametrize("design_text", "lll llw lwl lww wll wlw wwl www lnl lnw wnl wnw".split())
 def test_every_design_loads_with_the_joint_count_its_modules_imply(
-    design_text: str, space: DesignSpace, evaluator: Evaluator
+    design_text: str, space: DesignSpace, simulator: Simulator
 ) -> None:
     design = space.parse(design_text)
     expected = sum(
         JOINTS_PER_MODULE[space.module_kinds[letter]] * len(slot.mounts)
         for slot, letter in zip(space.slots, design.modules, strict=True)
     )
-    robot = evaluator.load_robot(design)
-    client = evaluator.client
+    robot = simulator.load_robot(design)
+    client = simulator.client
     movable = [
         j
         for j in range(client.getNumJoints(robot.body))

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from designrl.cli import load_config
-from designrl.design import DesignSpace
-from designrl.factory import make_design_space
-from designrl.selection import exhaustive_ranking, greedy_design, sampling_tree, terminal_q
-from designrl.training import make_network
+from designrl.config.loading import load_config
+from designrl.rl.builder import make_q_network
+from designrl.select.sampling import greedy_design, rank_by_estimate, sampling_tree, terminal_q
+from designrl.sim.design import DesignSpace
+from designrl.sim.factory import make_design_space
 
 
 @pytest.fixture(scope="module")
@@ -16,7 +16,7 @@ def setup() -> tuple:  # type: ignore[type-arg]
     config = load_config([])
     space = make_design_space(config)
     torch.manual_seed(3)
-    network = make_network(config, space)
+    network = make_q_network(config, space)
     with torch.no_grad():  # spread the Q-values so the tree has a shape worth testing
         network.head[-1].weight.mul_(20)
     grid = np.random.default_rng(0).uniform(0, 0.12, (50, 20)).astype(np.float32)
@@ -67,7 +67,7 @@ def test_designs_are_ranked_by_terminal_q(setup) -> None:  # type: ignore[no-unt
 
 def test_exhaustive_and_sampled_modes_agree(setup) -> None:  # type: ignore[no-untyped-def]
     space, network, grid = setup
-    exhaustive = exhaustive_ranking(network, space, grid)
+    exhaustive = rank_by_estimate(network, space, grid)
     assert len(exhaustive) == 12
     sampled, _ = sampling_tree(network, space, grid, samples=100)
     position = {r.design: i for i, r in enumerate(exhaustive)}

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from designrl.cli import load_config
-from designrl.factory import make_design_space, make_evaluator
-from designrl.sim import FAIL_FLIPPED, FAIL_LAUNCHED, FAIL_OFF_COURSE, Evaluator
-from designrl.terrain import HeightMap, generate_height_map
+from designrl.config.loading import load_config
+from designrl.sim.factory import make_design_space, make_simulator
+from designrl.sim.simulator import FAIL_FLIPPED, FAIL_LAUNCHED, FAIL_OFF_COURSE, Simulator
+from designrl.sim.terrain import HeightMap, generate_height_map
 
 VALID = "lll llw lwl lww wll wlw wwl www lnl lnw wnl wnw".split()
 
@@ -19,19 +19,19 @@ def _flat(length: float = 16.0, width: float = 4.0) -> HeightMap:
 
 
 @pytest.fixture(scope="module")
-def short_evaluator() -> Evaluator:
+def short_simulator() -> Simulator:
     config = load_config(["sim.control_steps=36"])
-    evaluator = make_evaluator(config, make_design_space(config))
-    yield evaluator
-    evaluator.close()
+    simulator = make_simulator(config, make_design_space(config))
+    yield simulator
+    simulator.close()
 
 
 @pytest.mark.parametrize("design_text", VALID)
 def test_every_valid_design_moves_forward_on_flat(
-    short_evaluator: Evaluator, design_text: str
+    short_simulator: Simulator, design_text: str
 ) -> None:
-    design = short_evaluator.space.parse(design_text)
-    result = short_evaluator.evaluate(design, _flat(), trials=2, seed=0)
+    design = short_simulator.space.parse(design_text)
+    result = short_simulator.simulate(design, _flat(), trials=2, seed=0)
     assert result.design == design_text
     assert len(result.trials) == 2
     assert all(math.isfinite(d) for d in result.distances)
@@ -41,49 +41,49 @@ def test_every_valid_design_moves_forward_on_flat(
     assert result.min <= result.mean <= result.max
 
 
-def test_results_are_deterministic_in_the_seed(short_evaluator: Evaluator) -> None:
-    design = short_evaluator.space.parse("lwl")
+def test_results_are_deterministic_in_the_seed(short_simulator: Simulator) -> None:
+    design = short_simulator.space.parse("lwl")
     terrain = generate_height_map(load_config(["terrain=mid"]).terrain)
-    first = short_evaluator.evaluate(design, terrain, 2, seed=7)
-    short_evaluator.evaluate(short_evaluator.space.parse("www"), _flat(), 1, seed=0)
-    again = short_evaluator.evaluate(design, terrain, 2, seed=7)
-    short_evaluator.evaluate(short_evaluator.space.parse("lnl"), terrain, 1, seed=0)
-    assert short_evaluator.evaluate(design, terrain, 2, seed=7).distances == first.distances
-    assert short_evaluator.evaluate(design, terrain, 2, seed=7).distances == first.distances
-    other = short_evaluator.evaluate(design, terrain, 2, seed=8)
+    first = short_simulator.simulate(design, terrain, 2, seed=7)
+    short_simulator.simulate(short_simulator.space.parse("www"), _flat(), 1, seed=0)
+    again = short_simulator.simulate(design, terrain, 2, seed=7)
+    short_simulator.simulate(short_simulator.space.parse("lnl"), terrain, 1, seed=0)
+    assert short_simulator.simulate(design, terrain, 2, seed=7).distances == first.distances
+    assert short_simulator.simulate(design, terrain, 2, seed=7).distances == first.distances
+    other = short_simulator.simulate(design, terrain, 2, seed=8)
     assert first.distances == again.distances
     assert first.distances != other.distances
     # Trials within one evaluation start from different perturbations.
     assert first.distances[0] != first.distances[1]
 
 
-def test_terrain_and_robot_are_reused_until_they_change(short_evaluator: Evaluator) -> None:
+def test_terrain_and_robot_are_reused_until_they_change(short_simulator: Simulator) -> None:
     terrain = generate_height_map(load_config(["terrain=low"]).terrain)
-    short_evaluator.set_terrain(terrain)
-    builds = short_evaluator.terrain_builds
-    short_evaluator.set_terrain(generate_height_map(load_config(["terrain=low"]).terrain))
-    short_evaluator.evaluate(short_evaluator.space.parse("lll"), terrain, 1, seed=0)
-    assert short_evaluator.terrain_builds == builds
-    short_evaluator.set_terrain(generate_height_map(load_config(["terrain=high"]).terrain))
-    assert short_evaluator.terrain_builds == builds + 1
-    robot = short_evaluator.load_robot(short_evaluator.space.parse("lll"))
-    assert short_evaluator.load_robot(short_evaluator.space.parse("lll")) is robot
-    assert short_evaluator.load_robot(short_evaluator.space.parse("www")) is not robot
+    short_simulator.set_terrain(terrain)
+    builds = short_simulator.terrain_builds
+    short_simulator.set_terrain(generate_height_map(load_config(["terrain=low"]).terrain))
+    short_simulator.simulate(short_simulator.space.parse("lll"), terrain, 1, seed=0)
+    assert short_simulator.terrain_builds == builds
+    short_simulator.set_terrain(generate_height_map(load_config(["terrain=high"]).terrain))
+    assert short_simulator.terrain_builds == builds + 1
+    robot = short_simulator.load_robot(short_simulator.space.parse("lll"))
+    assert short_simulator.load_robot(short_simulator.space.parse("lll")) is robot
+    assert short_simulator.load_robot(short_simulator.space.parse("www")) is not robot
 
 
-def test_terrain_collision_matches_the_height_map(short_evaluator: Evaluator) -> None:
+def test_terrain_collision_matches_the_height_map(short_simulator: Simulator) -> None:
     terrain = generate_height_map(load_config(["terrain=high", "terrain.seed=2"]).terrain)
-    short_evaluator.set_terrain(terrain)
+    short_simulator.set_terrain(terrain)
     rng = np.random.default_rng(0)
     ii = rng.integers(0, terrain.shape[0], 500)
     jj = rng.integers(0, terrain.shape[1], 500)
     xs = terrain.origin[0] + (ii + 0.5) * terrain.cell_size
     ys = terrain.origin[1] + (jj + 0.5) * terrain.cell_size
-    hits = short_evaluator.client.rayTestBatch(
+    hits = short_simulator.client.rayTestBatch(
         [(x, y, 1.0) for x, y in zip(xs, ys, strict=True)],
         [(x, y, -1.0) for x, y in zip(xs, ys, strict=True)],
     )
-    ground = set(short_evaluator.terrain_bodies)
+    ground = set(short_simulator.terrain_bodies)
     errors = [
         abs(h[3][2] - terrain.heights[i, j])
         for h, i, j in zip(hits, ii, jj, strict=True)
@@ -96,8 +96,8 @@ def test_terrain_collision_matches_the_height_map(short_evaluator: Evaluator) ->
 def test_leaving_the_side_of_the_course_fails_the_trial() -> None:
     # A controller told to steer away from the x-axis on a 1 m wide course drives off it.
     config = load_config(["controller.lateral_gain=-20", "controller.max_heading=1.5"])
-    with make_evaluator(config, make_design_space(config)) as evaluator:
-        result = evaluator.evaluate(evaluator.space.parse("www"), _flat(width=1.0), 2, seed=1)
+    with make_simulator(config, make_design_space(config)) as simulator:
+        result = simulator.simulate(simulator.space.parse("www"), _flat(width=1.0), 2, seed=1)
     assert result.failed == [True, True]
     assert {t.failure for t in result.trials} == {FAIL_OFF_COURSE}
     assert all(math.isfinite(d) for d in result.distances)
@@ -106,8 +106,8 @@ def test_leaving_the_side_of_the_course_fails_the_trial() -> None:
 def test_a_flipped_body_fails_the_trial() -> None:
     # flip_cos above 1 makes any attitude count as flipped: the check runs every step.
     config = load_config(["sim.flip_cos=1.5"])
-    with make_evaluator(config, make_design_space(config)) as evaluator:
-        result = evaluator.evaluate(evaluator.space.parse("lll"), _flat(), 1, seed=0)
+    with make_simulator(config, make_design_space(config)) as simulator:
+        result = simulator.simulate(simulator.space.parse("lll"), _flat(), 1, seed=0)
     assert result.trials[0].failure == FAIL_FLIPPED
     assert math.isfinite(result.trials[0].distance)
 
@@ -118,8 +118,8 @@ UNSTABLE = ["sim.position_gain=100", "sim.velocity_gain=0", "sim.physics_substep
 
 def test_a_blown_up_simulation_scores_finite_failed_trials() -> None:
     config = load_config([*UNSTABLE, "sim.control_steps=40"])
-    with make_evaluator(config, make_design_space(config)) as evaluator:
-        results = [evaluator.evaluate(evaluator.space.parse(d), _flat(), 3, seed=0) for d in VALID]
+    with make_simulator(config, make_design_space(config)) as simulator:
+        results = [simulator.simulate(simulator.space.parse(d), _flat(), 3, seed=0) for d in VALID]
     trials = [t for r in results for t in r.trials]
     assert all(math.isfinite(t.distance) and abs(t.distance) < 20 for t in trials)
     assert all(math.isfinite(r.mean) for r in results)
@@ -129,8 +129,8 @@ def test_a_blown_up_simulation_scores_finite_failed_trials() -> None:
 def test_a_body_moving_faster_than_max_speed_fails_as_launched() -> None:
     # Any real motion exceeds 1 mm/s: the check runs on every control step.
     config = load_config(["sim.max_speed=0.001", "sim.control_steps=20"])
-    with make_evaluator(config, make_design_space(config)) as evaluator:
-        result = evaluator.evaluate(evaluator.space.parse("www"), _flat(), 1, seed=0)
+    with make_simulator(config, make_design_space(config)) as simulator:
+        result = simulator.simulate(simulator.space.parse("www"), _flat(), 1, seed=0)
     assert result.trials[0].failure == FAIL_LAUNCHED
     assert math.isfinite(result.trials[0].distance)
 
@@ -139,22 +139,22 @@ def test_failed_trials_are_retried_from_new_starts_with_on_failure_retry() -> No
     config = load_config(
         ["sim.flip_cos=1.5", "sim.on_failure=retry", "sim.failure_retries=2", "sim.control_steps=5"]
     )
-    with make_evaluator(config, make_design_space(config)) as evaluator:
-        result = evaluator.evaluate(evaluator.space.parse("lll"), _flat(), 2, seed=0)
+    with make_simulator(config, make_design_space(config)) as simulator:
+        result = simulator.simulate(simulator.space.parse("lll"), _flat(), 2, seed=0)
     # Every attempt fails (any attitude is "flipped"), so each trial used all three.
     assert [t.attempts for t in result.trials] == [3, 3]
     assert result.failed == [True, True]
     config = load_config(["sim.on_failure=score", "sim.flip_cos=1.5", "sim.control_steps=5"])
-    with make_evaluator(config, make_design_space(config)) as evaluator:
-        scored = evaluator.evaluate(evaluator.space.parse("lll"), _flat(), 2, seed=0)
+    with make_simulator(config, make_design_space(config)) as simulator:
+        scored = simulator.simulate(simulator.space.parse("lll"), _flat(), 2, seed=0)
     assert [t.attempts for t in scored.trials] == [1, 1]
 
 
-def test_a_retried_trial_that_succeeds_is_not_failed(short_evaluator: Evaluator) -> None:
+def test_a_retried_trial_that_succeeds_is_not_failed(short_simulator: Simulator) -> None:
     config = load_config(["sim.on_failure=retry", "sim.control_steps=36"])
-    with make_evaluator(config, make_design_space(config)) as evaluator:
-        retried = evaluator.evaluate(evaluator.space.parse("wnw"), _flat(), 2, seed=3)
-    plain = short_evaluator.evaluate(short_evaluator.space.parse("wnw"), _flat(), 2, seed=3)
+    with make_simulator(config, make_design_space(config)) as simulator:
+        retried = simulator.simulate(simulator.space.parse("wnw"), _flat(), 2, seed=3)
+    plain = short_simulator.simulate(short_simulator.space.parse("wnw"), _flat(), 2, seed=3)
     # Nothing fails on flat ground: the retry policy changes nothing.
     assert retried.distances == plain.distances and not any(retried.failed)
 
@@ -166,10 +166,10 @@ def test_bad_failure_policies_are_refused() -> None:
     ):
         with pytest.raises(ValueError, match=None) as caught:
             config = load_config([override])
-            make_evaluator(config, make_design_space(config))
+            make_simulator(config, make_design_space(config))
         assert message in str(caught.value)
 
 
-def test_bad_trial_counts_are_refused(short_evaluator: Evaluator) -> None:
+def test_bad_trial_counts_are_refused(short_simulator: Simulator) -> None:
     with pytest.raises(ValueError, match="trials=0"):
-        short_evaluator.evaluate(short_evaluator.space.parse("lll"), _flat(), 0, 0)
+        short_simulator.simulate(short_simulator.space.parse("lll"), _flat(), 0, 0)

@@ -12,8 +12,8 @@ from typing import Any
 
 import pytest
 
+from designrl.apps.sweep import best_job, summary_tables, validate_sweep
 from designrl.errors import UsageError
-from designrl.sweep import best_job, summary_tables, validate_sweep
 from tests.servers import run_designrl
 
 

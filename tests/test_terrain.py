@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from designrl.config import ObservationConfig, TerrainConfig
+from designrl.config.schema import ObservationConfig, TerrainConfig
 from designrl.errors import UsageError
-from designrl.terrain import (
+from designrl.sim.terrain import (
     HeightMap,
     generate_height_map,
     height_map_to_boxes,

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from designrl.checkpoint import load_checkpoint, save_checkpoint
-from designrl.cli import load_config
+from designrl.config.loading import load_config
 from designrl.errors import UsageError
-from designrl.factory import make_design_space
-from designrl.rollout import EpisodeResult, LocalPool
-from designrl.training import Trainer
+from designrl.rl.builder import make_trainer
+from designrl.rl.checkpoint import load_checkpoint, save_checkpoint
+from designrl.rl.episodes import EpisodeResult, LocalPool
+from designrl.rl.trainer import Trainer
+from designrl.sim.factory import make_design_space
 
 TINY = [
     "experiment=quick",
@@ -45,7 +46,8 @@ class CrashingPool(LocalPool):
 def _trainer(tmp_path: Path, episodes: int, pool=None) -> Trainer:  # type: ignore[no-untyped-def]
     config = load_config([*TINY, f"train.episodes={episodes}"])
     space = make_design_space(config)
-    return Trainer(config, space, pool or LocalPool(config), tmp_path / "run" / "checkpoint.pt")
+    checkpoint = tmp_path / "run" / "checkpoint.pt"
+    return make_trainer(config, space, pool or LocalPool(config), checkpoint)
 
 
 def test_every_episode_enters_replay_exactly_once(tmp_path: Path) -> None:
@@ -98,7 +100,7 @@ def test_resume_refuses_another_design_space(tmp_path: Path) -> None:
     trainer = _trainer(tmp_path, 2)
     trainer.run()
     config = load_config([*TINY, "design_space=asymmetric"])
-    other = Trainer(config, make_design_space(config), LocalPool(config), tmp_path / "o.pt")
+    other = make_trainer(config, make_design_space(config), LocalPool(config), tmp_path / "o.pt")
     with pytest.raises(UsageError, match="does not match"):
         other.load(trainer.checkpoint_path)
 

@@ -1,0 +1,38 @@
+"""``designrl bench <name>``: a benchmark, printed as JSON."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from designrl.apps.bench.explorer import bench_explore
+from designrl.apps.bench.learning import bench_learning
+from designrl.apps.bench.pipeline import bench_pipeline
+from designrl.apps.bench.selection import bench_select
+from designrl.apps.bench.simulator import bench_sim
+from designrl.apps.bench.soak import bench_soak
+from designrl.apps.commands.json_output import stdout_for_json_only
+from designrl.config.loading import load_config
+from designrl.config.schema import AppConfig
+from designrl.errors import UsageError
+
+BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
+    "sim": bench_sim,
+    "pipeline": bench_pipeline,
+    "learning": bench_learning,
+    "select": bench_select,
+    "soak": bench_soak,
+    "explore": bench_explore,
+}
+
+
+def run(argv: Sequence[str]) -> int:
+    if not argv or argv[0] not in BENCHMARKS:
+        given = argv[0] if argv else "(none)"
+        raise UsageError(f"unknown benchmark {given!r} (allowed: {', '.join(BENCHMARKS)})")
+    config = load_config(argv[1:])
+    with stdout_for_json_only():
+        figures = BENCHMARKS[argv[0]](config)
+    print(json.dumps(figures, indent=2))
+    return 0

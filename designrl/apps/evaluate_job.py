@@ -1,0 +1,157 @@
+"""``designrl evaluate``: selector vs exhaustive simulation on the actor pool, written as
+markdown, CSV and JSON with plots, and logged to MLflow linked to the training run."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from designrl.config.loading import load_config
+from designrl.config.schema import AppConfig, LoggerName, TerrainConfig
+from designrl.errors import UsageError
+from designrl.evaluate.comparison import Evaluation
+from designrl.evaluate.plots import plot_course, plot_learning_curves
+from designrl.evaluate.report import write_reports
+from designrl.rl.builder import make_rollout_pool
+from designrl.runtime.tracking import (
+    MlflowTracker,
+    NullTracker,
+    Tracker,
+    flatten,
+    git_commit,
+    training_history,
+)
+from designrl.select.reference import reference_checkpoint
+from designrl.select.selector import check_compatible, load_selector
+from designrl.sim.design import DesignSpace
+from designrl.sim.factory import make_design_space, make_simulator
+from designrl.sim.render import record_rollout
+from designrl.sim.terrain import generate_height_map
+
+HISTORY_KEYS = ("train/episode_reward", "train/td_loss", "train/q_mean", "eval/greedy_distance")
+
+
+def _check(config: AppConfig) -> None:
+    cfg = config.evaluation
+    if cfg.terrains_per_class < 1 or cfg.trials < 1 or cfg.train_terrains < 0:
+        raise UsageError(
+            "evaluation.terrains_per_class and evaluation.trials must be >= 1 and "
+            f"evaluation.train_terrains >= 0 (got {cfg.terrains_per_class}, {cfg.trials}, "
+            f"{cfg.train_terrains})"
+        )
+    if not 1 <= config.samples <= 100_000:
+        raise UsageError(f"samples={config.samples}: must be between 1 and 100000")
+
+
+def class_presets(config: AppConfig) -> dict[str, TerrainConfig]:
+    """Each evaluation class's terrain preset, as ``terrain=<class>`` composes it, on the
+    configured observation grid."""
+    return {
+        name: dataclasses.replace(
+            load_config([f"terrain={name}"]).terrain, observation=config.terrain.observation
+        )
+        for name in config.evaluation.classes
+    }
+
+
+def _record_selected(
+    config: AppConfig,
+    space: DesignSpace,
+    evaluation: Evaluation,
+    report: dict[str, Any],
+    folder: Path,
+) -> dict[str, Path]:
+    """A GIF of the selected (top estimated) design on each Table 1 course."""
+    paths = {}
+    with make_simulator(config, space) as simulator:
+        for row in report["table1"]:
+            if not row["estimated"]:
+                continue
+            design = space.parse(row["estimated"][0]["design"])
+            terrain = evaluation.course(row["class"], row["seed"])
+            path = folder / f"table1_{row['class']}_{design}.gif"
+            record_rollout(simulator, design, generate_height_map(terrain), config.seed, path)
+            paths[f"gif_{row['class']}"] = path
+    return paths
+
+
+def evaluate(config: AppConfig, progress: bool = True) -> tuple[dict[str, Any], Path, str | None]:
+    _check(config)
+    source = config.checkpoint or str(reference_checkpoint())
+    selector = load_selector(source, config.logger)
+    space = make_design_space(config)
+    check_compatible(selector, space, config.terrain.observation)
+    presets = class_presets(config)
+    # The selector knows its training run: no second read of a (large) training checkpoint.
+    training_run = selector.run_id
+    name = f"evaluate__seed{config.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    folder = Path(config.evaluation.output_dir).resolve() / name
+    tracker: Tracker = NullTracker()
+    if config.logger.name is LoggerName.mlflow:
+        tags = {"git_commit": git_commit(), "checkpoint": selector.source, "kind": "evaluation"}
+        if training_run:
+            tags["mlflow.parentRunId"] = training_run
+            tags["evaluates_run"] = training_run
+        tracker = MlflowTracker.start(
+            config.logger,
+            name,
+            params={
+                **flatten({"evaluation": dataclasses.asdict(config.evaluation)}),
+                "checkpoint": selector.source,
+                "samples": str(config.samples),
+            },
+            tags=tags,
+        )
+    pool, _ = make_rollout_pool(config)
+    try:
+        bar = tqdm(
+            desc="simulating test courses", unit="eval", disable=not progress, mininterval=1.0
+        )
+        evaluation = Evaluation(
+            config.evaluation,
+            presets,
+            config.train.terrain,
+            selector,
+            space,
+            pool,
+            seed=config.seed,
+            samples=config.samples,
+        )
+        report = evaluation.run(progress=bar.update, on_total=lambda n: bar.reset(total=n))
+        bar.close()
+        paths = write_reports(report, folder)
+        for row in report["table1"]:
+            terrain = evaluation.course(row["class"], row["seed"])
+            plot_path = folder / f"table1_{row['class']}.png"
+            plot_course(row, generate_height_map(terrain), plot_path)
+            paths[f"plot_{row['class']}"] = plot_path
+        if config.evaluation.gifs:
+            paths.update(_record_selected(config, space, evaluation, report, folder))
+        if training_run and config.logger.name is LoggerName.mlflow:
+            history = training_history(config.logger, training_run, HISTORY_KEYS)
+            if history:
+                curves = folder / "learning_curves.png"
+                plot_learning_curves(history, curves)
+                paths["learning_curves"] = curves
+        for path in paths.values():
+            tracker.log_artifact(path, "evaluation")
+        metrics = {}
+        for terrain_class, rankers in report["classes"].items():
+            for ranker, stats in rankers.items():
+                for measure, s in stats.items():
+                    if s["mean"] == s["mean"]:
+                        metrics[f"evaluate/{terrain_class}/{ranker}/{measure}"] = s["mean"]
+        for row in report["table1"]:
+            metrics[f"evaluate/table1/{row['class']}/overlap_top5"] = float(row["overlap"])
+        tracker.log_metrics(metrics, step=selector.episodes)
+    except BaseException:
+        tracker.finish("FAILED")
+        raise
+    finally:
+        pool.close()
+    tracker.finish("FINISHED")
+    return report, folder, tracker.run_id

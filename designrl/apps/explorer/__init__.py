@@ -1,0 +1,16 @@
+"""The interactive explorer (``designrl explore``): move a terrain slider, see the selected
+designs change and watch the top one drive.
+
+How the pieces fit:
+
+- ``controls``: slider positions (height, density, seed) checked and turned into a course.
+- ``session``: the model behind the page: the loaded network, the current terrain, and one
+  selection per slider change (terrain, ranked designs, height-map image) in milliseconds.
+- ``live``: the live view. A worker process owns a headless PyBullet simulator, drives the
+  chosen design and sends rendered frames back; a newer job cancels the one it replaces
+  between two control steps.
+- ``app``: the Starlette web app (JSON API, a server-sent event stream of frames, the
+  static page in ``static/``) served by uvicorn on 127.0.0.1.
+- ``desktop``: ``gui=pybullet``, the same sliders as PyBullet debug parameters in its window.
+- ``browser``: Playwright helpers that drive the page in Chromium (the benchmark and tests).
+"""

@@ -1,0 +1,532 @@
+"""The live view: a worker process drives one design on one terrain and streams frames.
+
+The worker owns a headless PyBullet simulator and renders every control step with
+TinyRenderer, paced to ``speed`` x real time. The web server never simulates, so it keeps
+answering slider changes while a robot drives. Jobs are numbered; the number of the job
+that should run sits in shared memory, and the worker checks it after every control step,
+so a newer slider position cancels the stale simulation within one step (tens of ms)
+instead of after its 150 steps. A worker that dies is started again and its job re-run.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import multiprocessing
+import queue
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from designrl.apps.explorer.images import jpeg
+from designrl.config.schema import AppConfig
+from designrl.errors import first_line
+from designrl.sim.design import DesignSpace
+from designrl.sim.factory import make_design_space, make_simulator
+from designrl.sim.render import camera_frame, colorize
+from designrl.sim.simulator import Simulator
+from designrl.sim.terrain import HeightMap
+
+log = logging.getLogger(__name__)
+
+IDLE, STARTING, RUNNING, DONE, CANCELLED, ERROR = (
+    "idle",
+    "starting",
+    "running",
+    "done",
+    "cancelled",
+    "error",
+)
+
+
+@dataclass(frozen=True)
+class LiveJob:
+    """Drive ``design`` on ``height_map`` for ``trials`` trials (seeds seed, seed+1, ...);
+    or, with ``check``, simulate every valid design (``trials`` trials each, seed ``seed``,
+    as ``designrl rank`` does) to check the network's ranking."""
+
+    job: int
+    design: str | None
+    height_map: HeightMap
+    trials: int
+    seed: int
+    check: bool = False
+
+
+class _StaleJobError(Exception):
+    """Raised inside the simulator's step callback when a newer job has been asked for."""
+
+
+class Pacer:
+    """Holds a drive to ``speed`` x real time: one control step per ``period`` seconds.
+
+    Behind schedule it does not wait (frames go out as fast as they render). It sleeps in
+    short slices and asks ``should_stop`` between them, so even at a slow playback speed a
+    cancel is seen within about 20 ms.
+    """
+
+    SLICE_S = 0.02
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self.clock = time.perf_counter()
+
+    def restart(self) -> None:
+        self.clock = time.perf_counter()
+
+    def wait(self, step: int, should_stop: Callable[[], bool]) -> bool:
+        """Wait until step ``step`` is due; returns False (at once) if told to stop."""
+        due = self.clock + (step + 1) * self.period
+        while True:
+            if should_stop():
+                return False
+            delay = due - time.perf_counter()
+            if delay <= 0:
+                return True
+            time.sleep(min(delay, self.SLICE_S))
+
+
+# -- the worker process --------------------------------------------------------------------
+@dataclass(frozen=True)
+class _WorkerLink:
+    """The worker's side of the app: where its events go, the number of the job the app
+    wants now, and the app process itself (to notice it is gone)."""
+
+    events: multiprocessing.Queue[tuple[Any, ...]]
+    wanted: Any  # a shared int
+    parent: Any  # multiprocessing.parent_process()
+
+    def app_gone(self) -> bool:
+        return self.parent is not None and not self.parent.is_alive()
+
+    def stale(self, job: LiveJob) -> bool:
+        """A newer job is wanted, or the app is gone (killed, it could not say so)."""
+        return bool(self.wanted.value != job.job) or self.app_gone()
+
+
+def _worker_main(
+    config: AppConfig,
+    jobs: multiprocessing.Queue[LiveJob | None],
+    events: multiprocessing.Queue[tuple[Any, ...]],
+    wanted: Any,
+) -> None:
+    """Runs in the spawned process: take the wanted job, drive it, send frames and results.
+
+    It exits when told to (``None``) and also when the app is gone: a parent killed by a
+    signal never says so, and an orphaned simulator would run on for ever.
+    """
+    # Ctrl-C in a terminal reaches the whole process group; the app stops this worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    events.cancel_join_thread()  # frames nobody reads any more must not block the exit
+    link = _WorkerLink(events, wanted, multiprocessing.parent_process())
+    space = make_design_space(config)
+    driven = 0  # the last job driven: a job queued twice is not driven twice
+    with make_simulator(config, space) as simulator:
+        events.put(("ready",))
+        while not link.app_gone():
+            try:
+                queued = [jobs.get(timeout=1.0)]
+            except queue.Empty:
+                continue
+            with contextlib.suppress(queue.Empty):
+                while True:
+                    queued.append(jobs.get_nowait())
+            if None in queued:
+                return
+            # Only the job the app wants now is driven; the others were replaced.
+            for job in queued:
+                if job is not None and job.job == wanted.value and job.job > driven:
+                    driven = job.job
+                    _run_safely(simulator, config, job, link)
+                    break
+
+
+def _run_safely(simulator: Simulator, config: AppConfig, job: LiveJob, link: _WorkerLink) -> None:
+    """A job that fails (a design PyBullet cannot load, a terrain too big) is reported as
+    that job's error; the worker stays up for the next one."""
+    try:
+        if job.check:
+            _check(simulator, job, link)
+        else:
+            _drive(simulator, config, job, link)
+    except Exception as error:
+        link.events.put(("error", job.job, f"the simulation failed: {first_line(error)}"))
+
+
+def _drive(simulator: Simulator, config: AppConfig, job: LiveJob, link: _WorkerLink) -> None:
+    """Drive the job's trials, one rendered JPEG frame per control step, until done or
+    stale."""
+    width, height = config.explore.frame_size
+    pacer = Pacer(config.sim.control_dt / config.explore.speed)
+    design = simulator.space.parse(job.design or "")
+
+    def stale() -> bool:
+        return link.stale(job)
+
+    link.events.put(("started", job.job))
+    for trial in range(job.trials):
+
+        def on_step(body: int, step: int, distance: float, trial: int = trial) -> None:
+            if stale():
+                raise _StaleJobError(step)
+            if step == 0:
+                colorize(simulator, body)
+                pacer.restart()  # the clock starts when the robot does, not at the build
+            frame = jpeg(camera_frame(simulator, body, width, height))
+            if not pacer.wait(step, stale):
+                raise _StaleJobError(step)
+            link.events.put(("frame", job.job, trial, step, distance, frame, time.time()))
+
+        try:
+            result = simulator.simulate(design, job.height_map, 1, job.seed + trial, on_step)
+        except _StaleJobError as stop:
+            link.events.put(("cancelled", job.job, trial, stop.args[0]))
+            return
+        outcome = result.trials[0]
+        link.events.put(("trial", job.job, trial, outcome.distance, outcome.failure))
+    link.events.put(("done", job.job))
+
+
+def _check(simulator: Simulator, job: LiveJob, link: _WorkerLink) -> None:
+    """Simulate every valid design on the job's terrain, unrendered, sending each result."""
+
+    def on_step(body: int, step: int, distance: float) -> None:
+        if link.stale(job):
+            raise _StaleJobError(step)
+
+    designs = simulator.space.valid_designs()
+    link.events.put(("started", job.job))
+    for index, design in enumerate(designs):
+        try:
+            result = simulator.simulate(design, job.height_map, job.trials, job.seed, on_step)
+        except _StaleJobError as stop:
+            link.events.put(("cancelled", job.job, index, stop.args[0]))
+            return
+        figures = (round(result.mean, 4), round(result.min, 4), round(result.max, 4))
+        link.events.put(("simulated", job.job, str(design), *figures, index + 1, len(designs)))
+    link.events.put(("done", job.job))
+
+
+# -- the server side -----------------------------------------------------------------------
+@dataclass
+class LiveState:
+    """What the page shows of the live view; ``version`` grows with every change."""
+
+    version: int = 0
+    job: int = 0
+    design: str | None = None
+    state: str = IDLE
+    trial: int = 0
+    step: int = 0
+    steps: int = 0
+    distance: float = 0.0
+    trials: list[dict[str, Any]] = field(default_factory=list)
+    frame: bytes | None = None
+    frames: int = 0  # frames of this job so far
+    fps: float = 0.0  # frames per second the worker delivered over the last second
+    message: str = ""
+    check: bool = False  # a check of the ranking by simulation, not a drive
+    simulated: dict[str, dict[str, float]] = field(default_factory=dict)
+    progress: list[int] = field(default_factory=lambda: [0, 0])  # designs simulated, of
+
+    def public(self) -> dict[str, Any]:
+        """Everything but the frame, as JSON."""
+        return {
+            "version": self.version,
+            "job": self.job,
+            "design": self.design,
+            "state": self.state,
+            "trial": self.trial,
+            "step": self.step,
+            "steps": self.steps,
+            "distance": round(self.distance, 3),
+            "trials": list(self.trials),
+            "frames": self.frames,
+            "fps": round(self.fps, 2),
+            "message": self.message,
+            "check": self.check,
+            "simulated": dict(self.simulated),
+            "progress": list(self.progress),
+        }
+
+
+class ChangeNotifier:
+    """Wakes asyncio waiters (the event streams) from the thread that reads the worker."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._waiters: set[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = set()
+
+    def notify(self) -> None:
+        with self._lock:
+            waiters = list(self._waiters)
+        for loop, event in waiters:
+            with contextlib.suppress(RuntimeError):  # a loop that has closed
+                loop.call_soon_threadsafe(event.set)
+
+    async def wait(self, is_newer: Any, timeout: float) -> None:
+        """Return when ``is_newer()`` holds or ``timeout`` passes; registered before the
+        check, so a change between the two is never missed."""
+        event = asyncio.Event()
+        entry = (asyncio.get_running_loop(), event)
+        with self._lock:
+            self._waiters.add(entry)
+        try:
+            if not is_newer():
+                # asyncio's own TimeoutError: the builtin one only from Python 3.11 on.
+                with contextlib.suppress(asyncio.TimeoutError):
+                    await asyncio.wait_for(event.wait(), timeout)
+        finally:
+            with self._lock:
+                self._waiters.discard(entry)
+
+
+class LiveSimulator:
+    """Owns the worker process, hands it jobs, and keeps the latest frame and results."""
+
+    def __init__(self, config: AppConfig, start_timeout: float = 60.0) -> None:
+        self.config = config
+        self.start_timeout = start_timeout
+        self.notifier = ChangeNotifier()
+        self._context = multiprocessing.get_context("spawn")  # no fork of a torch process
+        # The number of the job that should run. No lock: one writer (this process, under
+        # self._lock), and a worker killed while holding a shared lock would hang the app.
+        self._wanted = self._context.Value("q", 0, lock=False)
+        self._lock = threading.Lock()
+        self._state = LiveState(steps=config.sim.control_steps)
+        self._job: LiveJob | None = None
+        self._next_job = 0
+        self._frame_times: list[float] = []
+        self._closing = threading.Event()
+        self.restarts = 0
+        self.cancelled = 0  # drives the worker stopped early because a newer job replaced them
+        self.last_cancel: dict[str, Any] | None = None  # the job, trial and step it stopped at
+        self._stopped = False
+        self._designs = DesignSpace.from_config(config.design_space).valid_designs()
+        self._rerun: set[int] = set()  # jobs already re-run after a crash
+        self._spawn_failures = 0
+        self._process: Any = None
+        self._jobs: Any = None
+        self._events: Any = None
+        self._reader: threading.Thread | None = None
+
+    # -- lifecycle -------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the worker and wait until its simulator is built."""
+        self._spawn()
+        self._reader = threading.Thread(target=self._read_events, name="live-view", daemon=True)
+        self._reader.start()
+
+    def _spawn(self) -> None:
+        with self._lock:  # submit() puts jobs under the same lock: never into a closed queue
+            for old in (self._jobs, self._events):
+                if old is not None:  # a dead worker's queues: nothing in them is needed
+                    old.close()
+            self._jobs = self._context.Queue()
+            self._events = self._context.Queue()
+            # Jobs are disposable (a dead worker's job is submitted again): never let a job
+            # that no worker will read keep this process from exiting.
+            self._jobs.cancel_join_thread()
+        self._process = self._context.Process(
+            target=_worker_main,
+            args=(self.config, self._jobs, self._events, self._wanted),
+            name="designrl-live-view",
+            daemon=True,
+        )
+        self._process.start()
+        deadline = time.monotonic() + self.start_timeout
+        while time.monotonic() < deadline:
+            try:
+                if self._events.get(timeout=0.2)[0] == "ready":
+                    return
+            except queue.Empty:
+                if not self._process.is_alive():
+                    break
+        code = self._process.exitcode
+        if self._process.is_alive():  # too slow to start: not left running beside the next
+            self._process.kill()
+            self._process.join(timeout=5)
+        raise RuntimeError(f"the live-view simulator did not start (exit code {code})")
+
+    @property
+    def pid(self) -> int | None:
+        return self._process.pid if self._process is not None else None
+
+    def close(self) -> None:
+        self._closing.set()
+        self._wanted.value = -1  # the running drive stops at its next control step
+        with contextlib.suppress(Exception):
+            self._jobs.put(None)
+        if self._process is not None:
+            self._process.join(timeout=3)
+            if self._process.is_alive():
+                self._process.kill()
+                self._process.join(timeout=3)
+        if self._reader is not None:
+            self._reader.join(timeout=3)
+
+    # -- jobs ------------------------------------------------------------------------
+    def submit(
+        self, design: str | None, height_map: HeightMap, seed: int = 0, check: bool = False
+    ) -> int:
+        """Drive ``design`` on ``height_map`` (or with ``check`` simulate every design there),
+        cancelling whatever runs now; returns the job.
+
+        Numbered and queued under one lock, so jobs enter the queue in number order."""
+        with self._lock:
+            self._next_job += 1
+            trials = self.config.sim.trials if check else self.config.explore.trials
+            job = LiveJob(self._next_job, design, height_map, trials, seed, check)
+            self._job = job
+            self._stopped = False
+            self._wanted.value = job.job
+            self._frame_times.clear()
+            self._update(
+                job=job.job,
+                design=design,
+                state=STARTING,
+                trial=0,
+                step=0,
+                distance=0.0,
+                trials=[],
+                frames=0,
+                fps=0.0,
+                message="",
+                check=check,
+                simulated={},
+                progress=[0, len(self._designs) if check else 0],
+            )
+            self._jobs.put(job)
+        return job.job
+
+    def stop(self) -> None:
+        """Cancel the running job and leave the worker idle."""
+        with self._lock:
+            self._job = None
+            self._stopped = True  # what the stopped drive still sends is not shown
+            self._wanted.value = 0
+            if self._state.state in (STARTING, RUNNING):
+                self._update(state=CANCELLED)
+
+    @property
+    def version(self) -> int:
+        return self._state.version  # an int read: no lock needed to see whether it moved
+
+    async def wait_for_change(self, version: int, timeout: float) -> None:
+        """Return once the state's version differs from ``version``, or after ``timeout``."""
+        await self.notifier.wait(lambda: self._state.version != version, timeout)
+
+    def snapshot(self) -> LiveState:
+        """A copy of the state, taken under the lock (its frame included)."""
+        with self._lock:
+            return LiveState(**{**self._state.__dict__, "trials": list(self._state.trials)})
+
+    def _update(self, **changes: Any) -> None:
+        """Apply changes under the lock (the caller holds it) and wake the streams."""
+        for key, value in changes.items():
+            setattr(self._state, key, value)
+        self._state.version += 1
+        self.notifier.notify()
+
+    # -- the reader thread -----------------------------------------------------------
+    def _read_events(self) -> None:
+        while not self._closing.is_set():
+            try:
+                try:
+                    event = self._events.get(timeout=0.5)
+                except queue.Empty:
+                    if not self._process.is_alive() and not self._closing.is_set():
+                        self._restart()
+                    continue
+                except (EOFError, OSError):
+                    if self._closing.is_set():
+                        return
+                    self._restart()
+                    continue
+                with self._lock:
+                    self._apply(event)
+            except Exception as error:  # a bug here must not silently freeze the live view
+                log.exception("live view: reading the simulator's events failed")
+                with self._lock:
+                    self._update(state=ERROR, message=f"live view failed: {error}")
+                time.sleep(1.0)
+
+    def _apply(self, event: tuple[Any, ...]) -> None:
+        kind, job = event[0], event[1] if len(event) > 1 else None
+        if kind == "cancelled":
+            self.cancelled += 1
+            self.last_cancel = {"job": job, "trial": event[2], "step": event[3]}
+        if job != self._state.job or self._stopped:
+            return  # from a job that has been replaced or stopped
+        if kind == "started":
+            self._update(state=RUNNING)
+        elif kind == "frame":
+            _, _, trial, step, distance, frame, sent = event
+            now = time.time()
+            self._frame_times = [t for t in self._frame_times if now - t < 1.0] + [sent]
+            self._update(
+                trial=trial,
+                step=step + 1,
+                distance=float(distance),
+                frame=frame,
+                frames=self._state.frames + 1,
+                fps=float(len(self._frame_times)),
+            )
+        elif kind == "trial":
+            _, _, trial, distance, failure = event
+            trials = [*self._state.trials, {"distance": round(distance, 3), "failure": failure}]
+            self._update(trials=trials)
+        elif kind == "done":
+            self._update(state=DONE)
+        elif kind == "cancelled":
+            self._update(state=CANCELLED)
+        elif kind == "error":
+            self._update(state=ERROR, message=event[2])
+        elif kind == "simulated":
+            _, _, design, mean, low, high, done, total = event
+            simulated = {**self._state.simulated, design: {"mean": mean, "min": low, "max": high}}
+            self._update(simulated=simulated, progress=[done, total])
+
+    def _restart(self) -> None:
+        """The worker died (killed, or PyBullet crashed): start another and re-run the drive
+        it was on, once; a drive that kills the simulator twice is reported, not retried."""
+        if self._closing.is_set():
+            return  # the app is stopping: no new simulator
+        code = self._process.exitcode
+        log.warning("live-view simulator exited with code %s; starting another", code)
+        self.restarts += 1
+        with self._lock:  # the drive that was running when the worker died, if any
+            active = self._state.state in (STARTING, RUNNING)
+            crashed = self._job if active else None
+        try:
+            self._spawn()
+        except RuntimeError as error:
+            self._spawn_failures += 1
+            with self._lock:
+                self._update(state=ERROR, message=str(error))
+            time.sleep(min(30.0, 2.0**self._spawn_failures))  # back off; try again later
+            return
+        self._spawn_failures = 0
+        with self._lock:
+            job = self._job
+            if job is None or self._state.state not in (STARTING, RUNNING):
+                return  # nothing is driving: nothing to run
+            if job is not crashed:
+                # A newer job came while the worker was down: it runs now (a copy already
+                # in the new queue is not driven twice).
+                self._jobs.put(job)
+                return
+            if job.job in self._rerun:
+                self._update(
+                    state=ERROR,
+                    message=f"the simulator stopped twice on this drive (exit code {code})",
+                )
+                return
+            self._rerun.add(job.job)
+            message = f"the simulator stopped (exit code {code}) and was restarted"
+            self._update(state=STARTING, message=message, frames=0, trials=[], simulated={})
+            self._jobs.put(job)

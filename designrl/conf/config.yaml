@@ -1,0 +1,66 @@
+# Root config of every designrl command. Each group below is one concern; its schema is the
+# dataclass of the same name in designrl/config/schema.py, so unknown keys and wrong types fail early.
+defaults:
+  - app_schema
+  - design_space: symmetric
+  - robot: hebi
+  - terrain: mid
+  - terrain@train.terrain: random
+  - sim: default
+  - controller: scripted
+  - dqn: default
+  - replay: prioritized
+  - train: default
+  - ray: local
+  - logger: mlflow
+  - evaluation: default
+  - _self_
+  # Experiment presets (conf/experiment/) override the groups above: experiment=quick.
+  - experiment: null
+  # Search spaces for `designrl train -m hparams_search=NAME` (conf/hparams_search/).
+  - hparams_search: null
+
+design: lwl        # simulate: module letters front to back
+output: table      # table | json
+seed: 0            # run seed: trial perturbations, training courses, network init
+trials: null       # trials per design; null takes sim.trials
+plot: null         # rank: also write a PNG of the ranking and the height map to this path
+experiment_name: default
+resume: null       # train: checkpoint path or MLflow run id to continue
+checkpoint: null   # select: checkpoint path or MLflow run id of a training run
+k: 5               # select: designs to show
+samples: 100       # select: M, the sampling tree's batch
+mode: sample       # select: sample (the paper's sampling tree) | exhaustive
+render: null       # simulate: gif | mp4, records the first trial headless (TinyRenderer)
+render_file: null  # simulate: path of the recording (default <design>_<terrain>_seed<N>.<ext>)
+gui: browser       # explore: browser (a web app on 127.0.0.1) | pybullet (PyBullet's window)
+
+explore:                         # designrl explore
+  host: 127.0.0.1                # loopback only; anything else is reachable by others, unauthenticated
+  port: null                     # null: 8765, or a free port when 8765 is taken
+  height_range: [0.0, 0.2]       # height slider (m); the network was trained on 0-0.15
+  density_range: [0.3, 8.0]      # density slider (blocks per square metre)
+  height: 0.03
+  density: 2.0
+  samples: 100                   # M of the sampling tree
+  shown: 10                      # designs in the chart
+  trials: 3                      # live-view trials per selected design
+  speed: 1.0                     # live view playback speed (1: real time)
+  frame_size: [320, 240]
+  max_upload_mb: 32
+  max_seconds: null              # gui=pybullet: close after this long (null: when closed)
+
+soak:                            # designrl bench soak
+  minutes: 10
+  kill_interval_s: 60
+  sample_interval_s: 10
+
+sweep:
+  metric: eval/greedy_distance   # ranks the jobs of `train -m`; Optuna optimizes it
+  direction: maximize
+
+hydra:
+  job:
+    chdir: false                 # the MLflow store and checkpoints stay relative to where you ran
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}

@@ -1,0 +1,135 @@
+"""Composing ``conf/`` with a command's overrides into the typed ``AppConfig``.
+
+The only place that composes Hydra configs: the command line, the sweep planner and the
+evaluation's per-class presets all come through here, so every one of them validates keys,
+types and option values the same way, before any simulator, Ray or MLflow starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException, MissingConfigException
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from designrl.config.schema import AppConfig
+from designrl.config.store import register_configs
+from designrl.errors import UsageError
+
+# The YAML ships inside the package (a non-editable install carries it); DESIGNRL_CONF
+# points at another folder of the same shape.
+PACKAGE_CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+CONF_DIR = Path(os.environ.get("DESIGNRL_CONF", PACKAGE_CONF_DIR))
+GROUPS = (
+    "design_space",
+    "robot",
+    "terrain",
+    "sim",
+    "controller",
+    "dqn",
+    "replay",
+    "train",
+    "ray",
+    "logger",
+    "evaluation",
+    "experiment",
+    "hparams_search",
+)
+
+
+def group_options(group: str) -> list[str]:
+    """The presets of a config group: the YAML files in ``conf/<group>/``."""
+    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+
+
+def one_line(error: BaseException) -> str:
+    """Hydra and OmegaConf errors span several lines; keep the lines that name the problem."""
+    message = str(error)
+    if error.__cause__ is not None and str(error.__cause__) not in message:
+        message += "\n" + str(error.__cause__)
+    keep: list[str] = []
+    for line in message.splitlines():
+        line = line.strip()
+        if not line or line.startswith(("object_type", "reference_type", "To append", "    ")):
+            continue
+        if line not in keep:
+            keep.append(line)
+    return "; ".join(keep)
+
+
+def _check_overrides(overrides: Sequence[str]) -> None:
+    for override in overrides:
+        if "=" not in override:
+            raise UsageError(f"argument {override!r} is not a key=value override")
+
+
+def _unknown_preset(error: MissingConfigException) -> UsageError:
+    text = str(error)
+    for group in GROUPS:
+        if f"'{group}/" in text:
+            bad = text.split(f"'{group}/", 1)[1].split("'", 1)[0]
+            allowed = ", ".join(group_options(group))
+            return UsageError(f"unknown {group} preset {bad!r} (allowed: {allowed})")
+    return UsageError(one_line(error))
+
+
+def _bad_value(error: BaseException) -> UsageError:
+    """``key='value': allowed: a, b`` for an option outside its Enum, else the error's gist."""
+    cause = error if isinstance(error, OmegaConfBaseException) else error.__cause__
+    key = getattr(cause, "full_key", None)
+    message = str(getattr(cause, "msg", ""))
+    if key and "expected one of" in message:
+        allowed = message.split("expected one of", 1)[1].split("]", 1)[0].strip(" [")
+        return UsageError(f"{key}={getattr(cause, 'value', None)!r}: allowed: {allowed}")
+    return UsageError(f"bad config: {one_line(error)}")
+
+
+def compose_config(overrides: Sequence[str], return_hydra_config: bool = False) -> DictConfig:
+    """``conf/`` composed with the overrides, as Hydra's DictConfig (not yet validated as
+    a whole: ``load_config`` does that)."""
+    register_configs()
+    _check_overrides(overrides)
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            return compose(
+                "config", overrides=list(overrides), return_hydra_config=return_hydra_config
+            )
+    except MissingConfigException as error:
+        raise _unknown_preset(error) from None
+    except (HydraException, OmegaConfBaseException, ValueError) as error:
+        raise _bad_value(error) from None
+
+
+def to_app_config(config: DictConfig) -> AppConfig:
+    """The typed config of a composed one; OmegaConf checks every key, type and option."""
+    try:
+        typed = OmegaConf.to_object(config)
+    except OmegaConfBaseException as error:
+        raise _bad_value(error) from None
+    except ValueError as error:
+        raise UsageError(f"bad config: {one_line(error)}") from None
+    if not isinstance(typed, AppConfig):
+        raise UsageError(f"bad config: composed {type(typed).__name__}, not AppConfig")
+    return typed
+
+
+def load_config(overrides: Sequence[str]) -> AppConfig:
+    """Compose ``conf/`` with overrides and return the validated ``AppConfig``."""
+    return to_app_config(compose_config(overrides))
+
+
+def to_yaml(config: AppConfig | DictConfig) -> str:
+    """The config as YAML, as Hydra's ``--cfg job`` prints it."""
+    node: Any = config if isinstance(config, DictConfig) else OmegaConf.structured(config)
+    return OmegaConf.to_yaml(node)
+
+
+def to_dict(config: AppConfig) -> dict[str, Any]:
+    """The config as plain JSON-ready data (recorded with every run and checkpoint)."""
+    return dataclasses.asdict(config)

@@ -1,0 +1,585 @@
+"""Typed configuration for every component, registered with Hydra's ConfigStore.
+
+The YAML files in ``conf/`` hold the values; these dataclasses are their schema, so an
+unknown key or a wrong type fails while the config is composed, before any simulator,
+Ray or MLflow starts. Below the command line only these plain objects are passed around.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+
+# Options are enums, so OmegaConf refuses any other value while composing. Member names are
+# the YAML values (OmegaConf matches a string to a member by name).
+class Output(StrEnum):
+    """How a command prints its result."""
+
+    table = "table"
+    json = "json"
+
+
+class SelectMode(StrEnum):
+    """``select``: the paper's sampling tree, or every valid design by its estimate."""
+
+    sample = "sample"
+    exhaustive = "exhaustive"
+
+
+class RenderFormat(StrEnum):
+    """``simulate render=...``: the recording's format."""
+
+    gif = "gif"
+    mp4 = "mp4"
+
+
+class Gui(StrEnum):
+    """``explore``: a local web app, or PyBullet's own window."""
+
+    browser = "browser"
+    pybullet = "pybullet"
+
+
+class Collision(StrEnum):
+    """Terrain collision geometry."""
+
+    boxes = "boxes"
+    heightfield = "heightfield"
+
+
+class FailurePolicy(StrEnum):
+    """What a failed trial scores."""
+
+    score = "score"
+    retry = "retry"
+
+
+class LoggerName(StrEnum):
+    """Experiment tracking backend."""
+
+    mlflow = "mlflow"
+    none = "none"
+
+
+class Direction(StrEnum):
+    """Whether a sweep's metric is better high or low."""
+
+    maximize = "maximize"
+    minimize = "minimize"
+
+
+@dataclass
+class SlotConfig:
+    """One decision of the design MDP: a slot filled by one module on one or more mounts.
+
+    Attributes:
+        name: the slot's name, used in messages (``front``).
+        mounts: chassis mounts that receive the chosen module (two for a mirrored pair).
+    """
+
+    name: str = "front"
+    mounts: list[str] = field(default_factory=lambda: ["front_left", "front_right"])
+
+
+@dataclass
+class DesignSpaceConfig:
+    """Which designs exist and which of them are valid.
+
+    Attributes:
+        name: label recorded with runs and checkpoints.
+        modules: one letter per module type; the action space of the design MDP, in order.
+        module_kinds: letter -> physical module kind (``leg``, ``wheel`` or ``none``).
+        empty_module: the letter that leaves a slot deliberately unoccupied.
+        slots: slots in the order they are filled (front to back).
+        required: slots that must hold a module other than ``empty_module``.
+    """
+
+    name: str = "symmetric"
+    modules: list[str] = field(default_factory=lambda: ["l", "w", "n"])
+    module_kinds: dict[str, str] = field(
+        default_factory=lambda: {"l": "leg", "w": "wheel", "n": "none"}
+    )
+    empty_module: str = "n"
+    slots: list[SlotConfig] = field(default_factory=list)
+    required: list[str] = field(default_factory=lambda: ["front", "back"])
+
+
+@dataclass
+class MountConfig:
+    """A port on the chassis: position in the chassis frame and the outward direction."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw_deg: float = 0.0
+
+
+@dataclass
+class ChassisConfig:
+    """The shared hexagonal body (HEBI-based hardware: 3.4 kg with battery)."""
+
+    size: list[float] = field(default_factory=lambda: [0.30, 0.35, 0.08])
+    mass: float = 3.4
+    mounts: dict[str, MountConfig] = field(default_factory=dict)
+
+
+@dataclass
+class LegConfig:
+    """Three-joint leg: hip yaw, shoulder pitch, knee pitch; lengths in metres, masses in kg."""
+
+    hip_offset: float = 0.09
+    femur_length: float = 0.25
+    tibia_length: float = 0.30
+    link_width: float = 0.05
+    foot_radius: float = 0.025
+    hip_mass: float = 0.45
+    femur_mass: float = 0.45
+    tibia_mass: float = 0.2
+    foot_friction: float = 1.2
+    hip_limit: float = 1.2
+    shoulder_limit: float = 1.8
+    knee_limit: float = 2.6
+    hip_effort: float = 15.0
+    shoulder_effort: float = 25.0
+    knee_effort: float = 25.0
+    max_velocity: float = 9.0
+
+
+@dataclass
+class WheelConfig:
+    """Two-joint wheel module: a pitch joint holding the wheel arm, and the wheel drive."""
+
+    mount_offset: float = 0.08
+    arm_length: float = 0.195
+    lateral_offset: float = 0.045
+    wheel_radius: float = 0.06
+    wheel_width: float = 0.05
+    arm_mass: float = 0.45
+    wheel_mass: float = 0.5
+    friction: float = 1.0
+    lateral_friction_ratio: float = 0.6
+    pitch_limit: float = 1.5
+    pitch_effort: float = 60.0
+    drive_effort: float = 9.0
+    drive_max_velocity: float = 15.0
+
+
+@dataclass
+class RobotConfig:
+    """Dimensions, masses and limits of the modular kit."""
+
+    name: str = "hebi"
+    chassis: ChassisConfig = field(default_factory=ChassisConfig)
+    leg: LegConfig = field(default_factory=LegConfig)
+    wheel: WheelConfig = field(default_factory=WheelConfig)
+
+
+@dataclass
+class ObservationConfig:
+    """The fixed-size height grid the network sees, max-pooled from the height map."""
+
+    shape: list[int] = field(default_factory=lambda: [50, 20])
+    x_range: list[float] = field(default_factory=lambda: [-1.0, 15.0])
+    y_range: list[float] = field(default_factory=lambda: [-2.0, 2.0])
+
+
+@dataclass
+class TerrainConfig:
+    """A terrain preset (a distribution of block courses) or a height-map file.
+
+    Ranges are ``[low, high]``; each generated course draws its maximum block height and
+    minimum block distance from them with its seed, then places blocks by Poisson-disc
+    sampling. With ``file`` set, the generator settings are ignored.
+
+    Attributes:
+        name: preset label.
+        seed: seed of the course; the same seed gives the same height map.
+        file: ``.npy``, grayscale ``.png`` or text (``.txt``/``.csv``) height grid.
+        file_cell_size: metres per file cell.
+        file_height_scale: metres per unit (``.png``: metres at pixel value 255).
+        length, width, x_start: course extent in metres (x from ``x_start``, y centred).
+        cell_size: resolution of generated height maps.
+        max_block_height: range of the course's tallest block height.
+        min_block_distance: range of the Poisson-disc minimum distance between blocks.
+        block_size: range of block side lengths.
+        block_height_fraction: block height as a fraction of the course maximum.
+        start_clearance: radius around the start kept free of blocks.
+        observation: the network's height grid.
+    """
+
+    name: str = "mid"
+    seed: int = 0
+    file: str | None = None
+    file_cell_size: float = 0.05
+    file_height_scale: float = 1.0
+    length: float = 16.0
+    width: float = 4.0
+    x_start: float = -1.0
+    cell_size: float = 0.05
+    max_block_height: list[float] = field(default_factory=lambda: [0.07, 0.10])
+    min_block_distance: list[float] = field(default_factory=lambda: [0.3, 1.0])
+    block_size: list[float] = field(default_factory=lambda: [0.1, 1.0])
+    block_height_fraction: list[float] = field(default_factory=lambda: [0.25, 1.0])
+    start_clearance: float = 0.6
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+
+
+@dataclass
+class PerturbationConfig:
+    """Uniform perturbation of each trial's initial state (half-widths)."""
+
+    position: float = 0.05
+    yaw: float = math.pi / 8
+    joint: float = math.pi / 8
+
+
+@dataclass
+class SimConfig:
+    """PyBullet settings of one trial.
+
+    Attributes:
+        control_steps: controller steps per trial (the paper's 150).
+        control_dt: seconds per control step.
+        physics_substeps: physics steps per control step (time step = control_dt / this).
+        solver_iterations: PyBullet constraint solver iterations.
+        settle_steps: control steps holding the nominal pose before the trial's clock starts.
+        collision: terrain collision geometry, ``boxes`` or ``heightfield``.
+        ground_friction, block_friction: lateral friction of floor and blocks.
+        position_gain, velocity_gain: PyBullet position-control gains of joints.
+        flip_cos: a trial fails when the body's up axis has a z component below this.
+        max_speed: a trial fails as ``launched`` when the body moves faster than this (m/s)
+            over a control step: a blown-up simulation, not a robot.
+        on_failure: ``score`` (a failed trial scores the progress it made before failing)
+            or ``retry`` (it runs again from a new perturbed start, up to
+            ``failure_retries`` times, and is scored as failed only if every attempt fails).
+        failure_retries: extra attempts per trial with ``on_failure=retry``.
+        trials: default trials per design evaluation.
+        perturbation: initial state perturbation.
+    """
+
+    control_steps: int = 150
+    control_dt: float = 1.0 / 12.0
+    physics_substeps: int = 10
+    solver_iterations: int = 10
+    settle_steps: int = 6
+    collision: Collision = Collision.boxes
+    ground_friction: float = 0.8
+    block_friction: float = 0.7
+    position_gain: float = 0.3
+    velocity_gain: float = 1.0
+    flip_cos: float = 0.0
+    max_speed: float = 5.0
+    on_failure: FailurePolicy = FailurePolicy.score
+    failure_retries: int = 2
+    trials: int = 3
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+
+
+@dataclass
+class ControllerConfig:
+    """The shared scripted controller (see ``designrl.control``).
+
+    Attributes:
+        name: controller label.
+        gait_frequency: gait cycles per second.
+        duty_factor: fraction of a cycle a leg is on the ground.
+        stride_amplitude: hip yaw swing half-width (rad).
+        stance_radius: horizontal foot distance from the shoulder (m).
+        stance_depth: foot depth below the shoulder in stance (m).
+        lift_height: foot lift during swing (m).
+        wheel_speed: wheel drive speed (rad/s).
+        wheel_turn_gain: differential fraction of wheel speed per unit turn command.
+        stride_turn_gain: differential fraction of stride per unit turn command.
+        leg_splay: fraction by which front and back legs turn from their mount direction
+            toward the side in their neutral pose (0: along the mount, 1: straight out).
+        lateral_gain: desired heading per metre of lateral offset (rad/m).
+        max_heading: largest heading the high-level part asks for (rad).
+        yaw_gain: turn command per radian of heading error.
+    """
+
+    name: str = "scripted"
+    gait_frequency: float = 1.25
+    duty_factor: float = 0.5
+    stride_amplitude: float = 0.45
+    stance_radius: float = 0.30
+    stance_depth: float = 0.23
+    lift_height: float = 0.20
+    wheel_speed: float = 14.0
+    wheel_turn_gain: float = 0.5
+    stride_turn_gain: float = 0.8
+    leg_splay: float = 0.5
+    lateral_gain: float = 0.5
+    max_heading: float = 0.6
+    yaw_gain: float = 1.5
+
+
+@dataclass
+class DQNConfig:
+    """The Q-network and its optimisation.
+
+    Attributes:
+        conv_channels: output channels of each stride-2 Conv2D layer over the height grid.
+        kernel_size: convolution kernel size.
+        hidden_sizes: widths of the fully connected ReLU layers.
+        height_scale: metres that map to 1.0 at the network input.
+        lr: Adam learning rate.
+        batch_size: transitions per optimizer step.
+        updates_per_episode: optimizer steps per finished episode.
+        target_update_interval: optimizer steps between hard target syncs.
+        polyak_tau: if > 0, Polyak-average the target every step instead.
+        huber_delta: Huber loss threshold (metres).
+        grad_clip: maximum gradient norm.
+        double_q: double-DQN target (online argmax, target value).
+        temperature_start, temperature_end: Boltzmann exploration temperature.
+        temperature_decay_fraction: fraction of training over which it falls linearly.
+    """
+
+    conv_channels: list[int] = field(default_factory=lambda: [8, 16])
+    kernel_size: int = 3
+    hidden_sizes: list[int] = field(default_factory=lambda: [128, 128])
+    height_scale: float = 0.1
+    lr: float = 1e-3
+    batch_size: int = 128
+    updates_per_episode: int = 1
+    target_update_interval: int = 100
+    polyak_tau: float = 0.0
+    huber_delta: float = 1.0
+    grad_clip: float = 10.0
+    double_q: bool = True
+    temperature_start: float = 10.0
+    temperature_end: float = 2.0
+    temperature_decay_fraction: float = 0.8
+
+
+@dataclass
+class ReplayConfig:
+    """Proportional prioritized replay (``alpha = 0``: uniform).
+
+    Attributes:
+        capacity: transitions kept (three per episode).
+        alpha: priority exponent.
+        beta_start: importance-sampling exponent at the start, annealed to 1 at the end.
+        epsilon: added to |TD error| so no transition starves.
+    """
+
+    capacity: int = 15000
+    alpha: float = 0.6
+    beta_start: float = 0.4
+    epsilon: float = 1e-3
+
+
+@dataclass
+class TrainConfig:
+    """The training loop.
+
+    Attributes:
+        episodes: episodes to train (one design on one new random course each).
+        learning_starts: finished episodes before the first optimizer step.
+        in_flight_per_actor: evaluations queued per rollout actor (keeps actors busy).
+        log_interval: episodes between metric points.
+        checkpoint_interval: episodes between checkpoints (metrics are flushed with them).
+        eval_interval: episodes between greedy evaluations on fixed held-out courses.
+        eval_terrains: number of those courses.
+        checkpoint_dir: folder for checkpoints (one subfolder per run).
+        course_pool: if > 0, episodes cycle through this many fixed courses instead of a
+            new one each (the learning check trains on a small fixed set).
+        terrain: the training distribution of courses (a terrain preset).
+    """
+
+    episodes: int = 5000
+    learning_starts: int = 100
+    in_flight_per_actor: int = 2
+    log_interval: int = 10
+    checkpoint_interval: int = 250
+    eval_interval: int = 500
+    eval_terrains: int = 4
+    checkpoint_dir: str = "checkpoints"
+    course_pool: int = 0
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+
+
+@dataclass
+class RayConfig:
+    """Where rollout actors run.
+
+    Attributes:
+        address: ``null`` starts an embedded runtime; ``auto`` or ``host:port`` joins a
+            cluster (``RAY_ADDRESS`` is used when this is null and the variable is set).
+        num_cpus: CPUs of the embedded runtime (null: all of this machine's).
+        num_actors: rollout actors (null: one per CPU the runtime has).
+        max_restarts: restarts of a crashed actor (-1: unlimited).
+        node_ip_address: the IP this process registers with Ray (null: 127.0.0.1 for the
+            embedded runtime, which then listens on loopback only; Ray's choice when joining
+            a cluster). Set it on a machine with several interfaces, or to join a test
+            cluster on a loopback address such as 127.0.0.2.
+    """
+
+    address: str | None = None
+    num_cpus: int | None = None
+    num_actors: int | None = None
+    max_restarts: int = -1
+    node_ip_address: str | None = None
+
+
+@dataclass
+class LoggerConfig:
+    """Experiment tracking.
+
+    Attributes:
+        name: ``mlflow`` or ``none``.
+        tracking_uri: null: ``MLFLOW_TRACKING_URI`` if set, else ``sqlite:///<cwd>/mlflow.db``.
+        experiment_name: MLflow experiment.
+        retry_s: how long the end of a run keeps retrying a tracking server that went away
+            (metrics logged meanwhile wait in memory and in every checkpoint) before it
+            stops with a clear error; ``train resume=<checkpoint>`` then logs the rest.
+    """
+
+    name: LoggerName = LoggerName.mlflow
+    tracking_uri: str | None = None
+    experiment_name: str = "designrl"
+    retry_s: float = 120.0
+
+
+@dataclass
+class EvaluationConfig:
+    """``designrl evaluate``: the selector against exhaustive simulation.
+
+    Attributes:
+        classes: terrain presets of the test courses (one Table 1 course each).
+        terrains_per_class: held-out courses per class for the aggregate measures.
+        train_terrains: training courses simulated for the best-on-average baseline.
+        trials: trials ("runs") per design per course.
+        hand_rule_height: the hand rule picks wheels below this tallest block (m), legs above.
+        output_dir: where the markdown, CSV, JSON and plots go (one folder per evaluation).
+        gifs: render a GIF of the selected design on each Table 1 course.
+    """
+
+    classes: list[str] = field(default_factory=lambda: ["low", "mid", "high"])
+    terrains_per_class: int = 20
+    train_terrains: int = 10
+    trials: int = 3
+    hand_rule_height: float = 0.06
+    output_dir: str = "evaluation"
+    gifs: bool = True
+
+
+@dataclass
+class SweepConfig:
+    """``designrl train -m``: how the jobs of a multirun sweep are compared.
+
+    Attributes:
+        metric: the final metric that ranks jobs (and that an optimizing sweeper such as
+            Optuna maximizes or minimizes); one of ``training.SUMMARY_METRICS``.
+        direction: ``maximize`` or ``minimize``.
+    """
+
+    metric: str = "eval/greedy_distance"
+    direction: Direction = Direction.maximize
+
+
+@dataclass
+class SoakConfig:
+    """``designrl bench soak``: training while rollout actors are killed.
+
+    Attributes:
+        minutes: how long to train.
+        kill_interval_s: a random rollout actor is SIGKILLed this often.
+        sample_interval_s: how often the learner's and actors' memory is sampled.
+    """
+
+    minutes: float = 10.0
+    kill_interval_s: float = 60.0
+    sample_interval_s: float = 10.0
+
+
+@dataclass
+class ExploreConfig:
+    """``designrl explore``: the interactive explorer (browser app or PyBullet window).
+
+    The sliders set a generated course's maximum block height and block density; a course
+    with density rho blocks per square metre has Poisson-disc spacing sqrt(0.7 / rho) m.
+
+    Attributes:
+        host: address the web app binds to (loopback: only this machine can reach it).
+        port: its port; null takes 8765, or a free port when 8765 is in use.
+        height_range: the height slider's range (m).
+        density_range: the density slider's range (blocks per square metre).
+        height, density: the sliders' starting positions.
+        samples: M of the sampling tree run on every slider change.
+        shown: how many ranked designs the chart shows.
+        trials: trials the live view drives each selected design for.
+        speed: playback speed of the live view relative to real time.
+        frame_size: live view width and height in pixels.
+        max_upload_mb: largest height-map file the upload accepts.
+        max_seconds: ``gui=pybullet`` closes its window after this long (null: when closed).
+    """
+
+    host: str = "127.0.0.1"
+    port: int | None = None
+    height_range: list[float] = field(default_factory=lambda: [0.0, 0.2])
+    density_range: list[float] = field(default_factory=lambda: [0.3, 8.0])
+    height: float = 0.03
+    density: float = 2.0
+    samples: int = 100
+    shown: int = 10
+    trials: int = 3
+    speed: float = 1.0
+    frame_size: list[int] = field(default_factory=lambda: [320, 240])
+    max_upload_mb: float = 32.0
+    max_seconds: float | None = None
+
+
+@dataclass
+class AppConfig:
+    """Root config of every command.
+
+    Attributes:
+        design: the design to simulate (``simulate``), as module letters front to back.
+        output: ``table`` for people, ``json`` for programs.
+        seed: seed of trial perturbations.
+        trials: trials per design (``null``: ``sim.trials``).
+        plot: ``rank`` also writes a PNG of the ranking and the height map here.
+        experiment_name: set by the ``experiment`` preset; recorded with every run.
+        resume: ``train``: a checkpoint path or an MLflow run id to continue.
+        checkpoint: ``select``: a checkpoint path or the MLflow run id of a training run.
+        k: ``select``: how many designs to show.
+        samples: ``select``: M, the batch of the sampling tree.
+        mode: ``select``: ``sample`` (the paper's sampling tree) or ``exhaustive``.
+        render: ``simulate``: also record the first trial as ``gif`` or ``mp4``.
+        render_file: where the recording goes (default ``<design>_<terrain>_seed<N>.<ext>``).
+        gui: ``explore``: ``browser`` (a local web app) or ``pybullet`` (PyBullet's window).
+    """
+
+    design_space: DesignSpaceConfig = field(default_factory=DesignSpaceConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    dqn: DQNConfig = field(default_factory=DQNConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    ray: RayConfig = field(default_factory=RayConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    sweep: SweepConfig = field(default_factory=SweepConfig)
+    soak: SoakConfig = field(default_factory=SoakConfig)
+    explore: ExploreConfig = field(default_factory=ExploreConfig)
+    experiment_name: str = "default"
+    resume: str | None = None
+    checkpoint: str | None = None
+    k: int = 5
+    samples: int = 100
+    mode: SelectMode = SelectMode.sample
+    render: RenderFormat | None = None
+    render_file: str | None = None
+    design: str = "lwl"
+    output: Output = Output.table
+    seed: int = 0
+    trials: int | None = None
+    plot: str | None = None
+    gui: Gui = Gui.browser
+
+    def trials_per_design(self) -> int:
+        """``trials`` when given on the command line, else the simulator's default."""
+        return self.trials if self.trials is not None else self.sim.trials

@@ -1,0 +1,297 @@
+"""The selector against exhaustive simulation: the paper's Table 1, held-out measures and
+baselines. Plain Python: the pool that simulates is injected.
+
+Seeds of test courses come from their own stream (``test_seed``), disjoint from the training
+courses' (``designrl.rl.episodes.course_seed``) and from the validation courses of training
+(``designrl.rl.validation``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from designrl.config.schema import EvaluationConfig, TerrainConfig
+from designrl.evaluate.measures import (
+    kendall,
+    mean_absolute_error,
+    overlap,
+    regret,
+    spearman,
+    top_k,
+)
+from designrl.rl.episodes import EpisodeKind, EpisodePool, EpisodeRequest, course_seed
+from designrl.select.sampling import sampling_tree, terminal_q
+from designrl.select.selector import TrainedSelector
+from designrl.sim.design import DesignSpace
+from designrl.sim.terrain import HeightMap, generate_height_map, observation_grid
+
+TOP = 5
+MEASURES = ("overlap_top5", "spearman", "kendall", "regret_top1", "mae")
+
+
+def test_seed(run_seed: int, terrain_class: str, index: int) -> int:
+    """Seeds of test courses: a stream of their own, per class."""
+    tag = sum(ord(c) * 31**i for i, c in enumerate(terrain_class)) % 2**31
+    return int(np.random.SeedSequence([run_seed, 2**31 + 7, tag, index]).generate_state(1)[0])
+
+
+@dataclass(frozen=True)
+class Simulated:
+    """Exhaustive simulation of one design on one course."""
+
+    mean: float
+    min: float
+    max: float
+
+
+@dataclass
+class CourseResult:
+    """Everything measured on one test course."""
+
+    terrain_class: str
+    index: int
+    seed: int
+    max_height: float
+    estimates: dict[str, float]
+    sampled: list[tuple[str, float, int]]
+    invalid_samples: int
+    simulated: dict[str, Simulated]
+
+    def simulated_means(self) -> dict[str, float]:
+        return {d: s.mean for d, s in self.simulated.items()}
+
+
+def simulate_all(
+    pool: EpisodePool,
+    jobs: Sequence[tuple[TerrainConfig, str]],
+    trials: int,
+    seed: int,
+    progress: Callable[[int], None] | None = None,
+) -> list[Simulated]:
+    """Run (course, design) jobs on the pool; results in job order."""
+    results: dict[int, Simulated] = {}
+    for i, (terrain, design) in enumerate(jobs):
+        pool.submit(EpisodeRequest(i, design, terrain, trials, seed + i, EpisodeKind.EVALUATION))
+    while len(results) < len(jobs):
+        for r in pool.wait(timeout=30):
+            results[r.episode_id] = Simulated(r.reward, min(r.distances), max(r.distances))
+            if progress:
+                progress(1)
+    return [results[i] for i in range(len(jobs))]
+
+
+def measures(
+    estimates: dict[str, float], ranking: list[str], chosen: str, simulated: dict[str, float]
+) -> dict[str, float]:
+    """The five measures of one course for one ranker (``estimates`` may be empty)."""
+    designs = sorted(simulated)
+    out = {
+        "overlap_top5": float(overlap(ranking[:TOP], top_k(simulated, TOP))),
+        "regret_top1": regret(simulated, chosen),
+    }
+    order = {d: -i for i, d in enumerate(ranking)}
+    scores = [estimates[d] if estimates else order.get(d, -len(ranking)) for d in designs]
+    out["spearman"] = spearman(scores, [simulated[d] for d in designs])
+    out["kendall"] = kendall(scores, [simulated[d] for d in designs])
+    out["mae"] = mean_absolute_error(estimates, simulated) if estimates else float("nan")
+    return out
+
+
+def summarise(values: Sequence[dict[str, float]]) -> dict[str, dict[str, float]]:
+    """Mean, standard deviation, min and max of each measure over courses."""
+    out = {}
+    for key in MEASURES:
+        column = np.array([v[key] for v in values], dtype=np.float64)
+        column = column[np.isfinite(column)]
+        if column.size == 0:
+            out[key] = {
+                "mean": float("nan"),
+                "std": float("nan"),
+                "min": float("nan"),
+                "max": float("nan"),
+            }
+            continue
+        out[key] = {
+            "mean": float(column.mean()),
+            "std": float(column.std()),
+            "min": float(column.min()),
+            "max": float(column.max()),
+        }
+    return out
+
+
+class Evaluation:
+    """Compares a trained selector with exhaustive simulation on test courses.
+
+    ``presets`` maps each terrain class of ``settings.classes`` to its preset (as
+    ``terrain=<class>`` composes it, with the selector's observation grid); the
+    best-on-average baseline is measured on courses of ``training_terrain``.
+    """
+
+    def __init__(
+        self,
+        settings: EvaluationConfig,
+        presets: Mapping[str, TerrainConfig],
+        training_terrain: TerrainConfig,
+        selector: TrainedSelector,
+        space: DesignSpace,
+        pool: EpisodePool,
+        *,
+        seed: int,
+        samples: int,
+    ) -> None:
+        missing = [c for c in settings.classes if c not in presets]
+        if missing:
+            raise ValueError(f"no terrain preset for evaluation classes {missing}")
+        self.settings = settings
+        self.presets = dict(presets)
+        self.training_terrain = training_terrain
+        self.selector = selector
+        self.space = space
+        self.pool = pool
+        self.seed = seed
+        self.samples = samples
+        self.valid = [str(d) for d in space.valid_designs()]
+
+    def course(self, terrain_class: str, seed: int) -> TerrainConfig:
+        """The test course of a class with this seed."""
+        return replace(self.presets[terrain_class], seed=seed)
+
+    def _select(
+        self, height_map: HeightMap, terrain: TerrainConfig
+    ) -> tuple[dict[str, float], list[tuple[str, float, int]], int]:
+        grid = observation_grid(height_map, terrain.observation)
+        network = self.selector.network
+        estimates = {
+            str(d): q
+            for d, q in terminal_q(network, self.space, grid).items()
+            if self.space.is_valid(d)
+        }
+        ranked, invalid = sampling_tree(
+            network,
+            self.space,
+            grid,
+            self.samples,
+            rng=np.random.default_rng(self.seed),
+        )
+        return estimates, [(str(r.design), r.estimate, r.count) for r in ranked], invalid
+
+    def run(
+        self,
+        progress: Callable[[int], None] | None = None,
+        on_total: Callable[[int], None] | None = None,
+    ) -> dict[str, Any]:
+        cfg = self.settings
+        courses: list[tuple[str, int, TerrainConfig]] = []
+        for terrain_class in cfg.classes:
+            for index in range(cfg.terrains_per_class + 1):  # index 0 is the Table 1 course
+                seed = test_seed(self.seed, terrain_class, index)
+                courses.append((terrain_class, index, self.course(terrain_class, seed)))
+        training = [
+            replace(self.training_terrain, seed=course_seed(self.seed, i))
+            for i in range(cfg.train_terrains)
+        ]
+        jobs = [(terrain, d) for _, _, terrain in courses for d in self.valid]
+        jobs += [(terrain, d) for terrain in training for d in self.valid]
+        if on_total:
+            on_total(len(jobs))
+        simulated = simulate_all(self.pool, jobs, cfg.trials, self.seed, progress)
+        n = len(self.valid)
+        results = []
+        for c, (terrain_class, index, terrain) in enumerate(courses):
+            height_map = generate_height_map(terrain)
+            estimates, sampled, invalid = self._select(height_map, terrain)
+            sims = dict(zip(self.valid, simulated[c * n : (c + 1) * n], strict=True))
+            results.append(
+                CourseResult(
+                    terrain_class,
+                    index,
+                    terrain.seed,
+                    height_map.max_height,
+                    estimates,
+                    sampled,
+                    invalid,
+                    sims,
+                )
+            )
+        offset = len(courses) * n
+        training_means = (
+            {
+                d: float(
+                    np.mean([simulated[offset + t * n + i].mean for t in range(len(training))])
+                )
+                for i, d in enumerate(self.valid)
+            }
+            if training
+            else {}
+        )
+        return self._report(results, training_means)
+
+    def _report(
+        self, results: list[CourseResult], training_means: dict[str, float]
+    ) -> dict[str, Any]:
+        cfg = self.settings
+        rng = np.random.default_rng(self.seed)
+        by_average = sorted(training_means, key=lambda d: -training_means[d]) or self.valid
+        report: dict[str, Any] = {"table1": [], "classes": {}, "training_means": training_means}
+        for terrain_class in cfg.classes:
+            rows: dict[str, list[dict[str, float]]] = {
+                "selector": [],
+                "random": [],
+                "best_on_average": [],
+                "hand_rule": [],
+            }
+            for r in (r for r in results if r.terrain_class == terrain_class):
+                sims = r.simulated_means()
+                ranking = [d for d, _, _ in r.sampled]
+                chosen = ranking[0] if ranking else max(r.estimates, key=r.estimates.__getitem__)
+                if r.index == 0:
+                    report["table1"].append(self._table1_row(r))
+                    continue
+                rows["selector"].append(measures(r.estimates, ranking, chosen, sims))
+                shuffled = list(rng.permutation(self.valid))
+                rows["random"].append(measures({}, shuffled, shuffled[0], sims))
+                rows["best_on_average"].append(
+                    measures(training_means, by_average, by_average[0], sims)
+                )
+                rule = self._hand_rule(r.max_height)
+                rows["hand_rule"].append(measures({}, rule, rule[0], sims))
+            report["classes"][terrain_class] = {
+                name: summarise(values) for name, values in rows.items() if values
+            }
+        return report
+
+    def _hand_rule(self, max_height: float) -> list[str]:
+        """Wheels below the threshold, legs above; designs ordered by how well they match."""
+        wanted = "w" if max_height < self.settings.hand_rule_height else "l"
+        return sorted(self.valid, key=lambda d: (-d.count(wanted), d))
+
+    def _table1_row(self, r: CourseResult) -> dict[str, Any]:
+        sims = r.simulated_means()
+        simulated_top = top_k(sims, TOP)
+        estimated = r.sampled[:TOP]
+        return {
+            "class": r.terrain_class,
+            "seed": r.seed,
+            "max_height": r.max_height,
+            "estimated": [{"design": d, "estimate": q, "count": c} for d, q, c in estimated],
+            "simulated": [
+                {
+                    "design": d,
+                    "mean": r.simulated[d].mean,
+                    "min": r.simulated[d].min,
+                    "max": r.simulated[d].max,
+                }
+                for d in simulated_top
+            ],
+            "overlap": overlap([d for d, _, _ in estimated], simulated_top),
+            "all": {
+                d: {"estimate": r.estimates.get(d), "mean": s.mean, "min": s.min, "max": s.max}
+                for d, s in r.simulated.items()
+            },
+            "invalid_samples": r.invalid_samples,
+        }

@@ -1,0 +1,118 @@
+"""Pictures of results: rankings beside the height map they were simulated on, evaluation
+bar charts, learning curves. Every figure is written atomically."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from designrl.runtime.files import atomic_write
+from designrl.sim.simulator import SimulationResult
+from designrl.sim.terrain import HeightMap
+
+
+def _pyplot() -> Any:
+    # The backend must be chosen before pyplot is imported, and only plotting commands pay
+    # for matplotlib's import.
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def draw_height_map(figure: Any, axis: Any, height_map: HeightMap, title: str) -> None:
+    """The course seen from above, start marked, heights coloured."""
+    x0, x1 = height_map.x_range
+    y0, y1 = height_map.y_range
+    image = axis.imshow(
+        height_map.heights.T,
+        origin="lower",
+        extent=(x0, x1, y0, y1),
+        cmap="terrain",
+        vmin=0.0,
+        vmax=max(0.15, height_map.max_height),
+    )
+    axis.plot([0], [0], marker="o", color="red")
+    axis.set_xlabel("x (m), robots drive toward +x from the red dot")
+    axis.set_ylabel("y (m)")
+    axis.set_title(title)
+    figure.colorbar(image, ax=axis, label="height (m)")
+
+
+def save_figure(figure: Any, path: Path, dpi: int = 110) -> None:
+    plt = _pyplot()
+    try:
+        figure.tight_layout()
+        with atomic_write(Path(path)) as temporary:
+            figure.savefig(temporary, dpi=dpi)
+    finally:
+        plt.close(figure)
+
+
+def save_ranking_plot(
+    path: Path, title: str, height_map: HeightMap, results: Sequence[SimulationResult]
+) -> None:
+    """The course's height map on top, simulated means with min-max whiskers below."""
+    plt = _pyplot()
+    figure, (top, bottom) = plt.subplots(
+        2, 1, figsize=(9, 7), gridspec_kw={"height_ratios": [1, 1.6]}
+    )
+    draw_height_map(figure, top, height_map, title)
+    names = [r.design for r in results]
+    means = np.array([r.mean for r in results])
+    errors = np.array([[r.mean - r.min for r in results], [r.max - r.mean for r in results]])
+    colours = [
+        "tab:green" if "l" not in n else "tab:brown" if "w" not in n else "tab:olive" for n in names
+    ]
+    bottom.bar(names, means, yerr=errors, capsize=4, color=colours)
+    bottom.set_ylabel("distance in 150 steps (m), mean and min-max")
+    bottom.set_xlabel("design (front, middle, back): green wheels only, brown legs only")
+    save_figure(figure, path)
+
+
+def plot_course(row: dict[str, Any], height_map: HeightMap, path: Path) -> None:
+    """Simulated mean with min-max whiskers beside the estimate, for every design, below the
+    course's height map."""
+    plt = _pyplot()
+    designs = sorted(row["all"], key=lambda d: -row["all"][d]["mean"])
+    means = np.array([row["all"][d]["mean"] for d in designs])
+    lows = means - np.array([row["all"][d]["min"] for d in designs])
+    highs = np.array([row["all"][d]["max"] for d in designs]) - means
+    estimates = [row["all"][d]["estimate"] for d in designs]
+    figure, (top, bottom) = plt.subplots(
+        2, 1, figsize=(9, 7), gridspec_kw={"height_ratios": [1, 1.6]}
+    )
+    draw_height_map(
+        figure,
+        top,
+        height_map,
+        f"{row['class']} test course (seed {row['seed']}): top-5 overlap {row['overlap']}/5",
+    )
+    positions = np.arange(len(designs))
+    bottom.bar(positions - 0.2, means, 0.4, yerr=[lows, highs], capsize=3, label="simulated")
+    bottom.bar(positions + 0.2, estimates, 0.4, label="estimated (terminal Q)")
+    bottom.set_xticks(positions, designs)
+    bottom.set_ylabel("distance in 150 steps (m)")
+    bottom.legend()
+    save_figure(figure, path, dpi=100)
+
+
+def plot_learning_curves(history: dict[str, list[tuple[int, float]]], path: Path) -> None:
+    plt = _pyplot()
+    keys = [
+        k
+        for k in ("train/episode_reward", "train/td_loss", "train/q_mean", "eval/greedy_distance")
+        if history.get(k)
+    ]
+    figure, axes = plt.subplots(len(keys), 1, figsize=(8, 2.4 * len(keys)), squeeze=False)
+    for axis, key in zip(axes[:, 0], keys, strict=True):
+        steps, values = zip(*history[key], strict=True)
+        axis.plot(steps, values)
+        axis.set_ylabel(key.split("/")[-1])
+    axes[-1, 0].set_xlabel("episode")
+    save_figure(figure, path, dpi=100)

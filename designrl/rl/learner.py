@@ -1,0 +1,158 @@
+"""The central DQN learner: double-DQN targets without discount, prioritized updates, a
+target network, and the linear schedules of exploration and importance weights.
+
+Episodes are N_max steps long and undiscounted (the paper's return is the plain sum), so the
+target of a non-terminal step is the target network's value of the online network's best
+next module, and the target of the last step is the reward itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+from torch import nn
+
+from designrl.config.schema import DQNConfig
+from designrl.rl.network import QNetwork
+from designrl.rl.replay import ReplaySample
+
+
+@dataclass(frozen=True)
+class LinearSchedule:
+    """``start`` at step 0, ``end`` from ``duration`` steps on, linear in between."""
+
+    start: float
+    end: float
+    duration: int
+
+    def value(self, step: int) -> float:
+        if self.duration <= 0:
+            return self.end
+        fraction = min(max(step / self.duration, 0.0), 1.0)
+        return self.start + fraction * (self.end - self.start)
+
+
+class UpdateStats(NamedTuple):
+    """What one optimizer step reports (keys of the ``train/`` metrics)."""
+
+    td_loss: float
+    td_error_mean: float
+    td_error_max: float
+    q_mean: float
+    q_max: float
+    grad_norm: float
+
+
+class DQNLearner:
+    """Owns the online and target networks and the optimizer."""
+
+    def __init__(self, network: QNetwork, config: DQNConfig) -> None:
+        if config.batch_size < 1 or config.lr <= 0:
+            raise ValueError("dqn.batch_size must be >= 1 and dqn.lr > 0")
+        if config.target_update_interval < 1 and not 0 < config.polyak_tau <= 1:
+            raise ValueError("set dqn.target_update_interval >= 1 or dqn.polyak_tau in (0, 1]")
+        self.config = config
+        self.online = network
+        self.target = QNetwork(
+            network.grid_shape,
+            network.state_size,
+            network.n_actions,
+            config.conv_channels,
+            config.kernel_size,
+            config.hidden_sizes,
+            config.height_scale,
+        )
+        self.target.load_state_dict(self.online.state_dict())
+        self.target.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
+        self.updates = 0
+
+    @torch.no_grad()
+    def q_values(self, terrain: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """Online Q-values for a batch of (terrain grid, state) pairs."""
+        return self.online(torch.as_tensor(terrain), torch.as_tensor(states)).numpy()
+
+    def update(self, batch: ReplaySample) -> tuple[UpdateStats, np.ndarray]:
+        """One optimizer step; returns the statistics and the batch's new |TD errors|.
+
+        The caller gives those back to the replay buffer: the loss never touches replay.
+        """
+        terrain = torch.as_tensor(batch.terrain)
+        state = torch.as_tensor(batch.state)
+        next_state = torch.as_tensor(batch.next_state)
+        action = torch.as_tensor(batch.action)
+        reward = torch.as_tensor(batch.reward)
+        done = torch.as_tensor(batch.done)
+        weights = torch.as_tensor(batch.weights)
+
+        # Q(s, a) of the modules actually chosen. s and s' share their terrain, so each
+        # network runs its convolutions once per batch.
+        features = self.online.terrain_features(terrain)
+        q_all = self.online.q_from_features(features, state)
+        q_taken = q_all.gather(1, action[:, None]).squeeze(1)
+        with torch.no_grad():
+            target_next = self.target.q_from_features(
+                self.target.terrain_features(terrain), next_state
+            )
+            # Double DQN: the online network picks the next module, the target network
+            # values it; no discount, and the last step's target is its reward alone.
+            if self.config.double_q:
+                online_next = self.online.q_from_features(features.detach(), next_state)
+                next_value = target_next.gather(1, online_next.argmax(1, keepdim=True)).squeeze(1)
+            else:
+                next_value = target_next.max(dim=1).values
+            target = reward + torch.where(done, torch.zeros_like(next_value), next_value)
+        td_error = target - q_taken
+        # Huber loss weighted by the importance-sampling weights.
+        loss = (
+            weights
+            * nn.functional.huber_loss(
+                q_taken, target, reduction="none", delta=self.config.huber_delta
+            )
+        ).mean()
+
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = nn.utils.clip_grad_norm_(self.online.parameters(), self.config.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        self._update_target()
+
+        errors = td_error.detach().abs()
+        stats = UpdateStats(
+            float(loss.detach()),
+            float(errors.mean()),
+            float(errors.max()),
+            float(q_taken.detach().mean()),
+            float(q_all.detach().max()),
+            float(grad_norm),
+        )
+        return stats, errors.numpy()
+
+    def _update_target(self) -> None:
+        if self.config.polyak_tau > 0:
+            tau = self.config.polyak_tau
+            with torch.no_grad():
+                for target, online in zip(
+                    self.target.parameters(), self.online.parameters(), strict=True
+                ):
+                    target.mul_(1 - tau).add_(online, alpha=tau)
+        elif self.updates % self.config.target_update_interval == 0:
+            self.target.load_state_dict(self.online.state_dict())
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.updates = int(state["updates"])

@@ -1,0 +1,440 @@
+"""The training loop: the central learner picks designs, keeps the pool busy, fills replay
+and trains between arrivals. Plain Python: the pool, the validator and the tracker are
+injected (``designrl.rl.builder`` wires them from an ``AppConfig``).
+
+Per episode: a new random course (seed derived from the run seed and the episode id), the
+design chosen module by module with Boltzmann exploration on the current network
+(``designrl.rl.policy``), then either an immediate -10 (invalid design, never simulated) or a
+simulation on the pool. Each finished episode adds its N_max transitions to prioritized
+replay exactly once, then the learner takes ``updates_per_episode`` optimizer steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from designrl.config.schema import DQNConfig, ObservationConfig, ReplayConfig, TrainConfig
+from designrl.errors import UsageError
+from designrl.rl.checkpoint import load_checkpoint, save_checkpoint
+from designrl.rl.episodes import (
+    EpisodeKind,
+    EpisodePool,
+    EpisodeRequest,
+    EpisodeResult,
+    course_seed,
+)
+from designrl.rl.learner import DQNLearner, LinearSchedule
+from designrl.rl.network import QNetwork
+from designrl.rl.policy import choose_design
+from designrl.rl.replay import PrioritizedReplay, Transition
+from designrl.rl.validation import INVALID_REWARD, Validator
+from designrl.runtime.tracking import NullTracker, Tracker
+from designrl.sim.design import DesignSpace
+from designrl.sim.terrain import generate_height_map, observation_grid
+
+CHECKPOINT_NAME = "checkpoint.pt"
+# The final figures a run reports, by the names its MLflow metrics carry; a sweep ranks its
+# jobs by one of them (``sweep.metric``).
+SUMMARY_METRICS = (
+    "eval/greedy_distance",
+    "eval/estimate_error",
+    "perf/evals_per_s",
+    "perf/actor_utilization",
+)
+
+
+def make_network(dqn: DQNConfig, observation: ObservationConfig, space: DesignSpace) -> QNetwork:
+    """The Q-network for a design space and observation grid, sized by ``dqn``."""
+    shape = observation.shape
+    return QNetwork(
+        (shape[0], shape[1]),
+        space.state_size,
+        space.n_modules,
+        dqn.conv_channels,
+        dqn.kernel_size,
+        dqn.hidden_sizes,
+        dqn.height_scale,
+    )
+
+
+@dataclass
+class _Pending:
+    """An episode out on the pool: enough to rebuild its transitions when it returns."""
+
+    request: EpisodeRequest
+    terrain: np.ndarray
+    actions: tuple[int, ...]
+
+
+@dataclass
+class TrainSummary:
+    """What a finished run reports."""
+
+    episodes: int
+    updates: int
+    checkpoint: Path
+    run_id: str | None
+    restarts: int
+    resubmitted: int
+    duplicates: int
+    evals_per_s: float
+    actor_utilization: float
+    last_eval: dict[str, float]
+
+    @property
+    def final_metrics(self) -> dict[str, float]:
+        """``SUMMARY_METRICS`` that this run produced (eval ones need an evaluation)."""
+        metrics = {
+            **self.last_eval,
+            "perf/evals_per_s": self.evals_per_s,
+            "perf/actor_utilization": self.actor_utilization,
+        }
+        return {k: float(metrics[k]) for k in SUMMARY_METRICS if k in metrics}
+
+
+class Trainer:
+    """Runs training to ``train.episodes`` (from a checkpoint when resuming).
+
+    Takes what it uses: the training, DQN and replay sections, the design space, the pool
+    that simulates, the validator, and ``recorded_config``, the run's whole resolved
+    config as plain data, which goes into every checkpoint so that selection can rebuild
+    the network from the checkpoint alone.
+    """
+
+    def __init__(
+        self,
+        train: TrainConfig,
+        dqn: DQNConfig,
+        replay: ReplayConfig,
+        space: DesignSpace,
+        pool: EpisodePool,
+        checkpoint_path: Path,
+        *,
+        seed: int,
+        trials: int,
+        recorded_config: Mapping[str, Any],
+        validator: Validator | None = None,
+        tracker: Tracker | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+        progress: bool = False,
+    ) -> None:
+        self.train = train
+        self.dqn = dqn
+        self.space = space
+        self.pool = pool
+        self.seed = seed
+        self.trials = trials
+        self.recorded_config = dict(recorded_config)
+        self.validator = validator
+        self.tracker: Tracker = tracker or NullTracker()
+        self.clock = clock
+        self.progress = progress
+        self.checkpoint_path = checkpoint_path
+        torch.manual_seed(seed)
+        # The learner shares the machine with the actors: one intra-op thread. Denormal
+        # floats from trained weights make CPU inference crawl (measured by the authors'
+        # code: 12x slower selection without flushing them).
+        torch.set_num_threads(1)
+        torch.set_flush_denormal(True)
+        observation = train.terrain.observation
+        self.learner = DQNLearner(make_network(dqn, observation, space), dqn)
+        shape = observation.shape
+        self.replay = PrioritizedReplay(
+            replay.capacity,
+            (shape[0], shape[1]),
+            space.state_size,
+            replay.alpha,
+            replay.epsilon,
+            seed=seed,
+        )
+        self.rng = np.random.default_rng(seed)
+        episodes = train.episodes
+        self.temperature = LinearSchedule(
+            dqn.temperature_start,
+            dqn.temperature_end,
+            int(dqn.temperature_decay_fraction * episodes),
+        )
+        self.beta = LinearSchedule(replay.beta_start, 1.0, episodes)
+        self.completed = 0
+        self.next_episode_id = 0
+        self.completed_ids: set[int] = set()
+        self.duplicates = 0
+        self.pending: dict[int, _Pending] = {}
+        self.recent_rewards: deque[float] = deque(maxlen=50)
+        self._window: dict[str, list[float]] = {}
+        self._busy_seconds = 0.0
+        self._wall_start = clock()
+        self._evaluations = 0
+
+    @property
+    def last_eval(self) -> dict[str, float]:
+        """The last validation round's figures (empty before the first)."""
+        return self.validator.last if self.validator is not None else {}
+
+    @property
+    def validating(self) -> bool:
+        return self.validator is not None and self.validator.pending
+
+    # -- designs -------------------------------------------------------------------------
+    def _observe(self, seed: int) -> tuple[Any, np.ndarray]:
+        terrain = replace(self.train.terrain, seed=seed)
+        return terrain, observation_grid(generate_height_map(terrain), terrain.observation)
+
+    def _choose(self, grid: np.ndarray) -> tuple[int, ...]:
+        """The design of a training episode: Boltzmann exploration at this step's T."""
+        temperature = self.temperature.value(self.completed)
+        actions, _ = choose_design(self.learner.online, self.space, grid, temperature, self.rng)
+        return actions
+
+    def episode_course_seed(self, episode_id: int) -> int:
+        pool = self.train.course_pool
+        return course_seed(self.seed, episode_id % pool if pool > 0 else episode_id)
+
+    def _track(self, episode_id: int, actions: tuple[int, ...] | None = None) -> _Pending:
+        """Draw the episode's course, choose its design unless given, and hold it pending."""
+        terrain, grid = self._observe(self.episode_course_seed(episode_id))
+        if actions is None:
+            actions = self._choose(grid)
+        request = EpisodeRequest(
+            episode_id,
+            str(self.space.from_actions(actions)),
+            terrain,
+            self.trials,
+            course_seed(self.seed + 1, episode_id),
+            EpisodeKind.TRAIN,
+        )
+        self.pending[episode_id] = _Pending(request, grid, actions)
+        return self.pending[episode_id]
+
+    def _start_episode(self) -> None:
+        episode_id = self.next_episode_id
+        self.next_episode_id += 1
+        pending = self._track(episode_id)
+        if self.space.is_valid(self.space.from_actions(pending.actions)):
+            self.pool.submit(pending.request)
+        else:  # invalid designs are never simulated: the terminal reward is -10 at once
+            self._finish(episode_id, INVALID_REWARD, None)
+
+    # -- learning ------------------------------------------------------------------------
+    def _finish(self, episode_id: int, reward: float, result: EpisodeResult | None) -> None:
+        pending = self.pending.pop(episode_id, None)
+        if pending is None or episode_id in self.completed_ids:
+            self.duplicates += 1  # a result that came back twice never enters replay twice
+            return
+        if not np.isfinite(reward):
+            raise RuntimeError(f"episode {episode_id}: non-finite reward {reward}")
+        self.completed_ids.add(episode_id)
+        actions = pending.actions
+        transitions = []
+        for step in range(self.space.n_slots):
+            last = step == self.space.n_slots - 1
+            transitions.append(
+                Transition(
+                    pending.terrain,
+                    self.space.encode(actions[:step]),
+                    actions[step],
+                    reward if last else 0.0,
+                    self.space.encode(actions[: step + 1]),
+                    last,
+                    episode_id,
+                )
+            )
+        self.replay.add(transitions)
+        self.completed += 1
+        self.recent_rewards.append(reward)
+        self._note("train/episode_reward", reward)
+        if result is not None:
+            self._busy_seconds += result.sim_seconds
+            self._evaluations += 1
+            self._note("train/trial_failures", sum(f is not None for f in result.failures))
+        if self.completed >= self.train.learning_starts:
+            for _ in range(self.dqn.updates_per_episode):
+                self._update()
+        if self.completed % self.train.log_interval == 0:
+            self._log_window()
+
+    def _update(self) -> None:
+        batch = self.replay.sample(self.dqn.batch_size, self.beta.value(self.completed))
+        stats, errors = self.learner.update(batch)
+        self.replay.update_priorities(batch.indices, errors)
+        for name, value in stats._asdict().items():
+            self._note(f"train/{name}", value)
+
+    def _note(self, key: str, value: float) -> None:
+        self._window.setdefault(key, []).append(float(value))
+
+    def _log_window(self) -> None:
+        metrics = {k: float(np.mean(v)) for k, v in self._window.items() if v}
+        self._window = {}
+        elapsed = max(self.clock() - self._wall_start, 1e-9)
+        metrics.update(
+            {
+                "train/temperature": self.temperature.value(self.completed),
+                "train/replay_size": float(len(self.replay)),
+                "train/updates": float(self.learner.updates),
+                "perf/evals_per_s": self._evaluations / elapsed,
+                "perf/actor_utilization": self.actor_utilization(),
+                "perf/actor_restarts": float(self.pool.restarts),
+                "perf/resubmitted": float(self.pool.resubmitted),
+            }
+        )
+        self.tracker.log_metrics(metrics, step=self.completed)
+
+    def actor_utilization(self) -> float:
+        """Fraction of the workers' wall time spent simulating, since this process started."""
+        elapsed = max(self.clock() - self._wall_start, 1e-9)
+        return self._busy_seconds / (elapsed * self.pool.num_workers)
+
+    # -- checkpoints ---------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        replay = self.replay.state_dict()
+        return {
+            "config": json.dumps(self.recorded_config),
+            "design_space": {
+                "name": self.space.name,
+                "modules": list(self.space.modules),
+                "slots": [s.name for s in self.space.slots],
+            },
+            "observation": dataclasses.asdict(self.train.terrain.observation),
+            "learner": self.learner.state_dict(),
+            "replay": replay,
+            "counters": {
+                "completed": self.completed,
+                "next_episode_id": self.next_episode_id,
+                "duplicates": self.duplicates,
+                "eval_round": self.validator.round if self.validator is not None else 0,
+            },
+            "completed_ids": np.array(sorted(self.completed_ids), dtype=np.int64),
+            "pending": [
+                {"episode_id": p.request.episode_id, "actions": list(p.actions)}
+                for p in self.pending.values()
+            ],
+            "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "run_id": self.tracker.run_id,
+        }
+
+    def save(self) -> None:
+        """Flush metrics first, then checkpoint: the store never holds steps the checkpoint
+        does not know about, so a resume logs each step once. Metrics the store did not take
+        (a tracking server that is away) go into the checkpoint, so none is lost."""
+        self.tracker.flush()
+        state = self.state_dict()
+        state["unlogged_metrics"] = self.tracker.unlogged_metrics()
+        save_checkpoint(state, self.checkpoint_path)
+        self.tracker.log_artifact(self.checkpoint_path, "checkpoints")
+
+    def load(self, path: Path) -> None:
+        state = load_checkpoint(path)
+        mine = [s.name for s in self.space.slots], list(self.space.modules)
+        theirs = state["design_space"]["slots"], state["design_space"]["modules"]
+        if tuple(mine) != tuple(theirs):
+            raise UsageError(
+                f"checkpoint {path}: design space {state['design_space']['name']!r} "
+                f"(slots {theirs[0]}, modules {theirs[1]}) does not match this config's "
+                f"{self.space.name!r} (slots {mine[0]}, modules {mine[1]})"
+            )
+        self.learner.load_state_dict(state["learner"])
+        self.replay.load_state_dict(state["replay"])
+        counters = state["counters"]
+        self.completed = int(counters["completed"])
+        self.next_episode_id = int(counters["next_episode_id"])
+        self.duplicates = int(counters["duplicates"])
+        if self.validator is not None:
+            self.validator.round = int(counters["eval_round"])
+        self.completed_ids = {int(i) for i in state["completed_ids"].tolist()}
+        self.rng.bit_generator.state = state["rng"]
+        torch.set_rng_state(state["torch_rng"])
+        self.tracker.restore_metrics(list(state.get("unlogged_metrics", [])))
+        # Episodes that were out on the pool when the checkpoint was written run again.
+        for entry in state["pending"]:
+            pending = self._track(int(entry["episode_id"]), tuple(entry["actions"]))
+            self.pool.submit(pending.request)
+
+    # -- the loop ------------------------------------------------------------------------
+    def run(self, should_stop: Callable[[], bool] | None = None) -> TrainSummary:
+        """Train to ``train.episodes``, or until ``should_stop()`` says so: then no new
+        episode starts and the ones out on the pool are waited for, so none is lost."""
+        train = self.train
+        stopping = False
+        capacity = self.pool.num_workers * train.in_flight_per_actor
+        bar = tqdm(
+            # Stopped by time (should_stop), the count has no meaningful end to show.
+            total=train.episodes if should_stop is None else None,
+            initial=self.completed,
+            desc="training",
+            unit="ep",
+            disable=not self.progress,
+            dynamic_ncols=True,
+            mininterval=1.0,
+        )
+        next_checkpoint = (
+            self.completed // train.checkpoint_interval + 1
+        ) * train.checkpoint_interval
+        next_eval = (self.completed // train.eval_interval + 1) * train.eval_interval
+        try:
+            while (
+                (self.completed < train.episodes and not stopping)
+                or self.validating
+                or (stopping and self.pending)
+            ):
+                stopping = stopping or (should_stop is not None and should_stop())
+                while (
+                    not stopping
+                    and len(self.pending) < capacity
+                    and self.next_episode_id < train.episodes
+                ):
+                    self._start_episode()
+                before = self.completed
+                for result in self.pool.wait(timeout=1.0):
+                    if result.kind is EpisodeKind.VALIDATION:
+                        if self.validator is not None:
+                            self.validator.take(result, self.completed)
+                    else:
+                        self._finish(result.episode_id, result.reward, result)
+                bar.update(self.completed - before)
+                bar.set_postfix(
+                    evals_s=f"{self._evaluations / max(self.clock() - self._wall_start, 1e-9):.2f}",
+                    T=f"{self.temperature.value(self.completed):.2f}",
+                    reward=f"{np.mean(self.recent_rewards) if self.recent_rewards else 0:.2f}",
+                    refresh=False,
+                )
+                if (
+                    self.validator is not None
+                    and self.completed >= next_eval
+                    and not self.validating
+                    and not stopping
+                ):
+                    next_eval += train.eval_interval
+                    self.validator.start(self.learner.online, self.completed)
+                if self.completed >= next_checkpoint and not self.validating:
+                    next_checkpoint += train.checkpoint_interval
+                    self.save()
+            if self._window:
+                self._log_window()
+            self.save()
+        finally:
+            bar.close()
+        return TrainSummary(
+            self.completed,
+            self.learner.updates,
+            self.checkpoint_path,
+            self.tracker.run_id,
+            self.pool.restarts,
+            self.pool.resubmitted,
+            self.duplicates,
+            self._evaluations / max(self.clock() - self._wall_start, 1e-9),
+            self.actor_utilization(),
+            self.last_eval,
+        )

@@ -1,0 +1,214 @@
+"""The Ray layer: the only module that imports ray.
+
+Each actor (one CPU) owns one worker, built in the actor's process by the factory it is
+given (for rollouts: one ``RolloutWorker``, so one PyBullet client, for its whole life).
+``RayActorPool`` keeps a bounded number of requests in flight per actor, takes results in
+completion order with ``ray.wait``, and re-runs a request whose actor died (actors restart
+by themselves, ``max_restarts``), so every request comes back exactly once. It knows
+nothing of robots: what a request and a result are is the worker's business.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Generic, Protocol, TypeVar
+
+import ray
+import ray._private.ray_constants as ray_constants
+from ray.exceptions import ActorUnavailableError, RayActorError
+
+from designrl.config.schema import RayConfig
+
+Request = TypeVar("Request")
+Result = TypeVar("Result")
+Request_contra = TypeVar("Request_contra", contravariant=True)
+Result_co = TypeVar("Result_co", covariant=True)
+
+
+class Worker(Protocol[Request_contra, Result_co]):
+    """What an actor holds: answers one request at a time."""
+
+    def run(self, request: Request_contra) -> Result_co: ...
+
+
+@dataclass(frozen=True)
+class RayRuntime:
+    """The runtime this process is attached to."""
+
+    address: str
+    cpus: int
+    embedded: bool
+
+
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost")
+
+
+def _stay_on_loopback() -> None:
+    """Keep a runtime on this machine at 127.0.0.1.
+
+    Ray 2.60 replaces 127.0.0.1 by the machine's external IP (and then listens on every
+    interface) unless it believes this machine cannot be part of a multi-node cluster, a
+    switch it reads once at import. An embedded runtime, or a driver joining one on this
+    machine's loopback, needs nobody else to reach it, so flip that switch for this process
+    and, through the environment, for the runtime's own processes.
+    """
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+
+
+def connect(config: RayConfig) -> RayRuntime:
+    """Start an embedded runtime, or join a cluster; once per process, then reused."""
+    address = config.address or os.environ.get("RAY_ADDRESS") or None
+    if not ray.is_initialized():
+        common: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "configure_logging": True,
+            "logging_level": "ERROR",
+        }
+        if config.node_ip_address:
+            common["_node_ip_address"] = config.node_ip_address
+        if address:
+            if address.rsplit(":", 1)[0] in LOOPBACK_HOSTS and not config.node_ip_address:
+                _stay_on_loopback()
+            ray.init(address=address, **common)
+        else:
+            if config.node_ip_address in (None, *LOOPBACK_HOSTS):
+                _stay_on_loopback()
+                common["_node_ip_address"] = "127.0.0.1"
+            ray.init(num_cpus=config.num_cpus or os.cpu_count() or 1, **common)
+    cpus = int(ray.cluster_resources().get("CPU", 1))
+    context = ray.get_runtime_context()
+    return RayRuntime(str(context.gcs_address), cpus, embedded=not address)
+
+
+def local_node_id() -> str:
+    """The Ray node this process runs on."""
+    return str(ray.get_runtime_context().get_node_id())
+
+
+def disconnect() -> None:
+    """Leave (or, if embedded, stop) the runtime this process attached to."""
+    if ray.is_initialized():
+        ray.shutdown()
+
+
+class _Actor:
+    """Thin remote wrapper around the plain worker that ``make_worker(index)`` builds."""
+
+    def __init__(self, make_worker: Callable[[int], Worker[Any, Any]], index: int) -> None:
+        self.worker = make_worker(index)
+
+    def run(self, request: Any) -> Any:
+        return self.worker.run(request)
+
+    def where(self) -> str:
+        return f"{ray.get_runtime_context().get_node_id()}:{os.getpid()}"
+
+
+class RayActorPool(Generic[Request, Result]):
+    """Actors with requests in flight and lost ones re-run."""
+
+    def __init__(
+        self,
+        make_worker: Callable[[int], Worker[Request, Result]],
+        num_actors: int,
+        in_flight_per_actor: int,
+        max_restarts: int = -1,
+    ) -> None:
+        if num_actors < 1 or in_flight_per_actor < 1:
+            raise ValueError("need at least one actor and one request in flight per actor")
+        # SPREAD: one actor per node before two on one, so a lost node costs few actors
+        # (a restarted actor goes wherever a CPU is free).
+        remote = ray.remote(num_cpus=1, max_restarts=max_restarts, scheduling_strategy="SPREAD")(
+            _Actor
+        )
+        # The factory goes by value: a restarted actor must not depend on an object-store copy.
+        self._actors: list[Any] = [remote.remote(make_worker, i) for i in range(num_actors)]
+        self._limit = in_flight_per_actor
+        # ref -> (request, actor index, dispatch number)
+        self._in_flight: dict[Any, tuple[Request, int, int]] = {}
+        self._load = [0] * num_actors
+        self._queue: list[Request] = []
+        self._restarts = 0
+        self._resubmitted = 0
+        # Restarts are counted from failed requests. Per actor: dispatches up to this
+        # number are accounted for, having run on an incarnation seen alive (a success) or
+        # seen dying (a counted restart). A failure above it is a new death. A bare "failed
+        # since the last success" flag counted one death twice when the old incarnation's
+        # late failure arrived after the new incarnation's first success.
+        self._dispatched = 0
+        self._last_dispatch = [0] * num_actors
+        self._accounted_through = [0] * num_actors
+
+    @property
+    def num_workers(self) -> int:
+        return len(self._actors)
+
+    @property
+    def restarts(self) -> int:
+        return self._restarts
+
+    @property
+    def resubmitted(self) -> int:
+        return self._resubmitted
+
+    def submit(self, request: Request) -> None:
+        self._queue.append(request)
+        self._dispatch()
+
+    def _dispatch(self) -> None:
+        while self._queue:
+            index = min(range(len(self._actors)), key=self._load.__getitem__)
+            if self._load[index] >= self._limit:
+                return
+            request = self._queue.pop(0)
+            ref = self._actors[index].run.remote(request)
+            self._dispatched += 1
+            self._last_dispatch[index] = self._dispatched
+            self._in_flight[ref] = (request, index, self._dispatched)
+            self._load[index] += 1
+
+    def wait(self, timeout: float) -> list[Result]:
+        if not self._in_flight:
+            return []
+        ready, _ = ray.wait(list(self._in_flight), num_returns=1, timeout=timeout)
+        # Take everything else that is already done too, without waiting again.
+        if ready:
+            more, _ = ray.wait(list(self._in_flight), num_returns=len(self._in_flight), timeout=0)
+            ready = list(dict.fromkeys([*ready, *more]))
+        results: list[Result] = []
+        for ref in ready:
+            request, index, number = self._in_flight.pop(ref)
+            self._load[index] -= 1
+            try:
+                results.append(ray.get(ref))
+                self._accounted_through[index] = max(self._accounted_through[index], number)
+            except (RayActorError, ActorUnavailableError):
+                # The actor died with this request; Ray restarts it. Run it again.
+                if number > self._accounted_through[index]:
+                    self._restarts += 1
+                    # Everything sent to it so far may have died with it: the same death.
+                    self._accounted_through[index] = self._last_dispatch[index]
+                self._resubmitted += 1
+                self._queue.insert(0, request)
+        self._dispatch()
+        return results
+
+    def workers(self) -> list[str]:
+        return list(ray.get([actor.where.remote() for actor in self._actors]))
+
+    def placements(self) -> list[tuple[str, int]]:
+        """(Ray node id, process id) of every actor, in actor order."""
+        return [(node, int(pid)) for node, pid in (w.split(":") for w in self.workers())]
+
+    def actor_handles(self) -> list[Any]:
+        return list(self._actors)
+
+    def close(self) -> None:
+        for actor in self._actors:
+            ray.kill(actor, no_restart=True)
+        self._actors = []
+        self._in_flight = {}

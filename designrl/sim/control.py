@@ -1,0 +1,192 @@
+"""The one shared controller that drives every design (the paper: "each design uses the same
+controller"), behind a small interface that a learned policy can implement instead.
+
+High level: steer toward the x-axis while heading along +x (lateral offset and yaw error give
+one turn command). Mid level: turn that command into joint targets for whatever modules are
+present. Legs walk an alternating gait from a phase oscillator and steer by stride length;
+wheels drive and steer by differential speed; in a mixed design both run together, legs at
+their gait and wheels at a surface speed matched to it, so neither drags the other.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+from designrl.config.schema import ControllerConfig, LegConfig, WheelConfig
+from designrl.sim.robot import ModuleLayout
+
+
+@dataclass(frozen=True)
+class BodyState:
+    """What the controller observes each control step: time and the planar body pose."""
+
+    time: float
+    x: float
+    y: float
+    yaw: float
+
+
+@dataclass(frozen=True)
+class JointCommands:
+    """Targets aligned with ``RobotDescription.position_joints`` and ``velocity_joints``."""
+
+    positions: list[float]
+    velocities: list[float]
+
+
+class Controller(Protocol):
+    """What the simulator needs from a controller."""
+
+    def reset(self, modules: Sequence[ModuleLayout]) -> None:
+        """Prepare for a new trial of the design with these modules."""
+
+    def nominal(self) -> JointCommands:
+        """The standing pose held while a trial settles (wheels still)."""
+
+    def standing_height(self) -> float:
+        """Height of the body centre above the ground in the nominal pose."""
+
+    def act(self, state: BodyState) -> JointCommands:
+        """Joint targets for this control step."""
+
+
+def wrap_angle(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def leg_ik(reach: float, depth: float, femur: float, tibia: float) -> tuple[float, float]:
+    """Shoulder and knee pitch (positive = down) that put the foot ``reach`` out from the
+    shoulder and ``depth`` below it, knee above the shoulder-foot line (spider posture)."""
+    cos_knee = (reach * reach + depth * depth - femur * femur - tibia * tibia) / (2 * femur * tibia)
+    knee = math.acos(max(-1.0, min(1.0, cos_knee)))
+    shoulder = math.atan2(depth, reach) - math.atan2(
+        tibia * math.sin(knee), femur + tibia * math.cos(knee)
+    )
+    return shoulder, knee
+
+
+@dataclass(frozen=True)
+class _Leg:
+    side: int
+    phase_offset: float
+    neutral_yaw: float
+
+
+class ScriptedController:
+    """Heading controller + phase-oscillator gait + differential wheels (see module docstring)."""
+
+    def __init__(self, config: ControllerConfig, leg: LegConfig, wheel: WheelConfig) -> None:
+        if not 0.0 < config.duty_factor < 1.0:
+            raise ValueError(f"controller.duty_factor={config.duty_factor} must be in (0, 1)")
+        self._config = config
+        self._leg = leg
+        self._wheel = wheel
+        self._legs: list[_Leg] = []
+        self._modules: list[ModuleLayout] = []
+        self._wheel_speed = config.wheel_speed
+        self._stance = leg_ik(
+            config.stance_radius, config.stance_depth, leg.femur_length, leg.tibia_length
+        )
+
+    def reset(self, modules: Sequence[ModuleLayout]) -> None:
+        self._modules = list(modules)
+        # Along each side legs alternate in phase front to back, and the two sides are in
+        # antiphase: a tripod gait for six legs, a trot for four, whatever the mounts used.
+        count = {1: 0, -1: 0}
+        legs = []
+        for module in sorted((m for m in modules if m.kind == "leg"), key=lambda m: -m.x):
+            k = count[module.side]
+            count[module.side] += 1
+            offset = 0.5 * ((k + (0 if module.side > 0 else 1)) % 2)
+            # Splay turns front and back legs toward the side so their stride runs along x.
+            neutral = self._config.leg_splay * wrap_angle(module.side * math.pi / 2 - module.yaw)
+            legs.append((module.mount, _Leg(module.side, offset, neutral)))
+        by_mount = dict(legs)
+        self._legs = [by_mount[m.mount] for m in self._modules if m.kind == "leg"]
+        has_legs = bool(self._legs)
+        config = self._config
+        self._wheel_speed = config.wheel_speed
+        if has_legs:
+            # The legs' stance speed: foot sweep per stance over the stance time.
+            foot_radius = self._leg.hip_offset + config.stance_radius
+            stance_time = config.duty_factor / config.gait_frequency
+            leg_speed = 2 * config.stride_amplitude * foot_radius / stance_time
+            self._wheel_speed = min(config.wheel_speed, leg_speed / self._wheel.wheel_radius)
+
+    def nominal(self) -> JointCommands:
+        shoulder, knee = self._stance
+        positions: list[float] = []
+        velocities: list[float] = []
+        legs = iter(self._legs)
+        for module in self._modules:
+            if module.kind == "leg":
+                positions.extend((next(legs).neutral_yaw, shoulder, knee))
+            else:
+                positions.append(0.0)
+                velocities.append(0.0)
+        return JointCommands(positions, velocities)
+
+    def standing_height(self) -> float:
+        heights = []
+        if self._legs:
+            heights.append(self._config.stance_depth + self._leg.foot_radius)
+        if any(m.kind == "wheel" for m in self._modules):
+            heights.append(self._wheel.arm_length + self._wheel.wheel_radius)
+        return max(heights, default=0.1)
+
+    def turn_command(self, state: BodyState) -> float:
+        """High level: -1 (hard right) .. +1 (hard left) to head along +x toward y = 0."""
+        config = self._config
+        desired = max(-config.max_heading, min(config.max_heading, -config.lateral_gain * state.y))
+        error = wrap_angle(desired - state.yaw)
+        return max(-1.0, min(1.0, config.yaw_gain * error))
+
+    def act(self, state: BodyState) -> JointCommands:
+        config, leg = self._config, self._leg
+        turn = self.turn_command(state)
+        positions: list[float] = []
+        velocities: list[float] = []
+        legs = iter(self._legs)
+        cycle = state.time * config.gait_frequency
+        duty = config.duty_factor
+        for module in self._modules:
+            if module.kind == "wheel":
+                positions.append(0.0)
+                velocities.append(
+                    self._wheel_speed * (1.0 - module.side * config.wheel_turn_gain * turn)
+                )
+                continue
+            gait = next(legs)
+            phase = (cycle + gait.phase_offset) % 1.0
+            if phase < duty:  # stance: foot sweeps from front to back on the ground
+                sweep = 1.0 - 2.0 * phase / duty
+                lift = 0.0
+            else:  # swing: foot lifts and returns to the front
+                s = (phase - duty) / (1.0 - duty)
+                sweep = -1.0 + 2.0 * s
+                lift = math.sin(math.pi * s)
+            # A side strides longer to turn toward the other side.
+            amplitude = config.stride_amplitude * max(
+                0.0, 1.0 + gait.side * (-config.stride_turn_gain) * turn
+            )
+            # Positive hip yaw moves a left foot backward and a right foot forward.
+            hip = gait.neutral_yaw - gait.side * amplitude * sweep
+            hip = max(-leg.hip_limit, min(leg.hip_limit, hip))
+            shoulder, knee = leg_ik(
+                config.stance_radius,
+                config.stance_depth - lift * config.lift_height,
+                leg.femur_length,
+                leg.tibia_length,
+            )
+            positions.extend((hip, shoulder, knee))
+        return JointCommands(positions, velocities)
+
+
+def make_controller(config: ControllerConfig, leg: LegConfig, wheel: WheelConfig) -> Controller:
+    """The controller a config names."""
+    if config.name == "scripted":
+        return ScriptedController(config, leg, wheel)
+    raise ValueError(f"controller.name={config.name!r}: allowed: scripted")

@@ -1,0 +1,431 @@
+"""The simulator: one PyBullet DIRECT client that answers "how far does design d get over
+terrain t in N control steps?", averaged over trials from perturbed initial states.
+
+The client lives as long as the simulator: the terrain is rebuilt only when its height map
+changes and the robot is reloaded only when the design changes (URDF files are written once
+per design into a private cache folder), so repeated simulations pay only for physics.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from designrl.sim.quiet import quiet_c_output
+
+with quiet_c_output():
+    import pybullet as pybullet  # re-exported: import it from here to stay quiet
+    from pybullet_utils.bullet_client import BulletClient
+
+from designrl.config.schema import Collision, FailurePolicy, RobotConfig, SimConfig
+from designrl.sim.control import BodyState, Controller, JointCommands
+from designrl.sim.design import Design, DesignSpace
+from designrl.sim.robot import RobotDescription, describe_robot
+from designrl.sim.terrain import HeightMap, height_map_to_boxes
+
+FAIL_NON_FINITE = "non_finite"
+FAIL_FLIPPED = "flipped"
+FAIL_OFF_COURSE = "off_course"
+FAIL_LAUNCHED = "launched"
+# A body this far below the floor has fallen off the course's edge.
+FALL_DEPTH = 0.5
+SPAWN_CLEARANCE = 0.03
+# on_step(body, step, distance travelled so far)
+StepCallback = Callable[[int, int, float], None]
+# Children per compound terrain body: PyBullet silently drops shapes past 16 in one array.
+BOXES_PER_BODY = 16
+
+
+def check_sim_config(sim: SimConfig) -> None:
+    """Refuse simulator settings that cannot run, naming the value (ValueError)."""
+    if sim.control_steps < 1 or sim.physics_substeps < 1 or sim.control_dt <= 0:
+        raise ValueError("sim.control_steps, physics_substeps and control_dt must be positive")
+    if sim.failure_retries < 0 or sim.max_speed <= 0:
+        raise ValueError(
+            f"sim.failure_retries={sim.failure_retries} must be >= 0 and sim.max_speed="
+            f"{sim.max_speed} > 0"
+        )
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One trial: distance along +x (m) and, if it failed, why (its distance is the last
+    finite progress before the failure)."""
+
+    distance: float
+    failure: str | None = None
+    attempts: int = 1
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """All trials of one design on one terrain."""
+
+    design: str
+    trials: tuple[TrialResult, ...]
+
+    @property
+    def distances(self) -> list[float]:
+        return [t.distance for t in self.trials]
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.distances))
+
+    @property
+    def min(self) -> float:
+        return float(np.min(self.distances))
+
+    @property
+    def max(self) -> float:
+        return float(np.max(self.distances))
+
+    @property
+    def failed(self) -> list[bool]:
+        return [t.failure is not None for t in self.trials]
+
+
+@dataclass
+class _LoadedRobot:
+    description: RobotDescription
+    body: int
+    position_joints: list[int]
+    velocity_joints: list[int]
+    position_forces: list[float]
+    velocity_forces: list[float]
+
+
+class Simulator:
+    """Owns one PyBullet client; ``simulate`` runs trials of a design on a terrain."""
+
+    def __init__(
+        self,
+        space: DesignSpace,
+        robot: RobotConfig,
+        sim: SimConfig,
+        controller: Controller,
+        connection_mode: int = pybullet.DIRECT,
+    ) -> None:
+        """``connection_mode``: DIRECT (headless, the default) or GUI (PyBullet's window,
+        which needs a display: see ``designrl.apps.explorer.desktop``)."""
+        check_sim_config(sim)
+        self.space = space
+        self.robot_config = robot
+        self.sim = sim
+        self.controller = controller
+        with quiet_c_output():
+            self.client = BulletClient(connection_mode=connection_mode)
+        self._configure_physics()
+        self._cache = Path(tempfile.mkdtemp(prefix="designrl-urdf-"))
+        self._terrain_key: str | None = None
+        self.terrain_builds = 0  # how often collision geometry was built: reuse is visible
+        self._terrain_bodies: list[int] = []
+        self._course: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._floor = 0.0
+        self._robot: _LoadedRobot | None = None
+        # Saved world (terrain + robot at rest) that every trial starts from; see evaluate().
+        self._world_state: int | None = None
+
+    def close(self) -> None:
+        """Disconnect the client and remove the URDF cache."""
+        with contextlib.suppress(pybullet.error):
+            self.client.disconnect()
+        shutil.rmtree(self._cache, ignore_errors=True)
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _configure_physics(self) -> None:
+        sim = self.sim
+        self.client.setGravity(0, 0, -9.81)
+        self.client.setTimeStep(sim.control_dt / sim.physics_substeps)
+        # Sorted contact pairs make a trial's result independent of what the client ran before.
+        self.client.setPhysicsEngineParameter(
+            numSolverIterations=sim.solver_iterations, deterministicOverlappingPairs=1
+        )
+
+    # -- terrain -------------------------------------------------------------------------
+    @property
+    def terrain_bodies(self) -> tuple[int, ...]:
+        """PyBullet ids of the floor and the terrain geometry."""
+        return tuple(self._terrain_bodies)
+
+    def set_terrain(self, height_map: HeightMap) -> None:
+        """Build collision geometry for a height map, unless it is the one already built."""
+        key = height_map.key()
+        if key == self._terrain_key:
+            return
+        # A fresh world for each terrain: it frees the old collision shapes (PyBullet will not
+        # remove a shape once used) and makes bodies enter in the same order every time, which
+        # the solver's results depend on. The robot is reloaded after the terrain.
+        self.client.resetSimulation()
+        self._configure_physics()
+        self._robot = None
+        self._world_state = None
+        self._terrain_bodies = []
+        self.terrain_builds += 1
+        x0, x1 = height_map.x_range
+        y0, y1 = height_map.y_range
+        self._course = (x0, x1, y0, y1)
+        if self.sim.collision is Collision.boxes:
+            self._build_boxes(height_map)
+        else:
+            self._build_heightfield(height_map)
+        for body in self._terrain_bodies:
+            self.client.changeDynamics(body, -1, lateralFriction=self.sim.block_friction)
+        self._terrain_bodies.insert(0, self._build_floor(height_map))
+        self._terrain_key = key
+
+    def _static_box(
+        self, centre: tuple[float, float, float], half: tuple[float, float, float]
+    ) -> int:
+        shape = self.client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
+        return self.client.createMultiBody(0, shape, -1, centre)
+
+    def _build_floor(self, height_map: HeightMap) -> int:
+        x0, x1, y0, y1 = self._course
+        self._floor = min(float(height_map.heights.min()), 0.0)
+        thickness = 0.5
+        body = self._static_box(
+            ((x0 + x1) / 2, (y0 + y1) / 2, self._floor - thickness / 2),
+            ((x1 - x0) / 2, (y1 - y0) / 2, thickness / 2),
+        )
+        self.client.changeDynamics(body, -1, lateralFriction=self.sim.ground_friction)
+        return body
+
+    def _build_boxes(self, height_map: HeightMap) -> None:
+        # One static body holding every block as a child of a compound shape: hundreds of
+        # separate static bodies would each cost a multibody update per physics step.
+        boxes, _ = height_map_to_boxes(height_map)
+        for start in range(0, len(boxes), BOXES_PER_BODY):
+            chunk = boxes[start : start + BOXES_PER_BODY]
+            shape = self.client.createCollisionShapeArray(
+                [pybullet.GEOM_BOX] * len(chunk),
+                halfExtents=[(b.size_x / 2, b.size_y / 2, (b.z1 - b.z0) / 2) for b in chunk],
+                collisionFramePositions=[(b.x, b.y, (b.z0 + b.z1) / 2) for b in chunk],
+            )
+            self._terrain_bodies.append(self.client.createMultiBody(0, shape, -1, (0, 0, 0)))
+
+    def _build_heightfield(self, height_map: HeightMap) -> None:
+        heights = height_map.heights
+        nx, ny = heights.shape
+        cell = height_map.cell_size
+        # Bullet's heightfield data is row-major with x fastest; vertices sit at cell centres.
+        shape = self.client.createCollisionShape(
+            pybullet.GEOM_HEIGHTFIELD,
+            meshScale=[cell, cell, 1.0],
+            heightfieldData=heights.T.ravel().tolist(),
+            numHeightfieldRows=nx,
+            numHeightfieldColumns=ny,
+        )
+        x0, x1, y0, y1 = self._course
+        # Bullet centres a heightfield at half its height range (see ../shared/NOTES.md).
+        z = (float(heights.max()) + float(heights.min())) / 2
+        self._terrain_bodies.append(
+            self.client.createMultiBody(0, shape, -1, ((x0 + x1) / 2, (y0 + y1) / 2, z))
+        )
+
+    # -- robot ---------------------------------------------------------------------------
+    def load_robot(self, design: Design) -> _LoadedRobot:
+        """Load a design, unless it is the one already loaded."""
+        if self._robot is not None and self._robot.description.design == design:
+            return self._robot
+        # A saved state pins the bodies it holds: drop it before removing any of them.
+        self._forget_world_state()
+        self._unload_robot()
+        description = describe_robot(design, self.space, self.robot_config)
+        path = self._cache / f"{design}.urdf"
+        if not path.exists():
+            path.write_text(description.urdf)
+        body = self.client.loadURDF(str(path), useFixedBase=False)
+        index = {
+            self.client.getJointInfo(body, j)[1].decode(): j
+            for j in range(self.client.getNumJoints(body))
+        }
+        leg, wheel = self.robot_config.leg, self.robot_config.wheel
+        for name, j in index.items():
+            if name.endswith("_knee"):
+                self.client.changeDynamics(body, j, lateralFriction=leg.foot_friction)
+            elif name.endswith("_wheel_drive"):
+                self.client.changeDynamics(
+                    body,
+                    j,
+                    lateralFriction=wheel.friction,
+                    anisotropicFriction=[1.0, wheel.lateral_friction_ratio, 1.0],
+                )
+        efforts = {j: self.client.getJointInfo(body, j)[10] for j in index.values()}
+        position_joints = [index[n] for n in description.position_joints]
+        velocity_joints = [index[n] for n in description.velocity_joints]
+        self._robot = _LoadedRobot(
+            description,
+            body,
+            position_joints,
+            velocity_joints,
+            [efforts[j] for j in position_joints],
+            [efforts[j] for j in velocity_joints],
+        )
+        return self._robot
+
+    def _unload_robot(self) -> None:
+        if self._robot is not None:
+            self.client.removeBody(self._robot.body)
+            self._robot = None
+
+    def _forget_world_state(self) -> None:
+        if self._world_state is not None:
+            self.client.removeState(self._world_state)
+            self._world_state = None
+
+    def apply_commands(self, robot: _LoadedRobot, commands: JointCommands) -> None:
+        """Send one control step's joint targets to PyBullet's motors."""
+        client = self.client
+        if robot.position_joints:
+            n = len(robot.position_joints)
+            client.setJointMotorControlArray(
+                robot.body,
+                robot.position_joints,
+                pybullet.POSITION_CONTROL,
+                targetPositions=commands.positions,
+                forces=robot.position_forces,
+                positionGains=[self.sim.position_gain] * n,
+                velocityGains=[self.sim.velocity_gain] * n,
+            )
+        if robot.velocity_joints:
+            client.setJointMotorControlArray(
+                robot.body,
+                robot.velocity_joints,
+                pybullet.VELOCITY_CONTROL,
+                targetVelocities=commands.velocities,
+                forces=robot.velocity_forces,
+            )
+
+    # -- trials --------------------------------------------------------------------------
+    def simulate(
+        self,
+        design: Design,
+        height_map: HeightMap,
+        trials: int,
+        seed: int,
+        on_step: StepCallback | None = None,
+    ) -> SimulationResult:
+        """Run ``trials`` trials of ``design`` on ``height_map``; deterministic in ``seed``.
+
+        ``on_step(body, step, distance)`` is called after every control step with the
+        distance travelled so far (recordings, the live view). An exception it raises ends
+        the evaluation; the next one starts from the saved world as always.
+        """
+        if trials < 1:
+            raise ValueError(f"trials={trials}: must be at least 1")
+        self.set_terrain(height_map)
+        robot = self.load_robot(design)
+        # Every trial starts from the same saved world (contact caches included), so a result
+        # depends only on (design, terrain, seed), never on what this client ran before.
+        if self._world_state is None:
+            self._world_state = self.client.saveState()
+        rng = np.random.default_rng(seed)
+        return SimulationResult(
+            str(design), tuple(self._attempt(robot, rng, on_step) for _ in range(trials))
+        )
+
+    def _attempt(
+        self,
+        robot: _LoadedRobot,
+        rng: np.random.Generator,
+        on_step: StepCallback | None,
+    ) -> TrialResult:
+        """One trial, run again from a new perturbed start if it fails and the policy is
+        ``retry``; the result records how many attempts it took."""
+        retries = self.sim.failure_retries if self.sim.on_failure is FailurePolicy.retry else 0
+        attempts = 0
+        while True:
+            attempts += 1
+            result = self._trial(robot, rng, on_step)
+            if result.failure is None or attempts > retries:
+                return TrialResult(result.distance, result.failure, attempts)
+
+    def _reset(self, robot: _LoadedRobot, rng: np.random.Generator) -> None:
+        """Place the robot at a perturbed start and let it settle in its nominal pose."""
+        p = self.sim.perturbation
+        client = self.client
+        if self._world_state is not None:
+            client.restoreState(stateId=self._world_state)
+        dx, dy = rng.uniform(-p.position, p.position, size=2)
+        yaw = rng.uniform(-p.yaw, p.yaw)
+        self.controller.reset(robot.description.modules)
+        # Spawned a little above its standing height so that no part starts in the floor.
+        spawn_z = self._floor + self.controller.standing_height() + SPAWN_CLEARANCE
+        client.resetBasePositionAndOrientation(
+            robot.body,
+            (dx, dy, spawn_z),
+            client.getQuaternionFromEuler((0.0, 0.0, yaw)),
+        )
+        client.resetBaseVelocity(robot.body, (0, 0, 0), (0, 0, 0))
+        nominal = self.controller.nominal()
+        offsets = rng.uniform(-p.joint, p.joint, size=len(robot.position_joints))
+        for joint, angle, offset in zip(
+            robot.position_joints, nominal.positions, offsets, strict=True
+        ):
+            client.resetJointState(robot.body, joint, angle + offset, 0.0)
+        for joint in robot.velocity_joints:
+            client.resetJointState(robot.body, joint, 0.0, 0.0)
+        self.apply_commands(robot, nominal)
+        for _ in range(self.sim.settle_steps * self.sim.physics_substeps):
+            client.stepSimulation()
+
+    def _trial(
+        self,
+        robot: _LoadedRobot,
+        rng: np.random.Generator,
+        on_step: StepCallback | None = None,
+    ) -> TrialResult:
+        self._reset(robot, rng)
+        client, sim, body = self.client, self.sim, robot.body
+        _, x_max, y_min, y_max = self._course
+        (x, y, z), _ = client.getBasePositionAndOrientation(body)
+        start_x = last_x = x
+        last = (x, y, z)
+        # Farther than this in one control step is an exploded simulation, not a robot.
+        max_step = sim.max_speed * sim.control_dt
+        for step in range(sim.control_steps):
+            (x, y, z), (qx, qy, qz, qw) = client.getBasePositionAndOrientation(body)
+            if not (
+                math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(qw)
+            ):
+                return TrialResult(last_x - start_x, FAIL_NON_FINITE)
+            if math.dist(last, (x, y, z)) > max_step:
+                return TrialResult(last_x - start_x, FAIL_LAUNCHED)
+            last_x, last = x, (x, y, z)
+            # z component of the body's up axis, from the quaternion.
+            if 1.0 - 2.0 * (qx * qx + qy * qy) < sim.flip_cos:
+                return TrialResult(x - start_x, FAIL_FLIPPED)
+            if not y_min < y < y_max or z < self._floor - FALL_DEPTH:
+                return TrialResult(x - start_x, FAIL_OFF_COURSE)
+            if x >= x_max:  # reached the end of the course: done, not failed
+                break
+            yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            self.apply_commands(
+                robot, self.controller.act(BodyState(step * sim.control_dt, x, y, yaw))
+            )
+            for _ in range(sim.physics_substeps):
+                client.stepSimulation()
+            if on_step is not None:
+                (now_x, _, _), _ = client.getBasePositionAndOrientation(body)
+                on_step(body, step, now_x - start_x)
+        (x, y, z), _ = client.getBasePositionAndOrientation(body)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            return TrialResult(last_x - start_x, FAIL_NON_FINITE)
+        if math.dist(last, (x, y, z)) > max_step:
+            return TrialResult(last_x - start_x, FAIL_LAUNCHED)
+        if not y_min < y < y_max or z < self._floor - FALL_DEPTH:
+            return TrialResult(x - start_x, FAIL_OFF_COURSE)
+        return TrialResult(x - start_x)

@@ -1,0 +1,353 @@
+"""Terrains as height maps: generated block courses, height-map files, the observation grid.
+
+A ``HeightMap`` is the one representation: ``heights[i, j]`` is the ground height (m) of the
+cell whose centre is at ``x = origin_x + (i + 0.5) * cell_size``,
+``y = origin_y + (j + 0.5) * cell_size``. The simulator turns it into collision geometry;
+the network sees a max-pooled grid of it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from designrl.config.schema import ObservationConfig, TerrainConfig
+from designrl.errors import UsageError
+
+FILE_SUFFIXES = (".npy", ".png", ".txt", ".csv")
+MAX_FILE_CELLS = 4096 * 4096
+MAX_ABS_HEIGHT = 5.0
+
+
+@dataclass(frozen=True, eq=False)
+class HeightMap:
+    """Ground heights on a regular grid (see the module docstring for the convention)."""
+
+    heights: np.ndarray
+    cell_size: float
+    origin: tuple[float, float]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.heights.shape[0], self.heights.shape[1]
+
+    @property
+    def x_range(self) -> tuple[float, float]:
+        return self.origin[0], self.origin[0] + self.shape[0] * self.cell_size
+
+    @property
+    def y_range(self) -> tuple[float, float]:
+        return self.origin[1], self.origin[1] + self.shape[1] * self.cell_size
+
+    @property
+    def max_height(self) -> float:
+        return float(self.heights.max())
+
+    def key(self) -> str:
+        """Content hash: equal keys mean the simulator can keep the terrain it has built."""
+        digest = hashlib.sha1(self.heights.tobytes())
+        digest.update(np.array([self.cell_size, *self.origin, *self.shape]).tobytes())
+        return digest.hexdigest()
+
+    def height_at(self, x: float, y: float) -> float:
+        """Height of the cell under (x, y); 0 outside the map."""
+        i = int((x - self.origin[0]) // self.cell_size)
+        j = int((y - self.origin[1]) // self.cell_size)
+        if 0 <= i < self.shape[0] and 0 <= j < self.shape[1]:
+            return float(self.heights[i, j])
+        return 0.0
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned block: centre (x, y) and size in the ground plane, from z0 to z1."""
+
+    x: float
+    y: float
+    size_x: float
+    size_y: float
+    z0: float
+    z1: float
+
+
+def poisson_disc(
+    rng: np.random.Generator, width: float, height: float, radius: float, attempts: int = 30
+) -> np.ndarray:
+    """Bridson's Poisson-disc sampling: points in [0, width) x [0, height), pairwise >= radius.
+
+    The ``attempts`` candidates around an active point are tested together against the
+    5 x 5 grid neighbourhood, which keeps course generation cheap enough to run once per
+    training episode.
+    """
+    cell = radius / np.sqrt(2)
+    grid_w, grid_h = int(np.ceil(width / cell)), int(np.ceil(height / cell))
+    # Two cells of padding on each side so neighbourhood slices never leave the grid.
+    grid = -np.ones((grid_w + 4, grid_h + 4), dtype=np.int64)
+    points = np.empty((grid_w * grid_h + 1, 2), dtype=np.float64)
+    count = 0
+    offsets = np.arange(-2, 3)
+
+    def add(px: float, py: float) -> None:
+        nonlocal count
+        grid[int(px / cell) + 2, int(py / cell) + 2] = count
+        points[count] = px, py
+        active.append(count)
+        count += 1
+
+    active: list[int] = []
+    add(rng.uniform(0, width), rng.uniform(0, height))
+    while active:
+        pick = int(rng.integers(len(active)))
+        cx, cy = points[active[pick]]
+        angle = rng.uniform(0, 2 * np.pi, attempts)
+        distance = rng.uniform(radius, 2 * radius, attempts)
+        px = cx + distance * np.cos(angle)
+        py = cy + distance * np.sin(angle)
+        inside = (px >= 0) & (px < width) & (py >= 0) & (py < height)
+        px, py = px[inside], py[inside]
+        if px.size:
+            gx = (px / cell).astype(np.int64) + 2
+            gy = (py / cell).astype(np.int64) + 2
+            near = grid[
+                gx[:, None, None] + offsets[None, :, None],
+                gy[:, None, None] + offsets[None, None, :],
+            ].reshape(px.size, -1)
+            taken = near >= 0
+            neighbours = points[np.where(taken, near, 0)]
+            d2 = (neighbours[..., 0] - px[:, None]) ** 2 + (neighbours[..., 1] - py[:, None]) ** 2
+            ok = ~np.any(taken & (d2 < radius * radius), axis=1)
+            if ok.any():
+                first = int(np.argmax(ok))
+                add(float(px[first]), float(py[first]))
+                continue
+        active.pop(pick)
+    return points[:count].copy()
+
+
+def _check_range(name: str, values: list[float], low: float, high: float) -> tuple[float, float]:
+    if len(values) != 2 or not values[0] <= values[1]:
+        raise UsageError(f"terrain.{name}={values}: expected [low, high] with low <= high")
+    if values[0] < low or values[1] > high:
+        raise UsageError(f"terrain.{name}={values}: values must lie in [{low}, {high}]")
+    return float(values[0]), float(values[1])
+
+
+def generate_height_map(config: TerrainConfig) -> HeightMap:
+    """A block course drawn deterministically from ``config.seed``."""
+    h_low, h_high = _check_range("max_block_height", config.max_block_height, 0.0, 2.0)
+    d_low, d_high = _check_range("min_block_distance", config.min_block_distance, 0.05, 50.0)
+    s_low, s_high = _check_range("block_size", config.block_size, 0.01, 20.0)
+    f_low, f_high = _check_range("block_height_fraction", config.block_height_fraction, 0.0, 1.0)
+    if config.cell_size <= 0 or config.length <= 0 or config.width <= 0:
+        raise UsageError("terrain.cell_size, length and width must be positive")
+    nx = round(config.length / config.cell_size)
+    ny = round(config.width / config.cell_size)
+    origin = (config.x_start, -ny * config.cell_size / 2)
+    heights = np.zeros((nx, ny), dtype=np.float32)
+    rng = np.random.default_rng(config.seed)
+    max_height = rng.uniform(h_low, h_high)
+    min_distance = rng.uniform(d_low, d_high)
+    if max_height <= 0:
+        return HeightMap(heights, config.cell_size, origin)
+    centres = poisson_disc(rng, nx * config.cell_size, ny * config.cell_size, min_distance)
+    centres += np.array(origin)
+    cell = config.cell_size
+    for cx, cy in centres:
+        size_x, size_y = rng.uniform(s_low, s_high, size=2)
+        height = max_height * rng.uniform(f_low, f_high)
+        # Blocks touching the start disc are dropped so every trial starts on the floor.
+        near_x = max(abs(cx) - size_x / 2, 0.0)
+        near_y = max(abs(cy) - size_y / 2, 0.0)
+        if near_x**2 + near_y**2 < config.start_clearance**2:
+            continue
+        # Cells whose centres lie inside the block.
+        i0 = max(int(np.ceil((cx - size_x / 2 - origin[0]) / cell - 0.5)), 0)
+        i1 = min(int(np.floor((cx + size_x / 2 - origin[0]) / cell - 0.5)) + 1, nx)
+        j0 = max(int(np.ceil((cy - size_y / 2 - origin[1]) / cell - 0.5)), 0)
+        j1 = min(int(np.floor((cy + size_y / 2 - origin[1]) / cell - 0.5)) + 1, ny)
+        if i0 < i1 and j0 < j1:
+            block = heights[i0:i1, j0:j1]
+            np.maximum(block, height, out=block)
+    return HeightMap(heights, config.cell_size, origin)
+
+
+def _read_grid(path: Path, height_scale: float, max_cells: int) -> np.ndarray:
+    """Read a file into a float grid, rows = y (top row = largest y), columns = x."""
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        try:
+            # Memory-mapped: a huge array is refused by its header, before it is read.
+            grid = np.load(path, allow_pickle=False, mmap_mode="r")
+        except (ValueError, EOFError, OSError) as error:
+            raise UsageError(
+                f"terrain file {path}: not a plain numeric .npy array ({error or 'empty file'})"
+            ) from None
+        if not isinstance(grid, np.ndarray):  # an .npz archive under a .npy name
+            grid.close()
+            raise UsageError(f"terrain file {path}: an .npz archive, not a single .npy array")
+        if grid.dtype.kind not in "fiub":
+            raise UsageError(f"terrain file {path}: dtype {grid.dtype} is not numeric")
+        if grid.size > max_cells:
+            raise UsageError(
+                f"terrain file {path}: {grid.size} cells is over the limit of {max_cells}"
+            )
+        return np.asarray(grid, dtype=np.float64) * height_scale
+    if suffix == ".png":
+        from PIL import Image, UnidentifiedImageError
+
+        try:
+            with Image.open(path) as image:
+                if image.width * image.height > max_cells:
+                    raise UsageError(
+                        f"terrain file {path}: {image.width}x{image.height} pixels is over the "
+                        f"limit of {max_cells} cells"
+                    )
+                pixels = np.asarray(image.convert("L"), dtype=np.float64)
+        except (
+            UnidentifiedImageError,
+            OSError,
+            SyntaxError,
+            Image.DecompressionBombError,
+        ) as error:
+            # A decompression bomb: a tiny file whose header claims billions of pixels.
+            raise UsageError(f"terrain file {path}: not a readable PNG image ({error})") from None
+        return pixels / 255.0 * height_scale
+    text = path.read_text(errors="replace")
+    delimiter = "," if suffix == ".csv" or ("," in text) else None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an empty file: reported below as no grid
+            grid = np.loadtxt(path, delimiter=delimiter, dtype=np.float64, ndmin=2)
+    except ValueError as error:
+        raise UsageError(f"terrain file {path}: not a numeric grid ({error})") from None
+    return grid * height_scale
+
+
+def load_height_map(config: TerrainConfig, max_cells: int = MAX_FILE_CELLS) -> HeightMap:
+    """A height map from ``config.file``; rejects anything that is not a finite 2-D grid,
+    and grids over ``max_cells`` (``.npy`` and ``.png`` by their headers, before decoding)."""
+    assert config.file is not None
+    path = Path(config.file).expanduser()
+    if path.suffix.lower() not in FILE_SUFFIXES:
+        raise UsageError(
+            f"terrain file {path}: unknown format {path.suffix!r} "
+            f"(allowed: {', '.join(FILE_SUFFIXES)})"
+        )
+    if not path.is_file():
+        raise UsageError(f"terrain file {path}: no such file")
+    if config.file_cell_size <= 0:
+        raise UsageError(f"terrain.file_cell_size={config.file_cell_size}: must be positive")
+    try:
+        grid = _read_grid(path, config.file_height_scale, max_cells)
+    except PermissionError:
+        raise UsageError(f"terrain file {path}: not readable (permission denied)") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"terrain file {path}: not a text grid") from None
+    if grid.ndim != 2 or min(grid.shape) < 2:
+        raise UsageError(
+            f"terrain file {path}: shape {grid.shape} is not a 2-D grid of at least 2 x 2 cells"
+        )
+    if grid.size > max_cells:
+        raise UsageError(f"terrain file {path}: {grid.size} cells is over the limit of {max_cells}")
+    if not np.all(np.isfinite(grid)):
+        raise UsageError(f"terrain file {path}: contains non-finite heights (NaN or inf)")
+    if np.abs(grid).max() > MAX_ABS_HEIGHT:
+        raise UsageError(
+            f"terrain file {path}: heights up to {np.abs(grid).max():.3g} m; allowed |h| <= "
+            f"{MAX_ABS_HEIGHT} m (check terrain.file_height_scale)"
+        )
+    heights = np.flipud(grid).T.astype(np.float32)
+    cell = config.file_cell_size
+    origin = (config.x_start, -heights.shape[1] * cell / 2)
+    height_map = HeightMap(np.ascontiguousarray(heights), cell, origin)
+    x0, x1 = height_map.x_range
+    if not x0 < 0 < x1:
+        raise UsageError(
+            f"terrain file {path}: course spans x in [{x0:.2f}, {x1:.2f}] m, which does not "
+            f"contain the start x=0 (terrain.x_start={config.x_start})"
+        )
+    return height_map
+
+
+def make_height_map(config: TerrainConfig) -> HeightMap:
+    """The terrain a config names: its file when set, else a generated course."""
+    return load_height_map(config) if config.file else generate_height_map(config)
+
+
+def height_map_to_boxes(height_map: HeightMap) -> tuple[list[Box], float]:
+    """Exact box decomposition: greedy maximal rectangles of equal height above the floor.
+
+    Returns the boxes and the floor level (the lowest height, at most 0); the floor itself
+    is one slab the simulator adds separately.
+    """
+    heights = height_map.heights
+    floor = min(float(heights.min()), 0.0)
+    nx, ny = heights.shape
+    used = heights <= floor
+    boxes: list[Box] = []
+    cell = height_map.cell_size
+    ox, oy = height_map.origin
+    for i in range(nx):
+        row_used = used[i]
+        if row_used.all():
+            continue
+        for j in np.flatnonzero(~row_used):
+            if used[i, j]:
+                continue
+            value = heights[i, j]
+            j_end = j
+            while j_end + 1 < ny and not used[i, j_end + 1] and heights[i, j_end + 1] == value:
+                j_end += 1
+            i_end = i
+            while i_end + 1 < nx:
+                span = slice(j, j_end + 1)
+                if used[i_end + 1, span].any() or np.any(heights[i_end + 1, span] != value):
+                    break
+                i_end += 1
+            used[i : i_end + 1, j : j_end + 1] = True
+            boxes.append(
+                Box(
+                    x=ox + (i + i_end + 1) * cell / 2,
+                    y=oy + (j + j_end + 1) * cell / 2,
+                    size_x=(i_end - i + 1) * cell,
+                    size_y=(j_end - j + 1) * cell,
+                    z0=floor,
+                    z1=float(value),
+                )
+            )
+    return boxes, floor
+
+
+def observation_grid(height_map: HeightMap, config: ObservationConfig) -> np.ndarray:
+    """The network's fixed-size view: the maximum height in each observation cell.
+
+    Max-pooling keeps a thin tall block visible however coarse the grid; area outside the
+    height map reads as floor (0).
+    """
+    nx, ny = config.shape
+    x0, x1 = config.x_range
+    y0, y1 = config.y_range
+    if nx < 1 or ny < 1 or not x0 < x1 or not y0 < y1:
+        raise UsageError(f"terrain.observation {config}: needs a positive shape and ranges")
+    cell = height_map.cell_size
+    centres_x = height_map.origin[0] + (np.arange(height_map.shape[0]) + 0.5) * cell
+    centres_y = height_map.origin[1] + (np.arange(height_map.shape[1]) + 0.5) * cell
+    bin_x = np.floor((centres_x - x0) / (x1 - x0) * nx).astype(np.int64)
+    bin_y = np.floor((centres_y - y0) / (y1 - y0) * ny).astype(np.int64)
+    keep_x = (bin_x >= 0) & (bin_x < nx)
+    keep_y = (bin_y >= 0) & (bin_y < ny)
+    grid = np.full((nx, ny), -np.inf, dtype=np.float32)
+    sub = height_map.heights[np.ix_(keep_x, keep_y)]
+    bx, by = np.meshgrid(bin_x[keep_x], bin_y[keep_y], indexing="ij")
+    np.maximum.at(grid, (bx.ravel(), by.ravel()), sub.ravel())
+    # Cells that no map cell falls in (a grid finer than the map, or off the map) read the
+    # height under their centre.
+    for i, j in zip(*np.nonzero(np.isneginf(grid)), strict=True):
+        grid[i, j] = height_map.height_at(
+            x0 + (i + 0.5) * (x1 - x0) / nx, y0 + (j + 0.5) * (y1 - y0) / ny
+        )
+    return grid
