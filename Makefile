@@ -7,7 +7,7 @@ PYTHON ?= python3
 # Elsewhere, point pip at a CPU wheel index (PIP_INDEX_URL) or set TORCH_SPEC.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: install system-deps run test lint bench clean
+.PHONY: install system-deps run test test-fast lint bench clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,10 +23,14 @@ install: $(BIN)/.installed
 run: install
 	$(BIN)/designrl train
 
+# Style, types (mypy --strict), the layer contracts (import-linter, pyproject.toml) and the
+# documentation site (a broken link or a stale page fails).
 lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+	$(BIN)/lint-imports
+	$(BIN)/mkdocs build --strict --quiet
 
 # The explorer's browser test drives Debian's Chromium and its desktop-mode test opens
 # PyBullet's window under Xvfb (with Mesa's software OpenGL): installed here when missing (as root, with apt-get).
@@ -47,12 +51,17 @@ system-deps:
 	  fi; \
 	fi
 
-# The whole suite, slow end-to-end and physics tests included (CI runs this).
+# The whole suite: unit, integration (real Ray, MLflow, PyBullet) and system tests (the
+# command line, servers, the browser), slow ones included. CI runs this.
 test: lint system-deps
 	$(BIN)/pytest
+
+# The developer loop: the unit tier only (no simulator, Ray, MLflow or subprocess), < 1 min.
+test-fast: install
+	$(BIN)/pytest -q -m unit tests/unit
 
 bench: install
 	$(BIN)/designrl bench sim
 
 clean:
-	rm -rf $(VENV) *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) *.egg-info .pytest_cache .mypy_cache .ruff_cache site

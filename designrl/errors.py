@@ -9,7 +9,7 @@ def first_line(error: BaseException) -> str:
 class UsageError(ValueError):
     """Bad input from the user: a value that is not allowed, with what is allowed.
 
-    Raised anywhere below the command line; `designrl.cli` prints ``str(error)`` on one line
+    Raised anywhere below the command line; `designrl.apps.cli` prints ``str(error)`` on one line
     and exits with code 2, so the message must name the bad value and the allowed ones.
     """
 
@@ -17,6 +17,6 @@ class UsageError(ValueError):
 class ServiceError(RuntimeError):
     """A service the run depends on (the MLflow tracking server) stayed away too long.
 
-    `designrl.cli` prints it on one line and exits with code 1; the message must say what
+    `designrl.apps.cli` prints it on one line and exits with code 1; the message must say what
     was kept (the checkpoint holding every unlogged metric) and how to continue.
     """

@@ -1,4 +1,6 @@
-"""Shared fixtures: the composed default config and one simulator per test session."""
+"""Shared fixtures (the composed default config, one simulator per test session) and the
+test tiers: every test lives in tests/unit, tests/integration or tests/system and is marked
+with its folder's tier, so `pytest -m unit` is the fast developer loop (`make test-fast`)."""
 
 from __future__ import annotations
 
@@ -14,6 +16,18 @@ from designrl.sim.factory import make_design_space, make_simulator
 from designrl.sim.simulator import Simulator
 
 REPO = Path(__file__).resolve().parent.parent
+TIERS = ("unit", "integration", "system")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark each test with its tier; a test outside the tier folders is an error."""
+    for item in items:
+        tier = item.path.parent.name
+        if tier not in TIERS:
+            raise pytest.UsageError(
+                f"{item.nodeid}: tests live in tests/unit, tests/integration or tests/system"
+            )
+        item.add_marker(getattr(pytest.mark, tier))
 
 
 @pytest.fixture()
@@ -35,7 +49,7 @@ def simulator() -> Iterator[Simulator]:
 
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
     """Figures that tests measured on the way (not asserted), shown at the end of the run."""
-    from tests.test_explorer_browser import FIGURES
+    from tests.system.test_explorer_browser import FIGURES
 
     if FIGURES:
         terminalreporter.section("figures measured by the tests")

@@ -108,7 +108,12 @@ class DesignSpaceConfig:
 
 @dataclass
 class MountConfig:
-    """A port on the chassis: position in the chassis frame and the outward direction."""
+    """A port on the chassis: position in the chassis frame and the outward direction.
+
+    Attributes:
+        x, y: mount position in the chassis frame (m; x forward, y left).
+        yaw_deg: direction the mounted limb points, from +x (degrees).
+    """
 
     x: float = 0.0
     y: float = 0.0
@@ -117,7 +122,13 @@ class MountConfig:
 
 @dataclass
 class ChassisConfig:
-    """The shared hexagonal body (HEBI-based hardware: 3.4 kg with battery)."""
+    """The shared hexagonal body (HEBI-based hardware: 3.4 kg with battery).
+
+    Attributes:
+        size: collision box of the body, x, y, z (m).
+        mass: body mass with battery (kg).
+        mounts: mount name -> its position and direction (the design space's slots name them).
+    """
 
     size: list[float] = field(default_factory=lambda: [0.30, 0.35, 0.08])
     mass: float = 3.4
@@ -126,7 +137,20 @@ class ChassisConfig:
 
 @dataclass
 class LegConfig:
-    """Three-joint leg: hip yaw, shoulder pitch, knee pitch; lengths in metres, masses in kg."""
+    """Three-joint leg: hip yaw, shoulder pitch, knee pitch; lengths in metres, masses in kg.
+
+    Attributes:
+        hip_offset: length of the hip link, from the hip yaw joint to the shoulder (m).
+        femur_length: shoulder-to-knee length (m).
+        tibia_length: knee-to-foot length (m).
+        link_width: width of the leg's links (m).
+        foot_radius: radius of the spherical foot (m).
+        hip_mass, femur_mass, tibia_mass: link masses (kg).
+        foot_friction: lateral friction of the foot.
+        hip_limit, shoulder_limit, knee_limit: joint limits, +- (rad).
+        hip_effort, shoulder_effort, knee_effort: joint torque limits (N m).
+        max_velocity: joint velocity limit (rad/s).
+    """
 
     hip_offset: float = 0.09
     femur_length: float = 0.25
@@ -148,7 +172,22 @@ class LegConfig:
 
 @dataclass
 class WheelConfig:
-    """Two-joint wheel module: a pitch joint holding the wheel arm, and the wheel drive."""
+    """Two-joint wheel module: a pitch joint holding the wheel arm, and the wheel drive.
+
+    Attributes:
+        mount_offset: distance from the mount, outward, to the pitch joint (m).
+        arm_length: length of the downward arm from the pitch joint to the axle (m).
+        lateral_offset: sideways offset of the wheel from the arm (m).
+        wheel_radius, wheel_width: wheel size (m).
+        arm_mass, wheel_mass: masses (kg).
+        friction: the wheel's friction coefficient (PyBullet's ``lateralFriction``).
+        lateral_friction_ratio: friction along the axle as a fraction of ``friction``
+            (PyBullet's anisotropic friction), so the wheel slides sideways more easily.
+        pitch_limit: pitch joint limit, +- (rad).
+        pitch_effort: pitch joint torque limit (N m).
+        drive_effort: wheel drive torque limit (N m).
+        drive_max_velocity: wheel drive velocity limit (rad/s).
+    """
 
     mount_offset: float = 0.08
     arm_length: float = 0.195
@@ -167,7 +206,14 @@ class WheelConfig:
 
 @dataclass
 class RobotConfig:
-    """Dimensions, masses and limits of the modular kit."""
+    """Dimensions, masses and limits of the modular kit.
+
+    Attributes:
+        name: kit label.
+        chassis: the body and its mounts.
+        leg: the leg module.
+        wheel: the wheel module.
+    """
 
     name: str = "hebi"
     chassis: ChassisConfig = field(default_factory=ChassisConfig)
@@ -177,7 +223,13 @@ class RobotConfig:
 
 @dataclass
 class ObservationConfig:
-    """The fixed-size height grid the network sees, max-pooled from the height map."""
+    """The fixed-size height grid the network sees, max-pooled from the height map.
+
+    Attributes:
+        shape: cells along x and y.
+        x_range: the grid's extent along the course (m).
+        y_range: the grid's extent across the course (m).
+    """
 
     shape: list[int] = field(default_factory=lambda: [50, 20])
     x_range: list[float] = field(default_factory=lambda: [-1.0, 15.0])
@@ -227,7 +279,13 @@ class TerrainConfig:
 
 @dataclass
 class PerturbationConfig:
-    """Uniform perturbation of each trial's initial state (half-widths)."""
+    """Uniform perturbation of each trial's initial state (half-widths).
+
+    Attributes:
+        position: start x and y (m).
+        yaw: start heading (rad).
+        joint: every joint's start angle (rad).
+    """
 
     position: float = 0.05
     yaw: float = math.pi / 8

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -49,7 +50,7 @@ def kendall(a: Sequence[float], b: Sequence[float]) -> float:
     pairs_x, pairs_y = float(np.sum(dx != 0)), float(np.sum(dy != 0))
     if pairs_x == 0 or pairs_y == 0:
         return 0.0
-    return concordant_minus_discordant / np.sqrt(pairs_x * pairs_y)
+    return concordant_minus_discordant / math.sqrt(pairs_x * pairs_y)
 
 
 def regret(simulated: Mapping[str, float], chosen: str) -> float:

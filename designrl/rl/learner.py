@@ -73,7 +73,8 @@ class DQNLearner:
     @torch.no_grad()
     def q_values(self, terrain: np.ndarray, states: np.ndarray) -> np.ndarray:
         """Online Q-values for a batch of (terrain grid, state) pairs."""
-        return self.online(torch.as_tensor(terrain), torch.as_tensor(states)).numpy()
+        q: torch.Tensor = self.online(torch.as_tensor(terrain), torch.as_tensor(states))
+        return q.numpy()
 
     def update(self, batch: ReplaySample) -> tuple[UpdateStats, np.ndarray]:
         """One optimizer step; returns the statistics and the batch's new |TD errors|.
@@ -115,7 +116,7 @@ class DQNLearner:
         ).mean()
 
         self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        loss.backward()  # type: ignore[no-untyped-call]
         grad_norm = nn.utils.clip_grad_norm_(self.online.parameters(), self.config.grad_clip)
         self.optimizer.step()
         self.updates += 1

@@ -63,8 +63,10 @@ class QNetwork(nn.Module):
 
     def terrain_features(self, terrain: torch.Tensor) -> torch.Tensor:
         """The flattened convolutional features of a batch of height grids."""
-        return self.conv(terrain.unsqueeze(1) / self.height_scale)
+        features: torch.Tensor = self.conv(terrain.unsqueeze(1) / self.height_scale)
+        return features
 
     def q_from_features(self, features: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Q-values from terrain features: lets one terrain pass serve several states."""
-        return self.head(torch.cat([features, state], dim=1))
+        q: torch.Tensor = self.head(torch.cat([features, state], dim=1))
+        return q

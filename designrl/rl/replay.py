@@ -134,7 +134,7 @@ class PrioritizedReplay:
     def probabilities(self) -> np.ndarray:
         """Sampling probability of each stored transition."""
         leaves = self.tree.leaves()[: self.count]
-        return leaves / leaves.sum()
+        return np.asarray(leaves / leaves.sum())
 
     def sample(self, batch_size: int, beta: float) -> ReplaySample:
         if self.count == 0:

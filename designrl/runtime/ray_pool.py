@@ -79,7 +79,7 @@ def connect(config: RayConfig) -> RayRuntime:
                 _stay_on_loopback()
                 common["_node_ip_address"] = "127.0.0.1"
             ray.init(num_cpus=config.num_cpus or os.cpu_count() or 1, **common)
-    cpus = int(ray.cluster_resources().get("CPU", 1))
+    cpus = int(ray.cluster_resources().get("CPU", 1))  # type: ignore[no-untyped-call]
     context = ray.get_runtime_context()
     return RayRuntime(str(context.gcs_address), cpus, embedded=not address)
 

@@ -130,7 +130,9 @@ def _joint(
     return "\n".join(lines)
 
 
-def _leg(mount: str, x: float, y: float, yaw: float, leg: LegConfig) -> tuple[list[str], tuple]:
+def _leg(
+    mount: str, x: float, y: float, yaw: float, leg: LegConfig
+) -> tuple[list[str], tuple[str, ...]]:
     """Hip yaw at the mount, shoulder pitch after the hip actuator, knee pitch after the femur.
 
     Pitch axes are +y of the leg frame (x outward), so positive angles turn the link down.
@@ -219,7 +221,7 @@ def _leg(mount: str, x: float, y: float, yaw: float, leg: LegConfig) -> tuple[li
 
 def _wheel(
     mount: str, x: float, y: float, yaw: float, side: int, wheel: WheelConfig
-) -> tuple[list[str], tuple]:
+) -> tuple[list[str], tuple[str, ...]]:
     """Pitch joint (axis: body y) just outside the mount holding a downward arm; the wheel
     drive at the arm's end, axle along body y, so positive drive speed rolls toward +x."""
     arm, disc = f"{mount}_wheel_arm", f"{mount}_wheel"

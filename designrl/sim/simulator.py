@@ -190,7 +190,7 @@ class Simulator:
         self, centre: tuple[float, float, float], half: tuple[float, float, float]
     ) -> int:
         shape = self.client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
-        return self.client.createMultiBody(0, shape, -1, centre)
+        return int(self.client.createMultiBody(0, shape, -1, centre))
 
     def _build_floor(self, height_map: HeightMap) -> int:
         x0, x1, y0, y1 = self._course
@@ -229,7 +229,7 @@ class Simulator:
             numHeightfieldColumns=ny,
         )
         x0, x1, y0, y1 = self._course
-        # Bullet centres a heightfield at half its height range (see ../shared/NOTES.md).
+        # Bullet centres a heightfield surface at (min + max) / 2 of its heights.
         z = (float(heights.max()) + float(heights.min())) / 2
         self._terrain_bodies.append(
             self.client.createMultiBody(0, shape, -1, ((x0 + x1) / 2, (y0 + y1) / 2, z))

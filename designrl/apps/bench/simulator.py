@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from designrl.config.schema import AppConfig, Collision
-from designrl.sim.control import JointCommands
+from designrl.sim.control import BodyState, Controller, JointCommands
 from designrl.sim.factory import make_design_space, make_simulator
+from designrl.sim.robot import ModuleLayout
 from designrl.sim.simulator import Simulator
 from designrl.sim.terrain import HeightMap, make_height_map
 
@@ -20,11 +22,11 @@ SIM_DESIGNS = ("lll", "lwl", "wll", "www", "wnw", "lnw")
 class _Recorder:
     """Wraps a controller and keeps the commands it gave, for the bare replay."""
 
-    def __init__(self, inner: Any) -> None:
+    def __init__(self, inner: Controller) -> None:
         self.inner = inner
         self.commands: list[JointCommands] = []
 
-    def reset(self, modules: Any) -> None:
+    def reset(self, modules: Sequence[ModuleLayout]) -> None:
         self.inner.reset(modules)
 
     def nominal(self) -> JointCommands:
@@ -33,7 +35,7 @@ class _Recorder:
     def standing_height(self) -> float:
         return float(self.inner.standing_height())
 
-    def act(self, state: Any) -> JointCommands:
+    def act(self, state: BodyState) -> JointCommands:
         command = self.inner.act(state)
         self.commands.append(command)
         return command

@@ -1,4 +1,4 @@
-# The modular kit, scaled after HEBI X-series hardware (see ../shared/NOTES.md).
+# The modular kit, scaled after HEBI X-series hardware (hexagonal chassis, 3.4 kg with battery).
 # Mounts: a hexagon of radius 0.176 m, each port pointing outward.
 name: hebi
 chassis:

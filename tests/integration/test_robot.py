@@ -10,7 +10,7 @@ from designrl.sim.design import DesignSpace
 from designrl.sim.robot import describe_robot, write_urdfs
 from designrl.sim.simulator import Simulator
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 JOINTS_PER_MODULE = {"leg": 3, "wheel": 2, "none": 0}
 
 
