@@ -1,9 +1,8 @@
 """The MLflow layer: the only module that imports mlflow.
 
-``import mlflow`` costs about a second, so it is imported inside the functions that use it:
-commands and processes that never track (rollout actors, ``simulate``, ``select`` with a
-checkpoint file) do not pay for it. This is the one lazy import of the package besides the
-command table of ``designrl.apps.cli``.
+``import mlflow`` costs about a second, so it is imported inside the functions that use it
+(see ``designrl/__init__.py``): processes that never track (rollout actors, ``simulate``,
+``select`` with a checkpoint file) do not pay for it.
 
 Metrics are buffered and written in batches when the trainer checkpoints, so a run resumed
 from its last checkpoint continues at the next step with no step logged twice; the buffer is

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.servers import (
+from tests.system.servers import (
     HEAD_IP,
     is_loopback,
     listening_addresses,
@@ -17,7 +17,7 @@ from tests.servers import (
     process_tree,
     run_designrl,
 )
-from tests.servers import ray_cluster as start_ray_cluster
+from tests.system.servers import ray_cluster as start_ray_cluster
 
 pytestmark = pytest.mark.slow
 
@@ -72,7 +72,7 @@ def test_rollout_actors_run_on_both_nodes_of_a_real_two_node_cluster(tmp_path: P
 def test_a_run_tracked_by_a_real_mlflow_server_reads_back(tmp_path: Path) -> None:
     from mlflow.tracking import MlflowClient
 
-    from tests.servers import clean_env
+    from tests.system.servers import clean_env
 
     with mlflow_server(tmp_path / "server") as server:
         listening = listening_addresses(process_tree(server.process.pid))

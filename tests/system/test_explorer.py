@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.servers import (
+from tests.system.servers import (
     Explorer,
     clean_env,
     explorer,

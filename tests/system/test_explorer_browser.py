@@ -24,7 +24,7 @@ import pytest
 
 from designrl.apps.bench.browser import drag_slider, open_page, stats, wait_for_live
 from designrl.apps.explorer.controls import spacing_for
-from tests.servers import explorer, run_designrl
+from tests.system.servers import explorer, run_designrl
 
 pytestmark = pytest.mark.slow
 REQUIRE_SYSTEM_TOOLS = os.environ.get("DESIGNRL_REQUIRE_SYSTEM_TOOLS") == "1"

@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from tests.servers import (
+from tests.system.servers import (
     HEAD_IP,
     clean_env,
     free_port,
@@ -231,7 +231,7 @@ def _tag(client: Any, experiment: str, key: str, timeout: float = 300) -> tuple[
 def test_a_killed_actor_mid_run_is_restarted_and_its_episode_run_again(tmp_path: Path) -> None:
     from mlflow.tracking import MlflowClient
 
-    from tests.servers import is_loopback, listening_addresses, process_tree
+    from tests.system.servers import is_loopback, listening_addresses, process_tree
 
     training = _train(tmp_path, clean_env(), "train.episodes=120")
     client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")

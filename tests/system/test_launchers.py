@@ -18,9 +18,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.servers import clean_env, free_port
+from tests.system.servers import clean_env, free_port
 
-LAUNCHERS = Path(__file__).resolve().parent.parent / "launchers"
+LAUNCHERS = Path(__file__).resolve().parents[2] / "launchers"
 VENV = Path(sys.executable).parent.parent
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.servers import run_designrl
+from tests.system.servers import run_designrl
 
 pytestmark = pytest.mark.slow
 

@@ -29,7 +29,7 @@ def run(overrides: Sequence[str]) -> int:
         )
     summary = terrain_summary(config.terrain, height_map)
     if config.plot:
-        save_ranking_plot(Path(config.plot), summary["label"], height_map, results)
+        save_ranking_plot(Path(config.plot), summary.label, height_map, results)
     if config.output is Output.json:
         print(json.dumps(ranking_json(summary, results)))
         return 0

@@ -47,7 +47,7 @@ def run(overrides: Sequence[str]) -> int:
         print(
             json.dumps(
                 {
-                    "terrain": summary,
+                    "terrain": summary.to_json(),
                     "mode": str(config.mode),
                     "samples": config.samples if sampled else None,
                     "invalid_samples": invalid,
@@ -64,7 +64,7 @@ def run(overrides: Sequence[str]) -> int:
         )
         return 0
     print(
-        f"designs for {summary['label']} (tallest block {summary['max_height_m']:.3f} m), "
+        f"designs for {summary.label} (tallest block {summary.max_height_m:.3f} m), "
         f"{config.mode} mode, from {selector.source}"
     )
     print(f"{'rank':>4}  {'design':<8}{'estimate m':>11}  {'sampled':>7}")

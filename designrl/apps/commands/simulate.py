@@ -36,7 +36,7 @@ def run(overrides: Sequence[str]) -> int:
             json.dumps(
                 {
                     "design": result.design,
-                    "terrain": terrain,
+                    "terrain": terrain.to_json(),
                     "trials": [round(d, 4) for d in result.distances],
                     "mean": round(result.mean, 4),
                     "min": round(result.min, 4),
@@ -46,7 +46,7 @@ def run(overrides: Sequence[str]) -> int:
             )
         )
         return 0
-    print(f"design {result.design} on {terrain['label']}")
+    print(f"design {result.design} on {terrain.label}")
     for i, trial in enumerate(result.trials):
         note = f"  (failed: {trial.failure})" if trial.failure else ""
         print(f"  trial {i + 1}: {trial.distance:6.2f} m{note}")

@@ -32,7 +32,7 @@ import sys
 import threading
 from collections.abc import AsyncIterator, Awaitable, Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 import uvicorn
@@ -48,6 +48,13 @@ from starlette.staticfiles import StaticFiles
 from designrl.apps.explorer.controls import parse_controls
 from designrl.apps.explorer.live import LiveSimulator
 from designrl.apps.explorer.session import ExplorerSession, Terrain
+from designrl.apps.explorer.views import (
+    CheckAnswer,
+    Health,
+    SelectAnswer,
+    SimulateAnswer,
+    UploadAnswer,
+)
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError, first_line
 
@@ -67,6 +74,17 @@ class ApiError(Exception):
 
 
 Handler = Callable[[Request], Awaitable[Response]]
+
+
+class JsonRecord(Protocol):
+    """A view or answer (``views``): anything that gives its JSON object."""
+
+    def to_json(self) -> dict[str, Any]: ...
+
+
+def _json(record: JsonRecord) -> JSONResponse:
+    """The one place a record becomes the response body."""
+    return JSONResponse(record.to_json())
 
 
 def _api(handler: Handler) -> Handler:
@@ -204,15 +222,12 @@ def create_app(
             raise ApiError(409, "no terrain yet: move a slider or upload a height map first")
         return session.current
 
-    def top(view: dict[str, Any]) -> str | None:
-        return str(view["designs"][0]["design"]) if view["designs"] else None
-
     async def index(request: Request) -> Response:
         return FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
 
     @_api
     async def info(request: Request) -> Response:
-        return JSONResponse(session.info())
+        return _json(session.info())
 
     @_api
     async def select(request: Request) -> Response:
@@ -224,16 +239,13 @@ def create_app(
         if not isinstance(release, bool):
             raise UsageError(f"release={release!r}: must be true or false")
 
-        def work() -> dict[str, Any]:
+        def work() -> SelectAnswer:
             terrain = session.generated(controls)
             view = session.select(terrain, controls.seed)
-            if release:
-                view["live_job"] = start_live(terrain, top(view), controls.seed, number)
-            return view
+            job = start_live(terrain, view.top_design, controls.seed, number) if release else None
+            return SelectAnswer(view, release, job, payload.get("request"))
 
-        view = await run_in_threadpool(work)
-        view["request"] = payload.get("request")
-        return JSONResponse(view)
+        return _json(await run_in_threadpool(work))
 
     @_api
     async def upload(request: Request) -> Response:
@@ -246,13 +258,12 @@ def create_app(
         height_scale = _query_number(request, "height_scale", config.terrain.file_height_scale)
         data = await _read_body(request, upload_limit)
 
-        def work() -> dict[str, Any]:
+        def work() -> UploadAnswer:
             terrain = session.uploaded(name, data, cell_size, height_scale)
             view = session.select(terrain, config.seed)
-            view["live_job"] = start_live(terrain, top(view), config.seed, number)
-            return view
+            return UploadAnswer(view, start_live(terrain, view.top_design, config.seed, number))
 
-        return JSONResponse(await run_in_threadpool(work))
+        return _json(await run_in_threadpool(work))
 
     @_api
     async def simulate(request: Request) -> Response:
@@ -268,7 +279,7 @@ def create_app(
             raise UsageError(f"design={text!r}: {why}")
         terrain = current_terrain()
         job = await run_in_threadpool(start_live, terrain, str(design), config.seed, number)
-        return JSONResponse({"live_job": job, "design": str(design)})
+        return _json(SimulateAnswer(job, str(design)))
 
     @_api
     async def check(request: Request) -> Response:
@@ -277,7 +288,7 @@ def create_app(
         number = arrival()
         terrain = current_terrain()
         job = await run_in_threadpool(start_live, terrain, None, config.seed, number, True)
-        return JSONResponse({"live_job": job, "designs": len(session.space.valid_designs())})
+        return _json(CheckAnswer(job, len(session.space.valid_designs())))
 
     @_api
     async def stop(request: Request) -> Response:
@@ -292,7 +303,7 @@ def create_app(
         source = payload.get("checkpoint")
         if not isinstance(source, str):
             raise UsageError(f"checkpoint={source!r}: give the path of a checkpoint file")
-        return JSONResponse(await run_in_threadpool(session.load_checkpoint, source))
+        return _json(await run_in_threadpool(session.load_checkpoint, source))
 
     async def live_frame(request: Request) -> Response:
         state = live.snapshot()
@@ -314,12 +325,11 @@ def create_app(
                     yield ": keepalive\n\n"
                     continue
                 version = state.version
-                payload = state.public()
+                image = None  # each frame is sent once, with the first change that has it
                 if state.frame is not None and (state.job, state.frames) != sent_frame:
                     sent_frame = (state.job, state.frames)
-                    image = base64.b64encode(state.frame).decode()
-                    payload["image"] = f"data:image/jpeg;base64,{image}"
-                yield f"data: {json.dumps(payload)}\n\n"
+                    image = f"data:image/jpeg;base64,{base64.b64encode(state.frame).decode()}"
+                yield f"data: {json.dumps(state.to_json(image))}\n\n"
 
         return StreamingResponse(
             events(),
@@ -328,15 +338,7 @@ def create_app(
         )
 
     async def health(request: Request) -> Response:
-        return JSONResponse(
-            {
-                "ok": True,
-                "simulator_pid": live.pid,
-                "restarts": live.restarts,
-                "cancelled": live.cancelled,
-                "last_cancel": live.last_cancel,
-            }
-        )
+        return _json(Health(live.pid, live.restarts, live.cancelled, live.last_cancel))
 
     return Starlette(
         # Answers only to the names this app is reached by: a DNS-rebinding page that

@@ -97,7 +97,7 @@ def run_desktop(session: ExplorerSession) -> int:
             controls, rank = read()
             terrain = session.generated(controls)
             view = session.select(terrain, controls.seed)
-            designs = [d["design"] for d in view["designs"]]
+            designs = [d.design for d in view.designs]
             if not designs:
                 print("  no valid design sampled for this course", flush=True)
                 time.sleep(0.2)
@@ -105,7 +105,7 @@ def run_desktop(session: ExplorerSession) -> int:
                     raise _TimeUpError
                 continue
             design = designs[min(rank, len(designs)) - 1]
-            ranking = ", ".join(f"{d['design']} {d['estimate']:.2f} m" for d in view["designs"][:5])
+            ranking = ", ".join(f"{d.design} {d.estimate:.2f} m" for d in view.designs[:5])
             print(
                 f"tallest block {controls.height:.3f} m, density {controls.density:.2f} /m2, "
                 f"seed {controls.seed}: {ranking}; driving {design}",

@@ -6,6 +6,7 @@ answering slider changes while a robot drives. Jobs are numbered; the number of 
 that should run sits in shared memory, and the worker checks it after every control step,
 so a newer slider position cancels the stale simulation within one step (tens of ms)
 instead of after its 150 steps. A worker that dies is started again and its job re-run.
+The worker reports through typed messages (``messages``), one class per kind of event.
 """
 
 from __future__ import annotations
@@ -19,10 +20,22 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from designrl.apps.explorer.images import jpeg
+from designrl.apps.explorer.messages import (
+    DesignFigures,
+    DesignSimulated,
+    FrameRendered,
+    JobCancelled,
+    JobDone,
+    JobFailed,
+    JobStarted,
+    TrialFinished,
+    WorkerEvent,
+    WorkerReady,
+)
 from designrl.config.schema import AppConfig
 from designrl.errors import first_line
 from designrl.sim.design import DesignSpace
@@ -96,7 +109,7 @@ class _WorkerLink:
     """The worker's side of the app: where its events go, the number of the job the app
     wants now, and the app process itself (to notice it is gone)."""
 
-    events: multiprocessing.Queue[tuple[Any, ...]]
+    events: multiprocessing.Queue[WorkerEvent]
     wanted: Any  # a shared int
     parent: Any  # multiprocessing.parent_process()
 
@@ -111,7 +124,7 @@ class _WorkerLink:
 def _worker_main(
     config: AppConfig,
     jobs: multiprocessing.Queue[LiveJob | None],
-    events: multiprocessing.Queue[tuple[Any, ...]],
+    events: multiprocessing.Queue[WorkerEvent],
     wanted: Any,
 ) -> None:
     """Runs in the spawned process: take the wanted job, drive it, send frames and results.
@@ -126,7 +139,7 @@ def _worker_main(
     space = make_design_space(config)
     driven = 0  # the last job driven: a job queued twice is not driven twice
     with make_simulator(config, space) as simulator:
-        events.put(("ready",))
+        events.put(WorkerReady())
         while not link.app_gone():
             try:
                 queued = [jobs.get(timeout=1.0)]
@@ -154,7 +167,7 @@ def _run_safely(simulator: Simulator, config: AppConfig, job: LiveJob, link: _Wo
         else:
             _drive(simulator, config, job, link)
     except Exception as error:
-        link.events.put(("error", job.job, f"the simulation failed: {first_line(error)}"))
+        link.events.put(JobFailed(job.job, f"the simulation failed: {first_line(error)}"))
 
 
 def _drive(simulator: Simulator, config: AppConfig, job: LiveJob, link: _WorkerLink) -> None:
@@ -167,7 +180,7 @@ def _drive(simulator: Simulator, config: AppConfig, job: LiveJob, link: _WorkerL
     def stale() -> bool:
         return link.stale(job)
 
-    link.events.put(("started", job.job))
+    link.events.put(JobStarted(job.job))
     for trial in range(job.trials):
 
         def on_step(body: int, step: int, distance: float, trial: int = trial) -> None:
@@ -179,16 +192,16 @@ def _drive(simulator: Simulator, config: AppConfig, job: LiveJob, link: _WorkerL
             frame = jpeg(camera_frame(simulator, body, width, height))
             if not pacer.wait(step, stale):
                 raise _StaleJobError(step)
-            link.events.put(("frame", job.job, trial, step, distance, frame, time.time()))
+            link.events.put(FrameRendered(job.job, trial, step, distance, frame, time.time()))
 
         try:
             result = simulator.simulate(design, job.height_map, 1, job.seed + trial, on_step)
         except _StaleJobError as stop:
-            link.events.put(("cancelled", job.job, trial, stop.args[0]))
+            link.events.put(JobCancelled(job.job, trial, stop.args[0]))
             return
         outcome = result.trials[0]
-        link.events.put(("trial", job.job, trial, outcome.distance, outcome.failure))
-    link.events.put(("done", job.job))
+        link.events.put(TrialFinished(job.job, trial, outcome.distance, outcome.failure))
+    link.events.put(JobDone(job.job))
 
 
 def _check(simulator: Simulator, job: LiveJob, link: _WorkerLink) -> None:
@@ -199,19 +212,31 @@ def _check(simulator: Simulator, job: LiveJob, link: _WorkerLink) -> None:
             raise _StaleJobError(step)
 
     designs = simulator.space.valid_designs()
-    link.events.put(("started", job.job))
+    link.events.put(JobStarted(job.job))
     for index, design in enumerate(designs):
         try:
             result = simulator.simulate(design, job.height_map, job.trials, job.seed, on_step)
         except _StaleJobError as stop:
-            link.events.put(("cancelled", job.job, index, stop.args[0]))
+            link.events.put(JobCancelled(job.job, index, stop.args[0]))
             return
-        figures = (round(result.mean, 4), round(result.min, 4), round(result.max, 4))
-        link.events.put(("simulated", job.job, str(design), *figures, index + 1, len(designs)))
-    link.events.put(("done", job.job))
+        figures = DesignFigures(result.mean, result.min, result.max)
+        link.events.put(DesignSimulated(job.job, str(design), figures, index + 1, len(designs)))
+    link.events.put(JobDone(job.job))
 
 
 # -- the server side -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class DrivenTrial:
+    """A finished trial of the drive the page shows: distance reached (m) and why the
+    simulator gave up on it (None: it did not)."""
+
+    distance: float
+    failure: str | None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"distance": round(self.distance, 3), "failure": self.failure}
+
+
 @dataclass
 class LiveState:
     """What the page shows of the live view; ``version`` grows with every change."""
@@ -224,18 +249,20 @@ class LiveState:
     step: int = 0
     steps: int = 0
     distance: float = 0.0
-    trials: list[dict[str, Any]] = field(default_factory=list)
+    trials: tuple[DrivenTrial, ...] = ()
     frame: bytes | None = None
     frames: int = 0  # frames of this job so far
     fps: float = 0.0  # frames per second the worker delivered over the last second
     message: str = ""
     check: bool = False  # a check of the ranking by simulation, not a drive
-    simulated: dict[str, dict[str, float]] = field(default_factory=dict)
-    progress: list[int] = field(default_factory=lambda: [0, 0])  # designs simulated, of
+    # Replaced, never changed in place: a snapshot's shallow copy shares it safely.
+    simulated: dict[str, DesignFigures] = field(default_factory=dict)
+    progress: tuple[int, int] = (0, 0)  # designs simulated, of
 
-    def public(self) -> dict[str, Any]:
-        """Everything but the frame, as JSON."""
-        return {
+    def to_json(self, image: str | None = None) -> dict[str, Any]:
+        """Everything but the frame, as the page's event stream sends it; with ``image``
+        (the frame as a data URL) that too, as ``image``."""
+        shown: dict[str, Any] = {
             "version": self.version,
             "job": self.job,
             "design": self.design,
@@ -244,14 +271,17 @@ class LiveState:
             "step": self.step,
             "steps": self.steps,
             "distance": round(self.distance, 3),
-            "trials": list(self.trials),
+            "trials": [trial.to_json() for trial in self.trials],
             "frames": self.frames,
             "fps": round(self.fps, 2),
             "message": self.message,
             "check": self.check,
-            "simulated": dict(self.simulated),
+            "simulated": {design: f.to_json() for design, f in self.simulated.items()},
             "progress": list(self.progress),
         }
+        if image is not None:
+            shown["image"] = image
+        return shown
 
 
 class ChangeNotifier:
@@ -268,7 +298,7 @@ class ChangeNotifier:
             with contextlib.suppress(RuntimeError):  # a loop that has closed
                 loop.call_soon_threadsafe(event.set)
 
-    async def wait(self, is_newer: Any, timeout: float) -> None:
+    async def wait(self, is_newer: Callable[[], bool], timeout: float) -> None:
         """Return when ``is_newer()`` holds or ``timeout`` passes; registered before the
         check, so a change between the two is never missed."""
         event = asyncio.Event()
@@ -304,7 +334,7 @@ class LiveSimulator:
         self._closing = threading.Event()
         self.restarts = 0
         self.cancelled = 0  # drives the worker stopped early because a newer job replaced them
-        self.last_cancel: dict[str, Any] | None = None  # the job, trial and step it stopped at
+        self.last_cancel: JobCancelled | None = None  # the job, trial and step it stopped at
         self._stopped = False
         self._designs = DesignSpace.from_config(config.design_space).valid_designs()
         self._rerun: set[int] = set()  # jobs already re-run after a crash
@@ -341,7 +371,7 @@ class LiveSimulator:
         deadline = time.monotonic() + self.start_timeout
         while time.monotonic() < deadline:
             try:
-                if self._events.get(timeout=0.2)[0] == "ready":
+                if isinstance(self._events.get(timeout=0.2), WorkerReady):
                     return
             except queue.Empty:
                 if not self._process.is_alive():
@@ -392,13 +422,13 @@ class LiveSimulator:
                 trial=0,
                 step=0,
                 distance=0.0,
-                trials=[],
+                trials=(),
                 frames=0,
                 fps=0.0,
                 message="",
                 check=check,
                 simulated={},
-                progress=[0, len(self._designs) if check else 0],
+                progress=(0, len(self._designs) if check else 0),
             )
             self._jobs.put(job)
         return job.job
@@ -423,7 +453,7 @@ class LiveSimulator:
     def snapshot(self) -> LiveState:
         """A copy of the state, taken under the lock (its frame included)."""
         with self._lock:
-            return LiveState(**{**self._state.__dict__, "trials": list(self._state.trials)})
+            return replace(self._state)
 
     def _update(self, **changes: Any) -> None:
         """Apply changes under the lock (the caller holds it) and wake the streams."""
@@ -455,41 +485,40 @@ class LiveSimulator:
                     self._update(state=ERROR, message=f"live view failed: {error}")
                 time.sleep(1.0)
 
-    def _apply(self, event: tuple[Any, ...]) -> None:
-        kind, job = event[0], event[1] if len(event) > 1 else None
-        if kind == "cancelled":
+    def _apply(self, event: WorkerEvent) -> None:
+        """Show one worker event, if it belongs to the job the page shows."""
+        if isinstance(event, JobCancelled):  # counted whichever job it was
             self.cancelled += 1
-            self.last_cancel = {"job": job, "trial": event[2], "step": event[3]}
-        if job != self._state.job or self._stopped:
+            self.last_cancel = event
+        if isinstance(event, WorkerReady) or event.job != self._state.job or self._stopped:
             return  # from a job that has been replaced or stopped
-        if kind == "started":
-            self._update(state=RUNNING)
-        elif kind == "frame":
-            _, _, trial, step, distance, frame, sent = event
-            now = time.time()
-            self._frame_times = [t for t in self._frame_times if now - t < 1.0] + [sent]
-            self._update(
-                trial=trial,
-                step=step + 1,
-                distance=float(distance),
-                frame=frame,
-                frames=self._state.frames + 1,
-                fps=float(len(self._frame_times)),
-            )
-        elif kind == "trial":
-            _, _, trial, distance, failure = event
-            trials = [*self._state.trials, {"distance": round(distance, 3), "failure": failure}]
-            self._update(trials=trials)
-        elif kind == "done":
-            self._update(state=DONE)
-        elif kind == "cancelled":
-            self._update(state=CANCELLED)
-        elif kind == "error":
-            self._update(state=ERROR, message=event[2])
-        elif kind == "simulated":
-            _, _, design, mean, low, high, done, total = event
-            simulated = {**self._state.simulated, design: {"mean": mean, "min": low, "max": high}}
-            self._update(simulated=simulated, progress=[done, total])
+        match event:
+            case JobStarted():
+                self._update(state=RUNNING)
+            case FrameRendered():
+                now = time.time()
+                recent = [t for t in self._frame_times if now - t < 1.0]
+                self._frame_times = [*recent, event.sent_at]
+                self._update(
+                    trial=event.trial,
+                    step=event.step + 1,
+                    distance=float(event.distance),
+                    frame=event.jpeg,
+                    frames=self._state.frames + 1,
+                    fps=float(len(self._frame_times)),
+                )
+            case TrialFinished():
+                finished = DrivenTrial(event.distance, event.failure)
+                self._update(trials=(*self._state.trials, finished))
+            case DesignSimulated():
+                simulated = {**self._state.simulated, event.design: event.figures}
+                self._update(simulated=simulated, progress=(event.done, event.total))
+            case JobDone():
+                self._update(state=DONE)
+            case JobCancelled():
+                self._update(state=CANCELLED)
+            case JobFailed():
+                self._update(state=ERROR, message=event.message)
 
     def _restart(self) -> None:
         """The worker died (killed, or PyBullet crashed): start another and re-run the drive
@@ -528,5 +557,5 @@ class LiveSimulator:
                 return
             self._rerun.add(job.job)
             message = f"the simulator stopped (exit code {code}) and was restarted"
-            self._update(state=STARTING, message=message, frames=0, trials=[], simulated={})
+            self._update(state=STARTING, message=message, frames=0, trials=(), simulated={})
             self._jobs.put(job)

@@ -1,9 +1,10 @@
 """The model behind the explorer page: the loaded network, the current terrain, and one
 selection per slider change.
 
-Everything here is plain Python and returns JSON-ready dicts, so the web app only moves
-bytes. A selection (course generation, the sampling tree, the height-map image) takes
-milliseconds and runs in the request; simulation does not (see ``live``).
+Everything here is plain Python and returns the page's views as records (``views``) that
+the web app turns into JSON, so it only moves bytes. A selection (course generation, the
+sampling tree, the height-map image) takes milliseconds and runs in the request;
+simulation does not (see ``live``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -26,6 +26,23 @@ from designrl.apps.explorer.controls import (
     spacing_for,
 )
 from designrl.apps.explorer.images import HEIGHT_COLOURS, height_map_png
+from designrl.apps.explorer.views import (
+    Controls,
+    DesignSketch,
+    ExplorerInfo,
+    GeneratedCourse,
+    MountSketch,
+    NetworkInfo,
+    RankedDesign,
+    SelectionTiming,
+    SelectionView,
+    Slider,
+    TerrainDescription,
+    TrainedRanges,
+    UploadedMap,
+    UploadSettings,
+    pair,
+)
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
 from designrl.select.sampling import sampling_tree
@@ -49,21 +66,23 @@ class Terrain:
     it took to make (generate or read)."""
 
     height_map: HeightMap
-    description: dict[str, Any]
+    description: TerrainDescription
     build_ms: float = 0.0
 
 
-def _trained_ranges(selector: TrainedSelector) -> dict[str, list[float]] | None:
-    """The height and density ranges of the courses the network was trained on."""
+def _trained_ranges(selector: TrainedSelector) -> TrainedRanges | None:
+    """The height and density ranges of the courses the network was trained on (None: not
+    recorded, or not as a [low, high] pair each)."""
     recorded = selector.training_terrain
     if not recorded:
         return None
     try:
-        heights = [float(v) for v in recorded["max_block_height"]]
-        spacing = [float(v) for v in recorded["min_block_distance"]]
+        heights = pair([float(v) for v in recorded["max_block_height"]])
+        spacing = pair([float(v) for v in recorded["min_block_distance"]])
     except (KeyError, TypeError, ValueError):
         return None
-    return {"height": heights, "density": [density_for(spacing[1]), density_for(spacing[0])]}
+    # The widest spacing makes the sparsest course: the density range runs the other way.
+    return TrainedRanges(heights, (density_for(spacing[1]), density_for(spacing[0])))
 
 
 class ExplorerSession:
@@ -79,7 +98,7 @@ class ExplorerSession:
         self._courses: OrderedDict[TerrainControls, HeightMap] = OrderedDict()
 
     # -- the network -----------------------------------------------------------------
-    def load_checkpoint(self, source: str) -> dict[str, Any]:
+    def load_checkpoint(self, source: str) -> NetworkInfo:
         """Swap in another network from a checkpoint file on this machine; a file that is not
         one, or one trained for another design space or observation grid, is refused and the
         current one kept.
@@ -101,55 +120,54 @@ class ExplorerSession:
             self.selector = selector
         return self.network_info()
 
-    def network_info(self) -> dict[str, Any]:
+    def network_info(self) -> NetworkInfo:
+        """The network selections are made with now."""
         selector = self.selector
-        return {
-            "source": selector.source,
-            "episodes": selector.episodes,
-            "run_id": selector.run_id,
-            "trained_on": _trained_ranges(selector),
-        }
+        return NetworkInfo(
+            selector.source, selector.episodes, selector.run_id, _trained_ranges(selector)
+        )
 
-    def info(self) -> dict[str, Any]:
+    def info(self) -> ExplorerInfo:
         """What the page needs before the first request: ranges, defaults, designs."""
         explore = self.config.explore
-        return {
-            "network": self.network_info(),
-            "controls": {
-                "height": {"range": explore.height_range, "value": explore.height},
-                "density": {"range": explore.density_range, "value": explore.density},
-                "seed": {"value": self.config.terrain.seed},
-            },
-            "height_scale_m": explore.height_range[1],
-            "height_colours": [[stop, list(rgb)] for stop, rgb in HEIGHT_COLOURS],
-            "designs": [self.describe(d) for d in self.space.valid_designs()],
-            "samples": explore.samples,
-            "trials": explore.trials,
-            "control_steps": self.config.sim.control_steps,
-            "control_dt": self.config.sim.control_dt,
-            "upload": {
-                "formats": list(FILE_SUFFIXES),
-                "max_mb": explore.max_upload_mb,
-                "cell_size": self.config.terrain.file_cell_size,
-                "height_scale": self.config.terrain.file_height_scale,
-            },
-        }
+        return ExplorerInfo(
+            network=self.network_info(),
+            controls=Controls(
+                height=Slider(pair(explore.height_range), explore.height),
+                density=Slider(pair(explore.density_range), explore.density),
+                seed=self.config.terrain.seed,
+            ),
+            height_scale_m=explore.height_range[1],
+            height_colours=HEIGHT_COLOURS,
+            designs=tuple(self.describe(d) for d in self.space.valid_designs()),
+            samples=explore.samples,
+            trials=explore.trials,
+            control_steps=self.config.sim.control_steps,
+            control_dt=self.config.sim.control_dt,
+            upload=UploadSettings(
+                formats=tuple(FILE_SUFFIXES),
+                max_mb=explore.max_upload_mb,
+                cell_size=self.config.terrain.file_cell_size,
+                height_scale=self.config.terrain.file_height_scale,
+            ),
+        )
 
-    def describe(self, design: Design) -> dict[str, Any]:
+    def describe(self, design: Design) -> DesignSketch:
         """A design with the module on each chassis mount, for the page's robot sketches
         (x forward, y left, in metres)."""
         mounts = self.config.robot.chassis.mounts
         kinds = self.space.mount_kinds(design)
-        return {
-            "design": str(design),
-            "slots": [self.space.module_kinds[m] for m in design.modules],
-            "mounts": [
-                {"x": m.x, "y": m.y, "kind": kinds.get(name, "none")} for name, m in mounts.items()
-            ],
-        }
+        return DesignSketch(
+            design=str(design),
+            slots=tuple(self.space.module_kinds[m] for m in design.modules),
+            mounts=tuple(
+                MountSketch(m.x, m.y, kinds.get(name, "none")) for name, m in mounts.items()
+            ),
+        )
 
     # -- terrains --------------------------------------------------------------------
     def generated(self, controls: TerrainControls) -> Terrain:
+        """The course the sliders ask for (kept: the same positions again cost nothing)."""
         started = time.perf_counter()
         with self._lock:
             height_map = self._courses.get(controls)
@@ -165,26 +183,24 @@ class ExplorerSession:
         trained = _trained_ranges(self.selector)
         outside = []
         if trained is not None:
-            low, high = trained["height"]
+            low, high = trained.height
             if not low - 1e-9 <= controls.height <= high + 1e-9:
                 outside.append(f"height {controls.height:.3f} m (trained on {low:g}-{high:g} m)")
-            low, high = trained["density"]
+            low, high = trained.density
             if not low * 0.999 <= controls.density <= high * 1.001:
                 outside.append(
                     f"density {controls.density:.2f} /m² (trained on {low:.2f}-{high:.2f} /m²)"
                 )
         return Terrain(
             height_map,
-            {
-                "source": "generated",
-                "label": f"generated course, seed {controls.seed}",
-                "height": controls.height,
-                "density": controls.density,
-                "spacing_m": round(spacing_for(controls.density), 4),
-                "seed": controls.seed,
-                "max_height_m": round(height_map.max_height, 4),
-                "outside_training": outside,
-            },
+            GeneratedCourse(
+                height=controls.height,
+                density=controls.density,
+                spacing_m=round(spacing_for(controls.density), 4),
+                seed=controls.seed,
+                max_height_m=round(height_map.max_height, 4),
+                outside_training=tuple(outside),
+            ),
             (time.perf_counter() - started) * 1000,
         )
 
@@ -222,15 +238,12 @@ class ExplorerSession:
                 raise UsageError(str(error).replace(str(path), repr(name))) from None
         return Terrain(
             height_map,
-            {
-                "source": "upload",
-                "label": f"uploaded {name}",
-                "file": name,
-                "cells": list(height_map.shape),
-                "cell_size_m": cell_size,
-                "max_height_m": round(height_map.max_height, 4),
-                "outside_training": [],
-            },
+            UploadedMap(
+                file=name,
+                cells=height_map.shape,
+                cell_size_m=cell_size,
+                max_height_m=round(height_map.max_height, 4),
+            ),
             (time.perf_counter() - started) * 1000,
         )
 
@@ -240,7 +253,7 @@ class ExplorerSession:
         atomic: no lock, so the event loop never waits for a course being generated)."""
         self.current = terrain
 
-    def select(self, terrain: Terrain, seed: int) -> dict[str, Any]:
+    def select(self, terrain: Terrain, seed: int) -> SelectionView:
         """The page's view of a terrain: its image, the ranked designs and timings."""
         started = time.perf_counter()
         explore = self.config.explore
@@ -257,24 +270,25 @@ class ExplorerSession:
         scale = max(explore.height_range[1], terrain.height_map.max_height)
         image = base64.b64encode(height_map_png(terrain.height_map, scale)).decode()
         drawn = time.perf_counter()
-        return {
-            "terrain": terrain.description,
-            "heightmap": f"data:image/png;base64,{image}",
-            "height_scale_m": scale,
-            "course_m": [
-                [round(v, 3) for v in terrain.height_map.x_range],
-                [round(v, 3) for v in terrain.height_map.y_range],
-            ],
-            "designs": [
-                {**self.describe(r.design), "estimate": round(r.estimate, 3), "count": r.count}
+        x_range, y_range = terrain.height_map.x_range, terrain.height_map.y_range
+        return SelectionView(
+            terrain=terrain.description,
+            heightmap=f"data:image/png;base64,{image}",
+            height_scale_m=scale,
+            course_m=(
+                (round(x_range[0], 3), round(x_range[1], 3)),
+                (round(y_range[0], 3), round(y_range[1], 3)),
+            ),
+            designs=tuple(
+                RankedDesign(self.describe(r.design), round(r.estimate, 3), r.count)
                 for r in ranked[: explore.shown]
-            ],
-            "samples": explore.samples,
-            "distinct_designs": len(ranked),
-            "invalid_samples": invalid,
-            "timing_ms": {
-                "course": round(terrain.build_ms, 2),
-                "select": round((selected - started) * 1000, 2),
-                "image": round((drawn - selected) * 1000, 2),
-            },
-        }
+            ),
+            samples=explore.samples,
+            distinct_designs=len(ranked),
+            invalid_samples=invalid,
+            timing_ms=SelectionTiming(
+                course=round(terrain.build_ms, 2),
+                select=round((selected - started) * 1000, 2),
+                image=round((drawn - selected) * 1000, 2),
+            ),
+        )
