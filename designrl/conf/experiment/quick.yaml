@@ -1,5 +1,5 @@
 # @package _global_
-# Smoke run: a couple of minutes on 2 cores through the real Ray, PyBullet and MLflow paths.
+# Smoke run: a tiny budget through the real Ray, PyBullet and MLflow paths.
 experiment_name: quick
 trials: 1
 sim:

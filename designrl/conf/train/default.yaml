@@ -1,4 +1,4 @@
-# The paper replication a newcomer runs: about 30 minutes on 2 cores.
+# The default experiment (`make run`); its measured wall time is in the README's headline table.
 episodes: 4000
 learning_starts: 100
 in_flight_per_actor: 2
