@@ -4,16 +4,15 @@ markdown, CSV and JSON with plots, and logged to MLflow linked to the training r
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from pathlib import Path
-from typing import Any
 
 from tqdm import tqdm
 
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig, LoggerName, TerrainConfig
-from designrl.errors import UsageError
-from designrl.evaluate.comparison import Evaluation
+from designrl.evaluate.comparison import Evaluation, EvaluationReport
 from designrl.evaluate.plots import plot_course, plot_learning_curves
 from designrl.evaluate.report import write_reports
 from designrl.rl.builder import make_rollout_pool
@@ -35,18 +34,6 @@ from designrl.sim.terrain import generate_height_map
 HISTORY_KEYS = ("train/episode_reward", "train/td_loss", "train/q_mean", "eval/greedy_distance")
 
 
-def _check(config: AppConfig) -> None:
-    cfg = config.evaluation
-    if cfg.terrains_per_class < 1 or cfg.trials < 1 or cfg.train_terrains < 0:
-        raise UsageError(
-            "evaluation.terrains_per_class and evaluation.trials must be >= 1 and "
-            f"evaluation.train_terrains >= 0 (got {cfg.terrains_per_class}, {cfg.trials}, "
-            f"{cfg.train_terrains})"
-        )
-    if not 1 <= config.samples <= 100_000:
-        raise UsageError(f"samples={config.samples}: must be between 1 and 100000")
-
-
 def class_presets(config: AppConfig) -> dict[str, TerrainConfig]:
     """Each evaluation class's terrain preset, as ``terrain=<class>`` composes it, on the
     configured observation grid."""
@@ -62,25 +49,40 @@ def _record_selected(
     config: AppConfig,
     space: DesignSpace,
     evaluation: Evaluation,
-    report: dict[str, Any],
+    report: EvaluationReport,
     folder: Path,
 ) -> dict[str, Path]:
     """A GIF of the selected (top estimated) design on each Table 1 course."""
     paths = {}
     with make_simulator(config, space) as simulator:
-        for row in report["table1"]:
-            if not row["estimated"]:
+        for row in report.table1:
+            if not row.estimated:
                 continue
-            design = space.parse(row["estimated"][0]["design"])
-            terrain = evaluation.course(row["class"], row["seed"])
-            path = folder / f"table1_{row['class']}_{design}.gif"
+            design = space.parse(row.estimated[0].design)
+            terrain = evaluation.course(row.terrain_class, row.seed)
+            path = folder / f"table1_{row.terrain_class}_{design}.gif"
             record_rollout(simulator, design, generate_height_map(terrain), config.seed, path)
-            paths[f"gif_{row['class']}"] = path
+            paths[f"gif_{row.terrain_class}"] = path
     return paths
 
 
-def evaluate(config: AppConfig, progress: bool = True) -> tuple[dict[str, Any], Path, str | None]:
-    _check(config)
+def report_metrics(report: EvaluationReport) -> dict[str, float]:
+    """The report as MLflow metrics: ``evaluate/<class>/<ranker>/<measure>`` (the mean over
+    held-out courses, left out when NaN) and ``evaluate/table1/<class>/overlap_top5``."""
+    metrics = {}
+    for terrain_class, rankers in report.classes.items():
+        for ranker, stats in rankers.items():
+            for measure, s in stats.items():
+                if not math.isnan(s.mean):
+                    metrics[f"evaluate/{terrain_class}/{ranker}/{measure}"] = s.mean
+    for row in report.table1:
+        metrics[f"evaluate/table1/{row.terrain_class}/overlap_top5"] = float(row.overlap)
+    return metrics
+
+
+def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport, Path, str | None]:
+    """Evaluate the configured checkpoint (the reference network without one): the report,
+    the folder it was written to, and the MLflow run id (None with ``logger=none``)."""
     source = config.checkpoint or str(reference_checkpoint())
     selector = load_selector(source, config.logger)
     space = make_design_space(config)
@@ -124,11 +126,11 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[dict[str, Any], 
         report = evaluation.run(progress=bar.update, on_total=lambda n: bar.reset(total=n))
         bar.close()
         paths = write_reports(report, folder)
-        for row in report["table1"]:
-            terrain = evaluation.course(row["class"], row["seed"])
-            plot_path = folder / f"table1_{row['class']}.png"
+        for row in report.table1:
+            terrain = evaluation.course(row.terrain_class, row.seed)
+            plot_path = folder / f"table1_{row.terrain_class}.png"
             plot_course(row, generate_height_map(terrain), plot_path)
-            paths[f"plot_{row['class']}"] = plot_path
+            paths[f"plot_{row.terrain_class}"] = plot_path
         if config.evaluation.gifs:
             paths.update(_record_selected(config, space, evaluation, report, folder))
         if training_run and config.logger.name is LoggerName.mlflow:
@@ -139,15 +141,7 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[dict[str, Any], 
                 paths["learning_curves"] = curves
         for path in paths.values():
             tracker.log_artifact(path, "evaluation")
-        metrics = {}
-        for terrain_class, rankers in report["classes"].items():
-            for ranker, stats in rankers.items():
-                for measure, s in stats.items():
-                    if s["mean"] == s["mean"]:
-                        metrics[f"evaluate/{terrain_class}/{ranker}/{measure}"] = s["mean"]
-        for row in report["table1"]:
-            metrics[f"evaluate/table1/{row['class']}/overlap_top5"] = float(row["overlap"])
-        tracker.log_metrics(metrics, step=selector.episodes)
+        tracker.log_metrics(report_metrics(report), step=selector.episodes)
     except BaseException:
         tracker.finish("FAILED")
         raise

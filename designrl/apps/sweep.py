@@ -24,10 +24,10 @@ import math
 import os
 import time
 import uuid
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, cast
 
 from hydra import initialize_config_dir
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
@@ -38,7 +38,7 @@ from hydra.errors import HydraException
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-from designrl.apps.train_job import SweepMembership, check_train_config, train
+from designrl.apps.train_job import SweepMembership, train
 from designrl.config.loading import CONF_DIR, compose_config, load_config
 from designrl.config.schema import AppConfig, LoggerConfig, LoggerName, RayConfig
 from designrl.config.store import register_configs
@@ -65,6 +65,123 @@ class SweepContext:
     parallel: bool
     metric: str
     direction: str
+
+
+JobStatus = Literal["FINISHED", "FAILED"]
+JOB_STATUSES: tuple[JobStatus, ...] = ("FINISHED", "FAILED")
+
+
+@dataclass(frozen=True)
+class JobRecord:
+    """One job of a sweep, as its ``designrl_job.json`` holds it.
+
+    Fields: ``sweep_id``, the sweep it belongs to; ``job``, Hydra's job number;
+    ``overrides``, the job's own overrides; ``status``, ``FINISHED`` or ``FAILED``;
+    ``error``, the first line of the failure (a failed job only); ``run_id`` (None without
+    MLflow), ``episodes``, ``checkpoint`` and ``metrics`` (the run's final
+    ``SUMMARY_METRICS``): a finished job only.
+    """
+
+    sweep_id: str
+    job: int
+    overrides: tuple[str, ...]
+    status: JobStatus
+    error: str | None = None
+    run_id: str | None = None
+    episodes: int | None = None
+    checkpoint: str | None = None
+    metrics: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def finished(self) -> bool:
+        return self.status == "FINISHED"
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON object of ``designrl_job.json``: a failed job's ``error``, or a finished
+        job's ``run_id``, ``episodes``, ``checkpoint`` and ``metrics``."""
+        payload: dict[str, Any] = {
+            "sweep_id": self.sweep_id,
+            "job": self.job,
+            "overrides": list(self.overrides),
+            "status": self.status,
+        }
+        if self.finished:
+            payload.update(
+                run_id=self.run_id,
+                episodes=self.episodes,
+                checkpoint=self.checkpoint,
+                metrics=dict(self.metrics),
+            )
+        else:
+            payload["error"] = self.error
+        return payload
+
+    @classmethod
+    def from_json(cls, payload: Mapping[str, Any]) -> JobRecord:
+        """The record of a ``designrl_job.json`` object; ``ValueError`` names what is missing
+        or malformed."""
+        missing = [k for k in ("sweep_id", "job", "overrides", "status") if k not in payload]
+        if missing:
+            raise ValueError(f"job record without {', '.join(missing)}")
+        status = payload["status"]
+        if status not in JOB_STATUSES:
+            raise ValueError(f"job record status={status!r}: allowed: {', '.join(JOB_STATUSES)}")
+        job, overrides = payload["job"], payload["overrides"]
+        if not isinstance(job, int) or not isinstance(overrides, list):
+            raise ValueError(
+                f"job record job={job!r}, overrides={overrides!r}: need an int and a list"
+            )
+        metrics = payload.get("metrics") or {}
+        if not isinstance(metrics, Mapping):
+            raise ValueError(f"job record metrics={metrics!r}: need an object")
+        return cls(
+            sweep_id=str(payload["sweep_id"]),
+            job=job,
+            overrides=tuple(str(o) for o in overrides),
+            status=cast(JobStatus, status),
+            error=payload.get("error"),
+            run_id=payload.get("run_id"),
+            episodes=payload.get("episodes"),
+            checkpoint=payload.get("checkpoint"),
+            metrics={str(k): float(v) for k, v in metrics.items()},
+        )
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """The outcome of a sweep, as ``summary.json`` holds it.
+
+    Fields: ``metric`` and ``direction``, what ranks the jobs; ``best_job``, the job number of
+    the best finished job (None if no finished job has a finite ``metric``); ``jobs``, every
+    job's record in job order; ``sweep_id`` and ``elapsed_s`` (seconds since the sweep
+    started), None until the sweep is over.
+    """
+
+    metric: str
+    direction: str
+    best_job: int | None
+    jobs: tuple[JobRecord, ...]
+    sweep_id: str | None = None
+    elapsed_s: float | None = None
+
+    def best(self) -> JobRecord | None:
+        """The best job's record, or None."""
+        return next((r for r in self.jobs if r.job == self.best_job), None)
+
+    def failures(self) -> int:
+        """How many jobs did not finish."""
+        return sum(not r.finished for r in self.jobs)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON object of ``summary.json``."""
+        return {
+            "metric": self.metric,
+            "direction": self.direction,
+            "best_job": self.best_job,
+            "jobs": [r.to_json() for r in self.jobs],
+            "sweep_id": self.sweep_id,
+            "elapsed_s": self.elapsed_s,
+        }
 
 
 @dataclass
@@ -192,66 +309,72 @@ def sweep_job(cfg: DictConfig) -> float:
     membership = SweepMembership(
         context.sweep_id, context.parent_run_id, int(hydra.job.num), overrides
     )
-    record: dict[str, Any] = {
-        "sweep_id": context.sweep_id,
-        "job": int(hydra.job.num),
-        "overrides": list(overrides),
-    }
+    job = int(hydra.job.num)
     job_file = Path(str(hydra.runtime.output_dir)) / JOB_FILE
     try:
         summary = train(config, progress=not context.parallel, sweep=membership)
     except BaseException as error:
-        record.update(status="FAILED", error=first_line(error))
-        _write_json(job_file, record)
+        failed = JobRecord(context.sweep_id, job, overrides, "FAILED", error=first_line(error))
+        _write_json(job_file, failed.to_json())
         raise
     metrics = summary.final_metrics
-    record.update(
-        status="FINISHED",
+    record = JobRecord(
+        context.sweep_id,
+        job,
+        overrides,
+        "FINISHED",
         run_id=summary.run_id,
         episodes=summary.episodes,
         checkpoint=str(summary.checkpoint),
         metrics=metrics,
     )
-    _write_json(job_file, record)
+    _write_json(job_file, record.to_json())
     return float(metrics.get(context.metric, math.nan))
 
 
-def _job_records(sweep_dir: Path, sweep_id: str) -> list[dict[str, Any]]:
+def _job_records(sweep_dir: Path, sweep_id: str) -> list[JobRecord]:
     """This sweep's job records (a reused sweep folder may hold an earlier sweep's too)."""
-    records = [json.loads(p.read_text()) for p in sweep_dir.glob(f"*/{JOB_FILE}")]
-    return sorted((r for r in records if r.get("sweep_id") == sweep_id), key=lambda r: r["job"])
+    records = []
+    for path in sweep_dir.glob(f"*/{JOB_FILE}"):
+        payload = json.loads(path.read_text())
+        # Only this sweep's records are checked: an earlier sweep's are not this one's to judge.
+        if payload.get("sweep_id") != sweep_id:
+            continue
+        try:
+            records.append(JobRecord.from_json(payload))
+        except ValueError as error:
+            raise ValueError(f"{path}: {error}") from None
+    return sorted(records, key=lambda r: r.job)
 
 
-def best_job(records: Sequence[dict[str, Any]], metric: str, direction: str) -> int | None:
+def best_job(records: Sequence[JobRecord], metric: str, direction: str) -> int | None:
     """Index (into ``records``) of the best finished job by ``metric``, or None."""
     sign = 1.0 if direction == "maximize" else -1.0
     scored = [
-        (sign * r["metrics"][metric], -i)  # ties go to the earlier job, as Optuna's do
+        (sign * r.metrics[metric], -i)  # ties go to the earlier job, as Optuna's do
         for i, r in enumerate(records)
-        if r.get("status") == "FINISHED"
-        and math.isfinite(r.get("metrics", {}).get(metric, math.nan))
+        if r.finished and math.isfinite(r.metrics.get(metric, math.nan))
     ]
     return -max(scored)[1] if scored else None
 
 
 def summary_tables(
-    records: Sequence[dict[str, Any]], metric: str, direction: str
-) -> tuple[str, str, dict[str, Any]]:
-    """The sweep summary as markdown, CSV and a JSON-ready dict."""
+    records: Sequence[JobRecord], metric: str, direction: str
+) -> tuple[str, str, SweepSummary]:
+    """The sweep summary as markdown, CSV and a record (without the sweep's id and time)."""
     best = best_job(records, metric, direction)
     columns = ["job", "overrides", "status", "episodes", *SUMMARY_METRICS, "run_id"]
     rows = []
     for i, record in enumerate(records):
-        metrics = record.get("metrics", {})
         row: dict[str, Any] = {
-            "job": record["job"],
-            "overrides": " ".join(record["overrides"]) or "(none)",
-            "status": record["status"] + (" (best)" if i == best else ""),
-            "episodes": record.get("episodes", ""),
-            "run_id": record.get("run_id") or "",
+            "job": record.job,
+            "overrides": " ".join(record.overrides) or "(none)",
+            "status": record.status + (" (best)" if i == best else ""),
+            "episodes": "" if record.episodes is None else record.episodes,
+            "run_id": record.run_id or "",
         }
         for name in SUMMARY_METRICS:
-            row[name] = round(metrics[name], 4) if name in metrics else ""
+            row[name] = round(record.metrics[name], 4) if name in record.metrics else ""
         rows.append(row)
     lines = [
         "| " + " | ".join(columns) + " |",
@@ -263,41 +386,34 @@ def summary_tables(
     else:
         chosen = records[best]
         lines.append(
-            f"\nbest job ({direction} {metric}): #{chosen['job']} "
-            f"{' '.join(chosen['overrides']) or '(none)'} = {chosen['metrics'][metric]:.4f}"
+            f"\nbest job ({direction} {metric}): #{chosen.job} "
+            f"{' '.join(chosen.overrides) or '(none)'} = {chosen.metrics[metric]:.4f}"
         )
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=columns)
     writer.writeheader()
     writer.writerows(rows)
-    payload = {
-        "metric": metric,
-        "direction": direction,
-        "best_job": records[best]["job"] if best is not None else None,
-        "jobs": list(records),
-    }
-    return "\n".join(lines), buffer.getvalue(), payload
+    summary = SweepSummary(
+        metric,
+        direction,
+        records[best].job if best is not None else None,
+        tuple(records),
+    )
+    return "\n".join(lines), buffer.getvalue(), summary
 
 
-def _log_summary(
-    tracker: Any,
-    sweep_dir: Path,
-    records: list[dict[str, Any]],
-    payload: dict[str, Any],
-    metric: str,
-    final: str,
-) -> None:
+def _log_summary(tracker: Any, sweep_dir: Path, summary: SweepSummary, final: str) -> None:
     """The summary onto the parent run, which is closed whatever of this fails."""
     try:
         for name in ("summary.md", "summary.csv", "summary.json"):
             tracker.log_artifact(sweep_dir / name, "sweep")
-        best = payload["best_job"]
-        if best is not None:
-            chosen = next(r for r in records if r["job"] == best)
-            tracker.set_tags({"best_job": str(best), "best_run_id": chosen["run_id"] or ""})
-            tracker.log_metrics({f"best/{metric}": chosen["metrics"][metric]}, 0)
-        failures = sum(r["status"] != "FINISHED" for r in records)
-        tracker.log_metrics({"sweep/jobs": len(records), "sweep/failed": failures}, 0)
+        chosen = summary.best()
+        if chosen is not None:
+            tracker.set_tags({"best_job": str(chosen.job), "best_run_id": chosen.run_id or ""})
+            tracker.log_metrics({f"best/{summary.metric}": chosen.metrics[summary.metric]}, 0)
+        tracker.log_metrics(
+            {"sweep/jobs": len(summary.jobs), "sweep/failed": summary.failures()}, 0
+        )
     finally:
         tracker.finish(final)
 
@@ -310,20 +426,23 @@ def finish_sweeps(status: str) -> str:
         context = active.context
         sweep_dir = Path(context.sweep_dir)
         records = _job_records(sweep_dir, context.sweep_id)
-        markdown, table_csv, payload = summary_tables(records, context.metric, context.direction)
-        payload.update(sweep_id=context.sweep_id, elapsed_s=round(time.time() - active.started, 1))
+        markdown, table_csv, summary = summary_tables(records, context.metric, context.direction)
+        summary = dataclasses.replace(
+            summary,
+            sweep_id=context.sweep_id,
+            elapsed_s=round(time.time() - active.started, 1),
+        )
         for name, text in (
             ("summary.md", markdown + "\n"),
             ("summary.csv", table_csv),
-            ("summary.json", json.dumps(payload, indent=2)),
+            ("summary.json", json.dumps(summary.to_json(), indent=2)),
         ):
             with atomic_write(sweep_dir / name) as temporary:
                 temporary.write_text(text)
-        failed = any(r["status"] != "FINISHED" for r in records)
-        final = "FAILED" if status == "FINISHED" and failed else status
+        final = "FAILED" if status == "FINISHED" and summary.failures() else status
         try:
             if active.tracker is not None:
-                _log_summary(active.tracker, sweep_dir, records, payload, context.metric, final)
+                _log_summary(active.tracker, sweep_dir, summary, final)
         finally:
             if active.owns_ray:
                 disconnect()
@@ -371,7 +490,6 @@ def validate_sweep(overrides: Sequence[str]) -> int:
     sweeper = composed.hydra.sweeper
     for job in jobs:
         config: AppConfig = load_config(job)
-        check_train_config(config)
         where = f" (job {' '.join(job)})" if job else ""
         if config.resume:
             raise UsageError(

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
 
 import numpy as np
 
@@ -41,14 +40,149 @@ def test_seed(run_seed: int, terrain_class: str, index: int) -> int:
 
 @dataclass(frozen=True)
 class Simulated:
-    """Exhaustive simulation of one design on one course."""
+    """Exhaustive simulation of one design on one course.
+
+    Fields: ``mean``, ``min`` and ``max`` of the distance (m) over the trials.
+    """
 
     mean: float
     min: float
     max: float
 
 
-@dataclass
+@dataclass(frozen=True)
+class EstimatedDesign:
+    """A design the sampling tree drew on a course.
+
+    Fields: ``design`` (its name, e.g. ``wlw``); ``estimate``, the selector's estimated
+    distance (m); ``count``, how many of the samples ended on it.
+    """
+
+    design: str
+    estimate: float
+    count: int
+
+
+@dataclass(frozen=True)
+class SimulatedDesign:
+    """One of the simulated top designs of a Table 1 course.
+
+    Fields: ``design``; ``mean``, ``min`` and ``max`` of its simulated distance (m).
+    """
+
+    design: str
+    mean: float
+    min: float
+    max: float
+
+
+@dataclass(frozen=True)
+class DesignOutcome:
+    """Estimate and simulation of one design on a Table 1 course.
+
+    Fields: ``estimate``, the selector's terminal Q (None for a design it gave none);
+    ``mean``, ``min`` and ``max`` of the simulated distance (m).
+    """
+
+    estimate: float | None
+    mean: float
+    min: float
+    max: float
+
+
+@dataclass(frozen=True)
+class Table1Row:
+    """The paper's Table 1 for one terrain class: one course, estimated vs simulated top 5.
+
+    Fields: ``terrain_class``; ``seed`` and ``max_height`` (m) of the course; ``estimated``,
+    the sampling tree's top designs, most drawn first; ``simulated``, the simulated top 5,
+    best first; ``overlap``, how many designs the two share; ``designs``, every valid design's
+    estimate and simulation; ``invalid_samples``, samples that ended on an invalid design.
+    """
+
+    terrain_class: str
+    seed: int
+    max_height: float
+    estimated: tuple[EstimatedDesign, ...]
+    simulated: tuple[SimulatedDesign, ...]
+    overlap: int
+    designs: Mapping[str, DesignOutcome]
+    invalid_samples: int
+
+
+@dataclass(frozen=True)
+class CourseMeasures:
+    """The five measures of one ranker on one course (fields in ``MEASURES`` order).
+
+    Fields: ``overlap_top5``, designs shared by the ranker's and the simulated top 5;
+    ``spearman`` and ``kendall``, rank correlations of the ranker's scores with the
+    simulated means; ``regret_top1``, the chosen design's shortfall relative to the
+    simulated best; ``mae``, mean absolute error of the estimates (m), NaN for a ranker
+    without estimates.
+    """
+
+    overlap_top5: float
+    spearman: float
+    kendall: float
+    regret_top1: float
+    mae: float
+
+
+@dataclass(frozen=True)
+class MeasureStats:
+    """One measure over a class's held-out courses; all NaN if no course gave a finite
+    value.
+
+    Fields: ``mean``, ``std`` (population), ``min``, ``max``.
+    """
+
+    mean: float
+    std: float
+    min: float
+    max: float
+
+
+@dataclass(frozen=True)
+class RankerMeasures:
+    """Each of the five measures of one ranker over a class's held-out courses.
+
+    Fields: as ``CourseMeasures``, each a ``MeasureStats``.
+    """
+
+    overlap_top5: MeasureStats
+    spearman: MeasureStats
+    kendall: MeasureStats
+    regret_top1: MeasureStats
+    mae: MeasureStats
+
+    def measure(self, name: str) -> MeasureStats:
+        """The statistics of the measure called ``name`` (one of ``MEASURES``)."""
+        if name not in MEASURES:
+            raise KeyError(f"no measure {name!r}; measures: {', '.join(MEASURES)}")
+        stats: MeasureStats = getattr(self, name)
+        return stats
+
+    def items(self) -> list[tuple[str, MeasureStats]]:
+        """(name, statistics) of every measure, in ``MEASURES`` order."""
+        return [(name, self.measure(name)) for name in MEASURES]
+
+
+@dataclass(frozen=True)
+class EvaluationReport:
+    """What ``Evaluation.run`` measured.
+
+    Fields: ``table1``, one row per terrain class, in class order; ``classes``, per terrain
+    class the measures of each ranker (``selector``, ``random``, ``best_on_average``,
+    ``hand_rule``) over its held-out courses; ``training_means``, each design's mean
+    simulated distance (m) over the training courses (empty without any).
+    """
+
+    table1: tuple[Table1Row, ...]
+    classes: Mapping[str, Mapping[str, RankerMeasures]]
+    training_means: Mapping[str, float]
+
+
+@dataclass(frozen=True)
 class CourseResult:
     """Everything measured on one test course."""
 
@@ -57,7 +191,7 @@ class CourseResult:
     seed: int
     max_height: float
     estimates: dict[str, float]
-    sampled: list[tuple[str, float, int]]
+    sampled: tuple[EstimatedDesign, ...]
     invalid_samples: int
     simulated: dict[str, Simulated]
 
@@ -86,42 +220,37 @@ def simulate_all(
 
 def measures(
     estimates: dict[str, float], ranking: list[str], chosen: str, simulated: dict[str, float]
-) -> dict[str, float]:
+) -> CourseMeasures:
     """The five measures of one course for one ranker (``estimates`` may be empty)."""
     designs = sorted(simulated)
-    out = {
-        "overlap_top5": float(overlap(ranking[:TOP], top_k(simulated, TOP))),
-        "regret_top1": regret(simulated, chosen),
-    }
     order = {d: -i for i, d in enumerate(ranking)}
     scores = [estimates[d] if estimates else order.get(d, -len(ranking)) for d in designs]
-    out["spearman"] = spearman(scores, [simulated[d] for d in designs])
-    out["kendall"] = kendall(scores, [simulated[d] for d in designs])
-    out["mae"] = mean_absolute_error(estimates, simulated) if estimates else float("nan")
-    return out
+    means = [simulated[d] for d in designs]
+    return CourseMeasures(
+        overlap_top5=float(overlap(ranking[:TOP], top_k(simulated, TOP))),
+        spearman=spearman(scores, means),
+        kendall=kendall(scores, means),
+        regret_top1=regret(simulated, chosen),
+        mae=mean_absolute_error(estimates, simulated) if estimates else float("nan"),
+    )
 
 
-def summarise(values: Sequence[dict[str, float]]) -> dict[str, dict[str, float]]:
+def _stats(column: np.ndarray) -> MeasureStats:
+    finite = column[np.isfinite(column)]
+    if finite.size == 0:
+        return MeasureStats(float("nan"), float("nan"), float("nan"), float("nan"))
+    return MeasureStats(
+        float(finite.mean()), float(finite.std()), float(finite.min()), float(finite.max())
+    )
+
+
+def summarise(values: Sequence[CourseMeasures]) -> RankerMeasures:
     """Mean, standard deviation, min and max of each measure over courses."""
-    out = {}
-    for key in MEASURES:
-        column = np.array([v[key] for v in values], dtype=np.float64)
-        column = column[np.isfinite(column)]
-        if column.size == 0:
-            out[key] = {
-                "mean": float("nan"),
-                "std": float("nan"),
-                "min": float("nan"),
-                "max": float("nan"),
-            }
-            continue
-        out[key] = {
-            "mean": float(column.mean()),
-            "std": float(column.std()),
-            "min": float(column.min()),
-            "max": float(column.max()),
-        }
-    return out
+    column = {
+        name: _stats(np.array([getattr(v, name) for v in values], dtype=np.float64))
+        for name in MEASURES
+    }
+    return RankerMeasures(**column)
 
 
 class Evaluation:
@@ -163,7 +292,8 @@ class Evaluation:
 
     def _select(
         self, height_map: HeightMap, terrain: TerrainConfig
-    ) -> tuple[dict[str, float], list[tuple[str, float, int]], int]:
+    ) -> tuple[dict[str, float], tuple[EstimatedDesign, ...], int]:
+        """(terminal Q of every valid design, the sampling tree's ranking, invalid samples)."""
         grid = observation_grid(height_map, terrain.observation)
         network = self.selector.network
         estimates = {
@@ -178,13 +308,16 @@ class Evaluation:
             self.samples,
             rng=np.random.default_rng(self.seed),
         )
-        return estimates, [(str(r.design), r.estimate, r.count) for r in ranked], invalid
+        sampled = tuple(EstimatedDesign(str(r.design), r.estimate, r.count) for r in ranked)
+        return estimates, sampled, invalid
 
     def run(
         self,
         progress: Callable[[int], None] | None = None,
         on_total: Callable[[int], None] | None = None,
-    ) -> dict[str, Any]:
+    ) -> EvaluationReport:
+        """Simulate every valid design on every test and training course, then measure the
+        selector and the baselines against the simulations."""
         cfg = self.settings
         courses: list[tuple[str, int, TerrainConfig]] = []
         for terrain_class in cfg.classes:
@@ -233,13 +366,16 @@ class Evaluation:
 
     def _report(
         self, results: list[CourseResult], training_means: dict[str, float]
-    ) -> dict[str, Any]:
+    ) -> EvaluationReport:
+        """Table 1 from each class's first course; the selector's and the baselines'
+        measures over the others."""
         cfg = self.settings
         rng = np.random.default_rng(self.seed)
         by_average = sorted(training_means, key=lambda d: -training_means[d]) or self.valid
-        report: dict[str, Any] = {"table1": [], "classes": {}, "training_means": training_means}
+        table1: list[Table1Row] = []
+        classes: dict[str, dict[str, RankerMeasures]] = {}
         for terrain_class in cfg.classes:
-            rows: dict[str, list[dict[str, float]]] = {
+            rows: dict[str, list[CourseMeasures]] = {
                 "selector": [],
                 "random": [],
                 "best_on_average": [],
@@ -247,10 +383,10 @@ class Evaluation:
             }
             for r in (r for r in results if r.terrain_class == terrain_class):
                 sims = r.simulated_means()
-                ranking = [d for d, _, _ in r.sampled]
+                ranking = [s.design for s in r.sampled]
                 chosen = ranking[0] if ranking else max(r.estimates, key=r.estimates.__getitem__)
                 if r.index == 0:
-                    report["table1"].append(self._table1_row(r))
+                    table1.append(self._table1_row(r))
                     continue
                 rows["selector"].append(measures(r.estimates, ranking, chosen, sims))
                 shuffled = list(rng.permutation(self.valid))
@@ -260,38 +396,34 @@ class Evaluation:
                 )
                 rule = self._hand_rule(r.max_height)
                 rows["hand_rule"].append(measures({}, rule, rule[0], sims))
-            report["classes"][terrain_class] = {
+            classes[terrain_class] = {
                 name: summarise(values) for name, values in rows.items() if values
             }
-        return report
+        return EvaluationReport(tuple(table1), classes, training_means)
 
     def _hand_rule(self, max_height: float) -> list[str]:
         """Wheels below the threshold, legs above; designs ordered by how well they match."""
         wanted = "w" if max_height < self.settings.hand_rule_height else "l"
         return sorted(self.valid, key=lambda d: (-d.count(wanted), d))
 
-    def _table1_row(self, r: CourseResult) -> dict[str, Any]:
+    def _table1_row(self, r: CourseResult) -> Table1Row:
+        """Table 1 of a class's first course: the sampled top 5 beside the simulated one."""
         sims = r.simulated_means()
         simulated_top = top_k(sims, TOP)
         estimated = r.sampled[:TOP]
-        return {
-            "class": r.terrain_class,
-            "seed": r.seed,
-            "max_height": r.max_height,
-            "estimated": [{"design": d, "estimate": q, "count": c} for d, q, c in estimated],
-            "simulated": [
-                {
-                    "design": d,
-                    "mean": r.simulated[d].mean,
-                    "min": r.simulated[d].min,
-                    "max": r.simulated[d].max,
-                }
+        return Table1Row(
+            terrain_class=r.terrain_class,
+            seed=r.seed,
+            max_height=r.max_height,
+            estimated=estimated,
+            simulated=tuple(
+                SimulatedDesign(d, r.simulated[d].mean, r.simulated[d].min, r.simulated[d].max)
                 for d in simulated_top
-            ],
-            "overlap": overlap([d for d, _, _ in estimated], simulated_top),
-            "all": {
-                d: {"estimate": r.estimates.get(d), "mean": s.mean, "min": s.min, "max": s.max}
+            ),
+            overlap=overlap([e.design for e in estimated], simulated_top),
+            designs={
+                d: DesignOutcome(r.estimates.get(d), s.mean, s.min, s.max)
                 for d, s in r.simulated.items()
             },
-            "invalid_samples": r.invalid_samples,
-        }
+            invalid_samples=r.invalid_samples,
+        )

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from designrl.evaluate.comparison import Table1Row
 from designrl.runtime.files import atomic_write
 from designrl.sim.simulator import SimulationResult
 from designrl.sim.terrain import HeightMap
@@ -75,15 +76,16 @@ def save_ranking_plot(
     save_figure(figure, path)
 
 
-def plot_course(row: dict[str, Any], height_map: HeightMap, path: Path) -> None:
+def plot_course(row: Table1Row, height_map: HeightMap, path: Path) -> None:
     """Simulated mean with min-max whiskers beside the estimate, for every design, below the
     course's height map."""
     plt = _pyplot()
-    designs = sorted(row["all"], key=lambda d: -row["all"][d]["mean"])
-    means = np.array([row["all"][d]["mean"] for d in designs])
-    lows = means - np.array([row["all"][d]["min"] for d in designs])
-    highs = np.array([row["all"][d]["max"] for d in designs]) - means
-    estimates = [row["all"][d]["estimate"] for d in designs]
+    designs = sorted(row.designs, key=lambda d: -row.designs[d].mean)
+    outcomes = [row.designs[d] for d in designs]
+    means = np.array([o.mean for o in outcomes])
+    lows = means - np.array([o.min for o in outcomes])
+    highs = np.array([o.max for o in outcomes]) - means
+    estimates = [o.estimate for o in outcomes]
     figure, (top, bottom) = plt.subplots(
         2, 1, figsize=(9, 7), gridspec_kw={"height_ratios": [1, 1.6]}
     )
@@ -91,7 +93,7 @@ def plot_course(row: dict[str, Any], height_map: HeightMap, path: Path) -> None:
         figure,
         top,
         height_map,
-        f"{row['class']} test course (seed {row['seed']}): top-5 overlap {row['overlap']}/5",
+        f"{row.terrain_class} test course (seed {row.seed}): top-5 overlap {row.overlap}/5",
     )
     positions = np.arange(len(designs))
     bottom.bar(positions - 0.2, means, 0.4, yerr=[lows, highs], capsize=3, label="simulated")

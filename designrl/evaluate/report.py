@@ -1,4 +1,8 @@
-"""The evaluation as people and programs read it: markdown, CSV and JSON."""
+"""The evaluation as people and programs read it: markdown, CSV and JSON.
+
+The report is typed (``designrl.evaluate.comparison.EvaluationReport``); the JSON-ready
+dicts are built here, at the output edge, and nowhere else.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +13,12 @@ import math
 from pathlib import Path
 from typing import Any
 
+from designrl.evaluate.comparison import (
+    EvaluationReport,
+    MeasureStats,
+    RankerMeasures,
+    Table1Row,
+)
 from designrl.runtime.files import atomic_write
 
 RANKERS = ("selector", "best_on_average", "hand_rule", "random")
@@ -21,75 +31,97 @@ MEASURE_NAMES = {
 }
 
 
-def _cell(stats: dict[str, float], percent: bool = False) -> str:
-    if not math.isfinite(stats["mean"]):
+def _cell(stats: MeasureStats, percent: bool = False) -> str:
+    if not math.isfinite(stats.mean):
         return "-"
     scale = 100.0 if percent else 1.0
     unit = " %" if percent else ""
-    return f"{stats['mean'] * scale:.2f} ± {stats['std'] * scale:.2f}{unit}"
+    return f"{stats.mean * scale:.2f} ± {stats.std * scale:.2f}{unit}"
 
 
-def markdown(report: dict[str, Any]) -> str:
+def markdown(report: EvaluationReport) -> str:
+    """Table 1 per class, then every ranker's measures per class, as markdown tables."""
     lines = ["### Table 1: estimated vs simulated top 5", ""]
-    for row in report["table1"]:
+    for row in report.table1:
         lines.append(
-            f"**{row['class']}** (seed {row['seed']}, tallest block {row['max_height']:.3f} m): "
-            f"{row['overlap']}/5 overlap"
+            f"**{row.terrain_class}** (seed {row.seed}, tallest block {row.max_height:.3f} m): "
+            f"{row.overlap}/5 overlap"
         )
         lines.append("")
         lines.append("| # | estimated | P (m) | sampled | simulated | mean (m) | min-max (m) |")
         lines.append("| --- | --- | --- | --- | --- | --- | --- |")
         for i in range(5):
-            est = row["estimated"][i] if i < len(row["estimated"]) else None
-            sim = row["simulated"][i]
-            est_text = (
-                f"{est['design']} | {est['estimate']:.1f} | {est['count']}" if est else "- | - | -"
-            )
+            est = row.estimated[i] if i < len(row.estimated) else None
+            sim = row.simulated[i]
+            est_text = f"{est.design} | {est.estimate:.1f} | {est.count}" if est else "- | - | -"
             lines.append(
-                f"| {i + 1} | {est_text} | {sim['design']} | {sim['mean']:.1f} | "
-                f"{sim['min']:.1f}-{sim['max']:.1f} |"
+                f"| {i + 1} | {est_text} | {sim.design} | {sim.mean:.1f} | "
+                f"{sim.min:.1f}-{sim.max:.1f} |"
             )
         lines.append("")
     lines.append("### Held-out courses: mean ± std over courses")
     lines.append("")
     lines.append("| class | ranker | " + " | ".join(MEASURE_NAMES.values()) + " |")
     lines.append("| --- | --- | " + " | ".join("---" for _ in MEASURE_NAMES) + " |")
-    for terrain_class, rankers in report["classes"].items():
+    for terrain_class, rankers in report.classes.items():
         for ranker in RANKERS:
             if ranker not in rankers:
                 continue
             stats = rankers[ranker]
-            cells = [_cell(stats[m], percent=(m == "regret_top1")) for m in MEASURE_NAMES]
+            cells = [_cell(stats.measure(m), percent=(m == "regret_top1")) for m in MEASURE_NAMES]
             lines.append(f"| {terrain_class} | {ranker} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-def csv_text(report: dict[str, Any]) -> str:
+def csv_text(report: EvaluationReport) -> str:
+    """One CSV row per (class, ranker, measure): mean, std, min and max over courses."""
     out = io.StringIO()
     writer = csv.writer(out)
     writer.writerow(["class", "ranker", "measure", "mean", "std", "min", "max"])
-    for terrain_class, rankers in report["classes"].items():
+    for terrain_class, rankers in report.classes.items():
         for ranker, stats in rankers.items():
             for measure, s in stats.items():
-                writer.writerow(
-                    [terrain_class, ranker, measure, s["mean"], s["std"], s["min"], s["max"]]
-                )
+                writer.writerow([terrain_class, ranker, measure, s.mean, s.std, s.min, s.max])
     return out.getvalue()
 
 
-def json_summary(report: dict[str, Any]) -> dict[str, Any]:
+def _means(stats: RankerMeasures) -> dict[str, float]:
+    return {m: stats.measure(m).mean for m in MEASURE_NAMES}
+
+
+def table1_json(row: Table1Row) -> dict[str, Any]:
+    """One Table 1 row as ``evaluation.json`` holds it (its ``class`` is the terrain class)."""
+    return {
+        "class": row.terrain_class,
+        "seed": row.seed,
+        "max_height": row.max_height,
+        "estimated": [
+            {"design": e.design, "estimate": e.estimate, "count": e.count} for e in row.estimated
+        ],
+        "simulated": [
+            {"design": s.design, "mean": s.mean, "min": s.min, "max": s.max} for s in row.simulated
+        ],
+        "overlap": row.overlap,
+        "all": {
+            d: {"estimate": o.estimate, "mean": o.mean, "min": o.min, "max": o.max}
+            for d, o in row.designs.items()
+        },
+        "invalid_samples": row.invalid_samples,
+    }
+
+
+def json_summary(report: EvaluationReport) -> dict[str, Any]:
     """Per class: the selector's means and each baseline's, plus Table 1."""
     classes = {}
-    for terrain_class, rankers in report["classes"].items():
-        entry: dict[str, Any] = {m: rankers["selector"][m]["mean"] for m in MEASURE_NAMES}
-        entry["spread"] = {m: rankers["selector"][m]["std"] for m in MEASURE_NAMES}
+    for terrain_class, rankers in report.classes.items():
+        selector = rankers["selector"]
+        entry: dict[str, Any] = _means(selector)
+        entry["spread"] = {m: selector.measure(m).std for m in MEASURE_NAMES}
         entry["baselines"] = {
-            name: {m: rankers[name][m]["mean"] for m in MEASURE_NAMES}
-            for name in RANKERS[1:]
-            if name in rankers
+            name: _means(rankers[name]) for name in RANKERS[1:] if name in rankers
         }
         classes[terrain_class] = entry
-    return {"classes": classes, "table1": report["table1"]}
+    return {"classes": classes, "table1": [table1_json(row) for row in report.table1]}
 
 
 def write_text_atomically(path: Path, text: str) -> None:
@@ -97,7 +129,9 @@ def write_text_atomically(path: Path, text: str) -> None:
         temporary.write_text(text)
 
 
-def write_reports(report: dict[str, Any], folder: Path) -> dict[str, Path]:
+def write_reports(report: EvaluationReport, folder: Path) -> dict[str, Path]:
+    """``evaluation.md``, ``evaluation.csv`` and ``evaluation.json`` in ``folder``; their
+    paths by kind (``markdown``, ``csv``, ``json``)."""
     folder.mkdir(parents=True, exist_ok=True)
     paths = {
         "markdown": folder / "evaluation.md",

@@ -12,20 +12,21 @@ from typing import Any
 
 import pytest
 
-from designrl.apps.sweep import best_job, summary_tables, validate_sweep
+from designrl.apps.sweep import JobRecord, JobStatus, best_job, summary_tables, validate_sweep
 from designrl.errors import UsageError
-from tests.servers import run_designrl
+from tests.system.servers import run_designrl
 
 
-def _record(job: int, status: str = "FINISHED", **metrics: float) -> dict[str, Any]:
-    return {
-        "job": job,
-        "overrides": [f"seed={job}"],
-        "status": status,
-        "episodes": 30,
-        "run_id": f"run{job}",
-        "metrics": metrics,
-    }
+def _record(job: int, status: JobStatus = "FINISHED", **metrics: float) -> JobRecord:
+    return JobRecord(
+        sweep_id="sweep",
+        job=job,
+        overrides=(f"seed={job}",),
+        status=status,
+        episodes=30,
+        run_id=f"run{job}",
+        metrics=metrics,
+    )
 
 
 def test_the_best_job_follows_the_direction_and_skips_failed_and_missing_values() -> None:
@@ -64,7 +65,7 @@ def test_the_summary_lists_every_job_with_its_overrides_and_marks_the_best() -> 
         "job,overrides,status,episodes,eval/greedy_distance"
     )
     assert len(table_csv.splitlines()) == 3
-    assert payload["best_job"] == 0 and len(payload["jobs"]) == 2
+    assert payload.best_job == 0 and len(payload.jobs) == 2
 
 
 def test_a_grid_expands_like_hydras_basic_sweeper() -> None:
