@@ -7,7 +7,7 @@ PYTHON ?= python3
 # Elsewhere, point pip at a CPU wheel index (PIP_INDEX_URL) or set TORCH_SPEC.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: install system-deps run test test-fast lint bench clean
+.PHONY: install system-deps run test test-fast fuzz lint bench clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,7 +30,7 @@ lint: install
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 	$(BIN)/lint-imports
-	$(BIN)/mkdocs build --strict --quiet
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 # The explorer's browser test drives Debian's Chromium and its desktop-mode test opens
 # PyBullet's window under Xvfb (with Mesa's software OpenGL): installed here when missing (as root, with apt-get).
@@ -59,6 +59,10 @@ test: lint system-deps
 # The developer loop: the unit tier only (no simulator, Ray, MLflow or subprocess), < 1 min.
 test-fast: install
 	$(BIN)/pytest -q -m unit tests/unit
+
+# The long fuzz run: at least 10,000 generated inputs over every input surface.
+fuzz: install
+	$(BIN)/pytest -q -m fuzz
 
 bench: install
 	$(BIN)/designrl bench sim

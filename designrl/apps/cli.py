@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 
 from designrl.apps.help import BENCHMARK_HELP, COMMANDS, command_help, usage
-from designrl.config.loading import compose_config, to_yaml
+from designrl.config.loading import compose_config, to_app_config, to_yaml
 from designrl.errors import ServiceError, UsageError
 
 CFG_KINDS = ("job",)
@@ -34,7 +34,9 @@ def _print_config(command: str, args: list[str]) -> int:
     if command == "urdf" and rest and "=" not in rest[0]:
         rest = rest[1:]  # the output folder
     rest = [a for a in rest if a not in ("-m", "--multirun")]
-    print(to_yaml(compose_config(rest)), end="")
+    composed = compose_config(rest)
+    to_app_config(composed)  # a config the command would refuse is refused here too
+    print(to_yaml(composed), end="")
     return 0
 
 

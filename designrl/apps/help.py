@@ -159,7 +159,8 @@ def _rows(docs: Sequence[FieldDoc], width: int) -> list[str]:
     for doc in docs:
         default = json.dumps(doc.default) if not isinstance(doc.default, str) else doc.default
         lines.append(f"  {doc.key}: {doc.type} = {default}")
-        lines += [f"      {line}" for line in _wrap(doc.doc, 6, width)] if doc.doc else []
+        text = f"{doc.doc} Allowed: {doc.allowed}." if doc.allowed else doc.doc
+        lines += [f"      {line}" for line in _wrap(text, 6, width)] if text else []
     return lines
 
 

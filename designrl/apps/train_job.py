@@ -27,7 +27,6 @@ from designrl.runtime.tracking import (
 )
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import make_design_space
-from designrl.sim.simulator import check_sim_config
 
 
 @dataclass(frozen=True)
@@ -57,22 +56,6 @@ def run_name(config: AppConfig, sweep: SweepMembership | None = None) -> str:
     return f"{name}__job{sweep.job}" if sweep is not None else name
 
 
-def check_train_config(config: AppConfig) -> None:
-    """Refuse settings that cannot train, before anything starts."""
-    train = config.train
-    if train.episodes < 1:
-        raise UsageError(f"train.episodes={train.episodes}: must be at least 1")
-    for key in ("log_interval", "checkpoint_interval", "eval_interval", "in_flight_per_actor"):
-        if getattr(train, key) < 1:
-            raise UsageError(f"train.{key}={getattr(train, key)}: must be at least 1")
-    if config.ray.num_actors is not None and config.ray.num_actors < 1:
-        raise UsageError(f"ray.num_actors={config.ray.num_actors}: must be at least 1 or null")
-    try:  # the actors build the simulators: refuse bad simulator settings here, not there
-        check_sim_config(config.sim)
-    except ValueError as error:
-        raise UsageError(str(error)) from None
-
-
 def _resume_source(config: AppConfig, workdir: Path) -> tuple[Path, str | None]:
     """A checkpoint path, or the latest checkpoint of an MLflow run id."""
     assert config.resume is not None
@@ -90,7 +73,6 @@ def train(
     config: AppConfig, progress: bool = True, sweep: SweepMembership | None = None
 ) -> TrainSummary:
     """Train with the configured pool and tracker; returns the run's summary."""
-    check_train_config(config)
     space = make_design_space(config)
     name = run_name(config, sweep)
     with tempfile.TemporaryDirectory(prefix="designrl-resume-") as workdir:

@@ -14,18 +14,21 @@ from dataclasses import dataclass
 from typing import Any
 
 from designrl.config import schema
+from designrl.config.schema import BOUNDS, Bounds
 
 _ENTRY = re.compile(r"^(\s*)([a-z_][a-z0-9_]*(?:\s*,\s*[a-z_][a-z0-9_]*)*):\s*(.*)$")
 
 
 @dataclass(frozen=True)
 class FieldDoc:
-    """One config key: dotted name, type as people read it, default, one-line doc."""
+    """One config key: dotted name, type as people read it, default, one-line doc, and the
+    values its bounds allow (empty when only the type limits it)."""
 
     key: str
     type: str
     default: Any
     doc: str
+    allowed: str = ""
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -83,7 +86,18 @@ def walk(cls: type, prefix: str = "", values: Any = None) -> Iterator[FieldDoc]:
         if dataclasses.is_dataclass(annotation) and isinstance(annotation, type):
             yield from walk(annotation, f"{key}.", value)
             continue
-        yield FieldDoc(key, type_name(annotation), _plain(value), docs.get(field.name, ""))
+        bounds: Bounds | None = field.metadata.get(BOUNDS)
+        allowed = _allowed(bounds) if bounds is not None else ""
+        doc = docs.get(field.name, "")
+        yield FieldDoc(key, type_name(annotation), _plain(value), doc, allowed)
+
+
+def _allowed(bounds: Bounds) -> str:
+    parts = [f"{bounds.length} values" if bounds.length is not None else ""]
+    parts.append(bounds.describe() if bounds.describe() != "a finite number" else "")
+    if bounds.ordered:
+        parts.append("increasing" if not bounds.strict else "strictly increasing")
+    return ", ".join(p for p in parts if p)
 
 
 def _plain(value: Any) -> Any:

@@ -20,6 +20,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from designrl.config.schema import AppConfig
 from designrl.config.store import register_configs
+from designrl.config.validation import validate
 from designrl.errors import UsageError
 
 # The YAML ships inside the package (a non-editable install carries it); DESIGNRL_CONF
@@ -107,7 +108,8 @@ def compose_config(overrides: Sequence[str], return_hydra_config: bool = False) 
 
 
 def to_app_config(config: DictConfig) -> AppConfig:
-    """The typed config of a composed one; OmegaConf checks every key, type and option."""
+    """The typed config of a composed one: OmegaConf checks every key, type and option,
+    ``config.validation`` every range and cross-field rule."""
     try:
         typed = OmegaConf.to_object(config)
     except OmegaConfBaseException as error:
@@ -116,7 +118,7 @@ def to_app_config(config: DictConfig) -> AppConfig:
         raise UsageError(f"bad config: {one_line(error)}") from None
     if not isinstance(typed, AppConfig):
         raise UsageError(f"bad config: composed {type(typed).__name__}, not AppConfig")
-    return typed
+    return validate(typed)
 
 
 def load_config(overrides: Sequence[str]) -> AppConfig:

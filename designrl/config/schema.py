@@ -1,15 +1,110 @@
-"""Typed configuration for every component, registered with Hydra's ConfigStore.
+"""Typed configuration for every component (registered with Hydra in ``config.store``).
 
-The YAML files in ``conf/`` hold the values; these dataclasses are their schema, so an
-unknown key or a wrong type fails while the config is composed, before any simulator,
-Ray or MLflow starts. Below the command line only these plain objects are passed around.
+The YAML files in ``conf/`` hold the values; these dataclasses are their schema. An unknown
+key, a wrong type or an option outside its enum fails while the config is composed; the
+allowed range of every number is declared here with its field (``bounded``), and the rules
+that tie fields together in ``cross_field_problems``; ``config.validation`` checks both
+before any simulator, Ray or MLflow starts. Below the command line only these plain objects
+are passed around.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Any
+
+MAX_SEED = 2**63 - 1  # numpy's SeedSequence and torch.manual_seed take any of these
+# The largest height grid a course may have (generated or read from a file): 4096 x 4096.
+MAX_TERRAIN_CELLS = 4096 * 4096
+BOUNDS = "bounds"
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """What a number may be, or each number of a list, and how long the list must be.
+
+    ``ordered`` makes a list an increasing sequence (``[low, high]`` with low <= high;
+    ``strict``: low < high).
+    """
+
+    ge: float | None = None
+    gt: float | None = None
+    le: float | None = None
+    lt: float | None = None
+    length: int | None = None
+    ordered: bool = False
+    strict: bool = False
+
+    def describe(self) -> str:
+        """``between 1 and 1000``, ``at least 1``, ``positive``, ..."""
+        low = _text(self.ge) if self.ge is not None else None
+        if self.gt is not None:
+            low = f"{_text(self.gt)} (excluded)"
+        high = _text(self.le) if self.le is not None else None
+        if self.lt is not None:
+            high = f"{_text(self.lt)} (excluded)"
+        if low is not None and high is not None:
+            return f"between {low} and {high}"
+        if self.gt == 0:
+            return "positive"
+        if self.ge is not None:
+            return f"at least {low}"
+        if self.gt is not None:
+            return f"above {_text(self.gt)}"
+        if self.le is not None:
+            return f"at most {high}"
+        if self.lt is not None:
+            return f"below {_text(self.lt)}"
+        return "a finite number"
+
+    def allows(self, value: float) -> bool:
+        if not math.isfinite(value):
+            return False
+        return not (
+            (self.ge is not None and value < self.ge)
+            or (self.gt is not None and value <= self.gt)
+            or (self.le is not None and value > self.le)
+            or (self.lt is not None and value >= self.lt)
+        )
+
+    def problem(self, value: Any) -> str | None:
+        """Why ``value`` is not allowed (None when it is); None itself is the type's business."""
+        if value is None or isinstance(value, bool):
+            return None
+        if isinstance(value, list):
+            if self.length is not None and len(value) != self.length:
+                return f"expected {self.length} values"
+            if any(not self.allows(float(v)) for v in value):
+                return f"each value must be {self.describe()}"
+            pairs = list(itertools.pairwise(value))
+            if self.ordered and any(b < a or (self.strict and b == a) for a, b in pairs):
+                relation = "<" if self.strict else "<="
+                return f"expected [low, high] with low {relation} high"
+            return None
+        if isinstance(value, int | float) and not self.allows(float(value)):
+            return f"must be {self.describe()}"
+        return None
+
+
+def _text(number: float) -> str:
+    """1 for 1.0, 0.05 for 0.05, 1000000000 for 10**9: as people write the bound."""
+    if isinstance(number, int) or (float(number).is_integer() and abs(number) < 1e15):
+        return str(int(number))
+    return f"{number:g}"
+
+
+def bounded(default: Any, **bounds: Any) -> Any:
+    """A numeric field with its allowed range, e.g. ``bounded(1, ge=1)``."""
+    return field(default=default, metadata={BOUNDS: Bounds(**bounds)})
+
+
+def bounded_list(factory: Callable[[], list[Any]], **bounds: Any) -> Any:
+    """A list-of-numbers field with its allowed values, length and order."""
+    return field(default_factory=factory, metadata={BOUNDS: Bounds(**bounds)})
 
 
 # Options are enums, so OmegaConf refuses any other value while composing. Member names are
@@ -115,9 +210,9 @@ class MountConfig:
         yaw_deg: direction the mounted limb points, from +x (degrees).
     """
 
-    x: float = 0.0
-    y: float = 0.0
-    yaw_deg: float = 0.0
+    x: float = bounded(0.0, ge=-5, le=5)
+    y: float = bounded(0.0, ge=-5, le=5)
+    yaw_deg: float = bounded(0.0, ge=-360, le=360)
 
 
 @dataclass
@@ -130,8 +225,8 @@ class ChassisConfig:
         mounts: mount name -> its position and direction (the design space's slots name them).
     """
 
-    size: list[float] = field(default_factory=lambda: [0.30, 0.35, 0.08])
-    mass: float = 3.4
+    size: list[float] = bounded_list(lambda: [0.30, 0.35, 0.08], length=3, gt=0, le=10)
+    mass: float = bounded(3.4, gt=0, le=1000)
     mounts: dict[str, MountConfig] = field(default_factory=dict)
 
 
@@ -152,22 +247,22 @@ class LegConfig:
         max_velocity: joint velocity limit (rad/s).
     """
 
-    hip_offset: float = 0.09
-    femur_length: float = 0.25
-    tibia_length: float = 0.30
-    link_width: float = 0.05
-    foot_radius: float = 0.025
-    hip_mass: float = 0.45
-    femur_mass: float = 0.45
-    tibia_mass: float = 0.2
-    foot_friction: float = 1.2
-    hip_limit: float = 1.2
-    shoulder_limit: float = 1.8
-    knee_limit: float = 2.6
-    hip_effort: float = 15.0
-    shoulder_effort: float = 25.0
-    knee_effort: float = 25.0
-    max_velocity: float = 9.0
+    hip_offset: float = bounded(0.09, gt=0, le=10)
+    femur_length: float = bounded(0.25, gt=0, le=10)
+    tibia_length: float = bounded(0.30, gt=0, le=10)
+    link_width: float = bounded(0.05, gt=0, le=10)
+    foot_radius: float = bounded(0.025, gt=0, le=10)
+    hip_mass: float = bounded(0.45, gt=0, le=100)
+    femur_mass: float = bounded(0.45, gt=0, le=100)
+    tibia_mass: float = bounded(0.2, gt=0, le=100)
+    foot_friction: float = bounded(1.2, ge=0, le=10)
+    hip_limit: float = bounded(1.2, gt=0, le=7)
+    shoulder_limit: float = bounded(1.8, gt=0, le=7)
+    knee_limit: float = bounded(2.6, gt=0, le=7)
+    hip_effort: float = bounded(15.0, gt=0, le=10000)
+    shoulder_effort: float = bounded(25.0, gt=0, le=10000)
+    knee_effort: float = bounded(25.0, gt=0, le=10000)
+    max_velocity: float = bounded(9.0, gt=0, le=10000)
 
 
 @dataclass
@@ -189,19 +284,19 @@ class WheelConfig:
         drive_max_velocity: wheel drive velocity limit (rad/s).
     """
 
-    mount_offset: float = 0.08
-    arm_length: float = 0.195
-    lateral_offset: float = 0.045
-    wheel_radius: float = 0.06
-    wheel_width: float = 0.05
-    arm_mass: float = 0.45
-    wheel_mass: float = 0.5
-    friction: float = 1.0
-    lateral_friction_ratio: float = 0.6
-    pitch_limit: float = 1.5
-    pitch_effort: float = 60.0
-    drive_effort: float = 9.0
-    drive_max_velocity: float = 15.0
+    mount_offset: float = bounded(0.08, ge=0, le=10)
+    arm_length: float = bounded(0.195, gt=0, le=10)
+    lateral_offset: float = bounded(0.045, ge=-10, le=10)
+    wheel_radius: float = bounded(0.06, gt=0, le=10)
+    wheel_width: float = bounded(0.05, gt=0, le=10)
+    arm_mass: float = bounded(0.45, gt=0, le=100)
+    wheel_mass: float = bounded(0.5, gt=0, le=100)
+    friction: float = bounded(1.0, ge=0, le=10)
+    lateral_friction_ratio: float = bounded(0.6, ge=0, le=10)
+    pitch_limit: float = bounded(1.5, gt=0, le=7)
+    pitch_effort: float = bounded(60.0, gt=0, le=10000)
+    drive_effort: float = bounded(9.0, gt=0, le=10000)
+    drive_max_velocity: float = bounded(15.0, gt=0, le=10000)
 
 
 @dataclass
@@ -231,9 +326,13 @@ class ObservationConfig:
         y_range: the grid's extent across the course (m).
     """
 
-    shape: list[int] = field(default_factory=lambda: [50, 20])
-    x_range: list[float] = field(default_factory=lambda: [-1.0, 15.0])
-    y_range: list[float] = field(default_factory=lambda: [-2.0, 2.0])
+    shape: list[int] = bounded_list(lambda: [50, 20], length=2, ge=4, le=1024)
+    x_range: list[float] = bounded_list(
+        lambda: [-1.0, 15.0], length=2, ge=-1000, le=1000, ordered=True, strict=True
+    )
+    y_range: list[float] = bounded_list(
+        lambda: [-2.0, 2.0], length=2, ge=-1000, le=1000, ordered=True, strict=True
+    )
 
 
 @dataclass
@@ -261,19 +360,27 @@ class TerrainConfig:
     """
 
     name: str = "mid"
-    seed: int = 0
+    seed: int = bounded(0, ge=0, le=MAX_SEED)
     file: str | None = None
-    file_cell_size: float = 0.05
-    file_height_scale: float = 1.0
-    length: float = 16.0
-    width: float = 4.0
-    x_start: float = -1.0
-    cell_size: float = 0.05
-    max_block_height: list[float] = field(default_factory=lambda: [0.07, 0.10])
-    min_block_distance: list[float] = field(default_factory=lambda: [0.3, 1.0])
-    block_size: list[float] = field(default_factory=lambda: [0.1, 1.0])
-    block_height_fraction: list[float] = field(default_factory=lambda: [0.25, 1.0])
-    start_clearance: float = 0.6
+    file_cell_size: float = bounded(0.05, gt=0, le=10)
+    file_height_scale: float = bounded(1.0, gt=0, le=1000)
+    length: float = bounded(16.0, gt=0, le=1000)
+    width: float = bounded(4.0, gt=0, le=1000)
+    x_start: float = bounded(-1.0, ge=-1000, le=1000)
+    cell_size: float = bounded(0.05, ge=0.005, le=10)
+    max_block_height: list[float] = bounded_list(
+        lambda: [0.07, 0.10], length=2, ge=0, le=2, ordered=True
+    )
+    min_block_distance: list[float] = bounded_list(
+        lambda: [0.3, 1.0], length=2, ge=0.05, le=50, ordered=True
+    )
+    block_size: list[float] = bounded_list(
+        lambda: [0.1, 1.0], length=2, ge=0.01, le=20, ordered=True
+    )
+    block_height_fraction: list[float] = bounded_list(
+        lambda: [0.25, 1.0], length=2, ge=0, le=1, ordered=True
+    )
+    start_clearance: float = bounded(0.6, ge=0, le=100)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
 
 
@@ -287,9 +394,9 @@ class PerturbationConfig:
         joint: every joint's start angle (rad).
     """
 
-    position: float = 0.05
-    yaw: float = math.pi / 8
-    joint: float = math.pi / 8
+    position: float = bounded(0.05, ge=0, le=1)
+    yaw: float = bounded(math.pi / 8, ge=0, le=math.pi)
+    joint: float = bounded(math.pi / 8, ge=0, le=math.pi)
 
 
 @dataclass
@@ -316,21 +423,21 @@ class SimConfig:
         perturbation: initial state perturbation.
     """
 
-    control_steps: int = 150
-    control_dt: float = 1.0 / 12.0
-    physics_substeps: int = 10
-    solver_iterations: int = 10
-    settle_steps: int = 6
+    control_steps: int = bounded(150, ge=1, le=100_000)
+    control_dt: float = bounded(1.0 / 12.0, gt=0, le=1)
+    physics_substeps: int = bounded(10, ge=1, le=1000)
+    solver_iterations: int = bounded(10, ge=1, le=1000)
+    settle_steps: int = bounded(6, ge=0, le=10_000)
     collision: Collision = Collision.boxes
-    ground_friction: float = 0.8
-    block_friction: float = 0.7
-    position_gain: float = 0.3
-    velocity_gain: float = 1.0
-    flip_cos: float = 0.0
-    max_speed: float = 5.0
+    ground_friction: float = bounded(0.8, ge=0, le=10)
+    block_friction: float = bounded(0.7, ge=0, le=10)
+    position_gain: float = bounded(0.3, ge=0, le=1000)
+    velocity_gain: float = bounded(1.0, ge=0, le=1000)
+    flip_cos: float = bounded(0.0, ge=-1, le=2)
+    max_speed: float = bounded(5.0, gt=0, le=1000)
     on_failure: FailurePolicy = FailurePolicy.score
-    failure_retries: int = 2
-    trials: int = 3
+    failure_retries: int = bounded(2, ge=0, le=100)
+    trials: int = bounded(3, ge=1, le=1000)
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
 
 
@@ -357,19 +464,19 @@ class ControllerConfig:
     """
 
     name: str = "scripted"
-    gait_frequency: float = 1.25
-    duty_factor: float = 0.5
-    stride_amplitude: float = 0.45
-    stance_radius: float = 0.30
-    stance_depth: float = 0.23
-    lift_height: float = 0.20
-    wheel_speed: float = 14.0
-    wheel_turn_gain: float = 0.5
-    stride_turn_gain: float = 0.8
-    leg_splay: float = 0.5
-    lateral_gain: float = 0.5
-    max_heading: float = 0.6
-    yaw_gain: float = 1.5
+    gait_frequency: float = bounded(1.25, gt=0, le=20)
+    duty_factor: float = bounded(0.5, gt=0, lt=1)
+    stride_amplitude: float = bounded(0.45, ge=0, le=math.pi)
+    stance_radius: float = bounded(0.30, ge=0, le=5)
+    stance_depth: float = bounded(0.23, ge=0, le=5)
+    lift_height: float = bounded(0.20, ge=0, le=5)
+    wheel_speed: float = bounded(14.0, ge=-1000, le=1000)
+    wheel_turn_gain: float = bounded(0.5, ge=0, le=100)
+    stride_turn_gain: float = bounded(0.8, ge=0, le=100)
+    leg_splay: float = bounded(0.5, ge=0, le=1)
+    lateral_gain: float = bounded(0.5, ge=-100, le=100)
+    max_heading: float = bounded(0.6, ge=0, le=math.pi)
+    yaw_gain: float = bounded(1.5, ge=-100, le=100)
 
 
 @dataclass
@@ -393,21 +500,21 @@ class DQNConfig:
         temperature_decay_fraction: fraction of training over which it falls linearly.
     """
 
-    conv_channels: list[int] = field(default_factory=lambda: [8, 16])
-    kernel_size: int = 3
-    hidden_sizes: list[int] = field(default_factory=lambda: [128, 128])
-    height_scale: float = 0.1
-    lr: float = 1e-3
-    batch_size: int = 128
-    updates_per_episode: int = 1
-    target_update_interval: int = 100
-    polyak_tau: float = 0.0
-    huber_delta: float = 1.0
-    grad_clip: float = 10.0
+    conv_channels: list[int] = bounded_list(lambda: [8, 16], ge=1, le=1024)
+    kernel_size: int = bounded(3, ge=1, le=15)
+    hidden_sizes: list[int] = bounded_list(lambda: [128, 128], ge=1, le=16384)
+    height_scale: float = bounded(0.1, gt=0, le=100)
+    lr: float = bounded(1e-3, gt=0, le=1)
+    batch_size: int = bounded(128, ge=1, le=65536)
+    updates_per_episode: int = bounded(1, ge=1, le=10_000)
+    target_update_interval: int = bounded(100, ge=0)
+    polyak_tau: float = bounded(0.0, ge=0, le=1)
+    huber_delta: float = bounded(1.0, gt=0, le=1000)
+    grad_clip: float = bounded(10.0, gt=0, le=10**6)
     double_q: bool = True
-    temperature_start: float = 10.0
-    temperature_end: float = 2.0
-    temperature_decay_fraction: float = 0.8
+    temperature_start: float = bounded(10.0, gt=0, le=10**6)
+    temperature_end: float = bounded(2.0, gt=0, le=10**6)
+    temperature_decay_fraction: float = bounded(0.8, ge=0, le=1)
 
 
 @dataclass
@@ -421,10 +528,10 @@ class ReplayConfig:
         epsilon: added to |TD error| so no transition starves.
     """
 
-    capacity: int = 15000
-    alpha: float = 0.6
-    beta_start: float = 0.4
-    epsilon: float = 1e-3
+    capacity: int = bounded(15000, ge=1, le=10**7)
+    alpha: float = bounded(0.6, ge=0, le=10)
+    beta_start: float = bounded(0.4, ge=0, le=1)
+    epsilon: float = bounded(1e-3, gt=0, le=1)
 
 
 @dataclass
@@ -437,23 +544,24 @@ class TrainConfig:
         in_flight_per_actor: evaluations queued per rollout actor (keeps actors busy).
         log_interval: episodes between metric points.
         checkpoint_interval: episodes between checkpoints (metrics are flushed with them).
-        eval_interval: episodes between greedy evaluations on fixed held-out courses.
-        eval_terrains: number of those courses.
+        eval_interval: episodes between validation rounds (the greedy design on fixed
+            held-out courses, simulated: ``eval/greedy_distance``).
+        eval_terrains: number of those validation courses (0: no validation).
         checkpoint_dir: folder for checkpoints (one subfolder per run).
         course_pool: if > 0, episodes cycle through this many fixed courses instead of a
             new one each (the learning check trains on a small fixed set).
         terrain: the training distribution of courses (a terrain preset).
     """
 
-    episodes: int = 5000
-    learning_starts: int = 100
-    in_flight_per_actor: int = 2
-    log_interval: int = 10
-    checkpoint_interval: int = 250
-    eval_interval: int = 500
-    eval_terrains: int = 4
+    episodes: int = bounded(5000, ge=1)
+    learning_starts: int = bounded(100, ge=0)
+    in_flight_per_actor: int = bounded(2, ge=1, le=1000)
+    log_interval: int = bounded(10, ge=1)
+    checkpoint_interval: int = bounded(250, ge=1)
+    eval_interval: int = bounded(500, ge=1)
+    eval_terrains: int = bounded(4, ge=0, le=1000)
     checkpoint_dir: str = "checkpoints"
-    course_pool: int = 0
+    course_pool: int = bounded(0, ge=0)
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
 
 
@@ -474,9 +582,9 @@ class RayConfig:
     """
 
     address: str | None = None
-    num_cpus: int | None = None
-    num_actors: int | None = None
-    max_restarts: int = -1
+    num_cpus: int | None = bounded(None, ge=1)
+    num_actors: int | None = bounded(None, ge=1)
+    max_restarts: int = bounded(-1, ge=-1, le=10**6)
     node_ip_address: str | None = None
 
 
@@ -496,7 +604,7 @@ class LoggerConfig:
     name: LoggerName = LoggerName.mlflow
     tracking_uri: str | None = None
     experiment_name: str = "designrl"
-    retry_s: float = 120.0
+    retry_s: float = bounded(120.0, ge=0, le=86_400)
 
 
 @dataclass
@@ -514,10 +622,10 @@ class EvaluationConfig:
     """
 
     classes: list[str] = field(default_factory=lambda: ["low", "mid", "high"])
-    terrains_per_class: int = 20
-    train_terrains: int = 10
-    trials: int = 3
-    hand_rule_height: float = 0.06
+    terrains_per_class: int = bounded(20, ge=1, le=10_000)
+    train_terrains: int = bounded(10, ge=0, le=10_000)
+    trials: int = bounded(3, ge=1, le=1000)
+    hand_rule_height: float = bounded(0.06, ge=0, le=2)
     output_dir: str = "evaluation"
     gifs: bool = True
 
@@ -546,9 +654,9 @@ class SoakConfig:
         sample_interval_s: how often the learner's and actors' memory is sampled.
     """
 
-    minutes: float = 10.0
-    kill_interval_s: float = 60.0
-    sample_interval_s: float = 10.0
+    minutes: float = bounded(10.0, gt=0)
+    kill_interval_s: float = bounded(60.0, gt=0)
+    sample_interval_s: float = bounded(10.0, gt=0)
 
 
 @dataclass
@@ -574,18 +682,22 @@ class ExploreConfig:
     """
 
     host: str = "127.0.0.1"
-    port: int | None = None
-    height_range: list[float] = field(default_factory=lambda: [0.0, 0.2])
-    density_range: list[float] = field(default_factory=lambda: [0.3, 8.0])
-    height: float = 0.03
-    density: float = 2.0
-    samples: int = 100
-    shown: int = 10
-    trials: int = 3
-    speed: float = 1.0
-    frame_size: list[int] = field(default_factory=lambda: [320, 240])
-    max_upload_mb: float = 32.0
-    max_seconds: float | None = None
+    port: int | None = bounded(None, ge=0, le=65535)
+    height_range: list[float] = bounded_list(
+        lambda: [0.0, 0.2], length=2, ge=0, le=2, ordered=True, strict=True
+    )
+    density_range: list[float] = bounded_list(
+        lambda: [0.3, 8.0], length=2, ge=0.01, le=100, ordered=True, strict=True
+    )
+    height: float = bounded(0.03, ge=0, le=2)
+    density: float = bounded(2.0, ge=0.01, le=100)
+    samples: int = bounded(100, ge=1, le=100_000)
+    shown: int = bounded(10, ge=1, le=1000)
+    trials: int = bounded(3, ge=1, le=100)
+    speed: float = bounded(1.0, ge=0.1, le=20)
+    frame_size: list[int] = bounded_list(lambda: [320, 240], length=2, ge=16, le=1920)
+    max_upload_mb: float = bounded(32.0, gt=0, le=1024)
+    max_seconds: float | None = bounded(None, gt=0, le=10**7)
 
 
 @dataclass
@@ -595,7 +707,7 @@ class AppConfig:
     Attributes:
         design: the design to simulate (``simulate``), as module letters front to back.
         output: ``table`` for people, ``json`` for programs.
-        seed: seed of trial perturbations.
+        seed: the run seed: trial perturbations, training courses, network initialisation.
         trials: trials per design (``null``: ``sim.trials``).
         plot: ``rank`` also writes a PNG of the ranking and the height map here.
         experiment_name: set by the ``experiment`` preset; recorded with every run.
@@ -626,18 +738,62 @@ class AppConfig:
     experiment_name: str = "default"
     resume: str | None = None
     checkpoint: str | None = None
-    k: int = 5
-    samples: int = 100
+    k: int = bounded(5, ge=1)  # at most the number of valid designs: checked by select
+    samples: int = bounded(100, ge=1, le=100_000)
     mode: SelectMode = SelectMode.sample
     render: RenderFormat | None = None
     render_file: str | None = None
     design: str = "lwl"
     output: Output = Output.table
-    seed: int = 0
-    trials: int | None = None
+    seed: int = bounded(0, ge=0, le=MAX_SEED)
+    trials: int | None = bounded(None, ge=1, le=1000)
     plot: str | None = None
     gui: Gui = Gui.browser
 
     def trials_per_design(self) -> int:
         """``trials`` when given on the command line, else the simulator's default."""
         return self.trials if self.trials is not None else self.sim.trials
+
+
+def cross_field_problems(config: AppConfig) -> list[str]:
+    """The rules that tie fields together, each broken one as ``key=value: why``."""
+    problems = []
+    train, dqn, replay, explore = config.train, config.dqn, config.replay, config.explore
+    if train.learning_starts > train.episodes:
+        problems.append(
+            f"train.learning_starts={train.learning_starts}: must be at most train.episodes="
+            f"{train.episodes} (the run would never learn)"
+        )
+    if dqn.batch_size > replay.capacity:
+        problems.append(
+            f"dqn.batch_size={dqn.batch_size}: must be at most replay.capacity={replay.capacity}"
+        )
+    if dqn.target_update_interval < 1 and not 0 < dqn.polyak_tau <= 1:
+        problems.append(
+            f"dqn.target_update_interval={dqn.target_update_interval}: set it >= 1, or "
+            f"dqn.polyak_tau in (0, 1] (it is {dqn.polyak_tau})"
+        )
+    for name, terrain in (("terrain", config.terrain), ("train.terrain", train.terrain)):
+        cells = (terrain.length / terrain.cell_size) * (terrain.width / terrain.cell_size)
+        if terrain.file is None and cells > MAX_TERRAIN_CELLS:
+            problems.append(
+                f"{name}.cell_size={terrain.cell_size}: a {terrain.length} x {terrain.width} m "
+                f"course would have {cells:.0f} cells, over the limit of {MAX_TERRAIN_CELLS}"
+            )
+        if terrain.file is None and not terrain.x_start < 0 < terrain.x_start + terrain.length:
+            problems.append(
+                f"{name}.x_start={terrain.x_start}: the course [{terrain.x_start}, "
+                f"{terrain.x_start + terrain.length}] m must contain the start x=0"
+            )
+    low, high = explore.height_range
+    if not low <= explore.height <= high:
+        problems.append(f"explore.height={explore.height}: must lie in {explore.height_range}")
+    if len(explore.frame_size) == 2 and explore.frame_size[1] > 1080:
+        problems.append(
+            f"explore.frame_size={explore.frame_size}: expected [width, height] within "
+            "16-1920 x 16-1080 pixels"
+        )
+    low, high = explore.density_range
+    if not low <= explore.density <= high:
+        problems.append(f"explore.density={explore.density}: must lie in {explore.density_range}")
+    return problems

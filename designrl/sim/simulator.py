@@ -25,6 +25,7 @@ with quiet_c_output():
     from pybullet_utils.bullet_client import BulletClient
 
 from designrl.config.schema import Collision, FailurePolicy, RobotConfig, SimConfig
+from designrl.config.validation import field_problems
 from designrl.sim.control import BodyState, Controller, JointCommands
 from designrl.sim.design import Design, DesignSpace
 from designrl.sim.robot import RobotDescription, describe_robot
@@ -44,14 +45,11 @@ BOXES_PER_BODY = 16
 
 
 def check_sim_config(sim: SimConfig) -> None:
-    """Refuse simulator settings that cannot run, naming the value (ValueError)."""
-    if sim.control_steps < 1 or sim.physics_substeps < 1 or sim.control_dt <= 0:
-        raise ValueError("sim.control_steps, physics_substeps and control_dt must be positive")
-    if sim.failure_retries < 0 or sim.max_speed <= 0:
-        raise ValueError(
-            f"sim.failure_retries={sim.failure_retries} must be >= 0 and sim.max_speed="
-            f"{sim.max_speed} > 0"
-        )
+    """Refuse simulator settings outside the ranges the schema declares (``ValueError``
+    naming the value): a simulator built in Python, not from a composed config, gets the
+    same check as the command line."""
+    for problem in field_problems(sim, "sim."):
+        raise ValueError(problem)
 
 
 @dataclass(frozen=True)

@@ -53,10 +53,12 @@ def _summary(cls: type) -> str:
 
 
 def _table(rows: list[Any]) -> list[str]:
-    lines = ["| key | type | default | doc |", "| --- | --- | --- | --- |"]
+    lines = ["| key | type | default | allowed | doc |", "| --- | --- | --- | --- | --- |"]
     for row in rows:
+        allowed = _doc(row.allowed) if row.allowed else ""
         lines.append(
-            f"| {_code(row.key)} | {_code(row.type)} | {_default(row.default)} | {_doc(row.doc)} |"
+            f"| {_code(row.key)} | {_code(row.type)} | {_default(row.default)} | {allowed} "
+            f"| {_doc(row.doc)} |"
         )
     return lines
 

@@ -162,7 +162,7 @@ def test_a_retried_trial_that_succeeds_is_not_failed(short_simulator: Simulator)
 def test_bad_failure_policies_are_refused() -> None:
     for override, message in (
         ("sim.on_failure=ignore", "sim.on_failure='ignore': allowed: score, retry"),
-        ("sim.failure_retries=-1", "sim.failure_retries=-1 must be >= 0"),
+        ("sim.failure_retries=-1", "sim.failure_retries=-1: must be between 0 and 100"),
     ):
         with pytest.raises(ValueError, match=None) as caught:
             config = load_config([override])

@@ -44,7 +44,8 @@ class CrashingPool(LocalPool):
 
 
 def _trainer(tmp_path: Path, episodes: int, pool=None) -> Trainer:  # type: ignore[no-untyped-def]
-    config = load_config([*TINY, f"train.episodes={episodes}"])
+    learning_starts = f"train.learning_starts={min(4, episodes)}"  # at most the episodes
+    config = load_config([*TINY, f"train.episodes={episodes}", learning_starts])
     space = make_design_space(config)
     checkpoint = tmp_path / "run" / "checkpoint.pt"
     return make_trainer(config, space, pool or LocalPool(config), checkpoint)

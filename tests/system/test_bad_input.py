@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.servers import clean_env
+from tests.system.servers import clean_env
 
 # (name, arguments, text the one line must contain). Files named here are made by `_files`.
 CASES = [
@@ -50,7 +50,7 @@ CASES = [
     ("truncated checkpoint", ["select", "checkpoint=truncated.pt"], "truncated.pt"),
     ("pickled checkpoint", ["select", "checkpoint=pickled.pt"], "pickled.pt"),
     ("other design space", ["select", "design_space=asymmetric"], "design space"),
-    ("k zero", ["select", "k=0"], "k=0: must be between 1 and 12"),
+    ("k zero", ["select", "k=0"], "k=0: must be at least 1"),
     ("k too big", ["select", "k=13"], "k=13: must be between 1 and 12"),
     ("samples zero", ["select", "samples=0"], "samples=0: must be between 1 and 100000"),
     ("select mode", ["select", "mode=greedy"], "mode='greedy': allowed: sample, exhaustive"),

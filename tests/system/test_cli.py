@@ -210,6 +210,7 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
             "experiment=quick",
             "logger=none",
             "train.episodes=2",
+            "train.learning_starts=2",
             "sim.control_steps=4",
             "train.eval_terrains=0",
         ]
@@ -235,7 +236,7 @@ SELECT_BAD_INPUTS = [
     (["checkpoint={evil}"], "refused"),
     (["checkpoint={ckpt}", "design_space=asymmetric"], "trained for design space 'symmetric'"),
     (["checkpoint={ckpt}", "terrain.observation.shape=[40,20]"], "observation grid"),
-    (["checkpoint={ckpt}", "k=0"], "k=0: must be between 1 and 12"),
+    (["checkpoint={ckpt}", "k=0"], "k=0: must be at least 1"),
     (["checkpoint={ckpt}", "k=13"], "k=13"),
     (["checkpoint={ckpt}", "samples=0"], "samples=0"),
     (["checkpoint={ckpt}", "mode=greedy"], "mode='greedy': allowed: sample, exhaustive"),

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from designrl.apps.explorer.app import serve
-from designrl.apps.explorer.controls import check_explore_config
 from designrl.apps.explorer.desktop import check_display, run_desktop
 from designrl.apps.explorer.session import ExplorerSession
 from designrl.config.loading import load_config
@@ -17,7 +16,6 @@ from designrl.sim.factory import make_design_space
 
 def run(overrides: Sequence[str]) -> int:
     config = load_config(overrides)
-    check_explore_config(config.explore)
     space = make_design_space(config)
     if config.gui is Gui.pybullet:
         check_display()  # before loading anything: PyBullet exits the process without one

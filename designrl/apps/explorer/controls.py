@@ -34,44 +34,6 @@ def density_for(spacing: float) -> float:
     return DISC_PACKING / spacing**2
 
 
-def check_explore_config(config: ExploreConfig) -> None:
-    """Refuse slider ranges and settings the explorer cannot use, before anything starts."""
-    for name, values, low, high in (
-        ("height_range", config.height_range, 0.0, 2.0),
-        ("density_range", config.density_range, 0.01, 100.0),
-    ):
-        if len(values) != 2 or not low <= values[0] < values[1] <= high:
-            raise UsageError(
-                f"explore.{name}={values}: expected [low, high] with {low} <= low < high <= {high}"
-            )
-    if not config.height_range[0] <= config.height <= config.height_range[1]:
-        raise UsageError(f"explore.height={config.height}: must lie in {config.height_range}")
-    if not config.density_range[0] <= config.density <= config.density_range[1]:
-        raise UsageError(f"explore.density={config.density}: must lie in {config.density_range}")
-    if config.port is not None and not 0 <= config.port <= 65535:
-        raise UsageError(f"explore.port={config.port}: must be between 0 and 65535 (0: any)")
-    checks = (
-        ("samples", config.samples, 1, 100_000),
-        ("shown", config.shown, 1, 1000),
-        ("trials", config.trials, 1, 100),
-    )
-    for name, value, low, high in checks:
-        if not low <= value <= high:
-            raise UsageError(f"explore.{name}={value}: must be between {low} and {high}")
-    if not 0.1 <= config.speed <= 20:
-        raise UsageError(f"explore.speed={config.speed}: must be between 0.1 and 20")
-    width, height = [*config.frame_size, 0, 0][:2]
-    if len(config.frame_size) != 2 or not (16 <= width <= 1920 and 16 <= height <= 1080):
-        raise UsageError(
-            f"explore.frame_size={config.frame_size}: expected [width, height] within "
-            "16-1920 x 16-1080 pixels"
-        )
-    if not 0 < config.max_upload_mb <= 1024:
-        raise UsageError(f"explore.max_upload_mb={config.max_upload_mb}: must be in (0, 1024]")
-    if config.max_seconds is not None and config.max_seconds <= 0:
-        raise UsageError(f"explore.max_seconds={config.max_seconds}: must be positive or null")
-
-
 def _number(payload: dict[str, Any], key: str) -> float:
     if key not in payload:
         raise UsageError(f"{key}: missing")
