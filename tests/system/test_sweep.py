@@ -12,7 +12,8 @@ from typing import Any
 
 import pytest
 
-from designrl.apps.sweep import JobRecord, JobStatus, best_job, summary_tables, validate_sweep
+from designrl.apps.sweep.plan import validate_sweep
+from designrl.apps.sweep.records import JobRecord, JobStatus, best_job, summary_tables
 from designrl.errors import UsageError
 from tests.system.servers import run_designrl
 

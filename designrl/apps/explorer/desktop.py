@@ -18,8 +18,8 @@ import time
 from collections.abc import Callable
 
 from designrl.apps.explorer.controls import TerrainControls
-from designrl.apps.explorer.live import Pacer
 from designrl.apps.explorer.session import ExplorerSession
+from designrl.apps.explorer.worker import Pacer
 from designrl.errors import UsageError
 from designrl.sim.factory import make_simulator
 from designrl.sim.simulator import Simulator, pybullet
