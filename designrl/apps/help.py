@@ -133,6 +133,7 @@ BENCHMARK_HELP: dict[str, str] = {
     "select": "selection latency against exhaustive simulation of the same terrain",
     "soak": "train while a random actor is SIGKILLed every minute; episodes lost, memory",
     "explore": "slider release to ranking on screen in headless Chromium, live-view frame rate",
+    "replay": "sample and priority-update latency and memory at 10^6 transitions, vs TorchRL's",
 }
 
 

@@ -155,9 +155,7 @@ def bench_soak(config: AppConfig) -> dict[str, Any]:
     # a run shorter than two minutes measures its second half.
     after_s = min(60.0, soak.minutes * 30.0)
     growth = _growth(chaos.samples, after_s)
-    replay_mb = float(
-        replay.count * (replay.terrain[0].nbytes + 2 * replay.state[0].nbytes + 16) / MB
-    )
+    replay_mb = float(replay.nbytes / MB)
     return {
         "minutes": soak.minutes,
         "kill_interval_s": soak.kill_interval_s,

@@ -9,6 +9,7 @@ from typing import Any
 from designrl.apps.bench.explorer import bench_explore
 from designrl.apps.bench.learning import bench_learning
 from designrl.apps.bench.pipeline import bench_pipeline
+from designrl.apps.bench.replay import bench_replay
 from designrl.apps.bench.selection import bench_select
 from designrl.apps.bench.simulator import bench_sim
 from designrl.apps.bench.soak import bench_soak
@@ -24,6 +25,7 @@ BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
     "select": bench_select,
     "soak": bench_soak,
     "explore": bench_explore,
+    "replay": bench_replay,
 }
 
 
