@@ -4,18 +4,28 @@ RUNNING."""
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from designrl.config.loading import to_dict, to_yaml
 from designrl.config.schema import AppConfig, LoggerName
 from designrl.errors import ServiceError, UsageError
 from designrl.rl.builder import make_q_network, make_rollout_pool, make_trainer
-from designrl.rl.checkpoint import load_checkpoint
+from designrl.rl.checkpoint import (
+    RUN_ID,
+    check_training_checkpoint,
+    check_weights,
+    entry,
+    load_checkpoint,
+)
 from designrl.rl.trainer import CHECKPOINT_NAME, TrainSummary
+from designrl.runtime.files import exclusive_lock
 from designrl.runtime.tracking import (
     MlflowTracker,
     NullTracker,
@@ -57,10 +67,13 @@ def run_name(config: AppConfig, sweep: SweepMembership | None = None) -> str:
 
 
 def _resume_source(config: AppConfig, workdir: Path) -> tuple[Path, str | None]:
-    """A checkpoint path, or the latest checkpoint of an MLflow run id."""
+    """A checkpoint path, or the latest checkpoint of an MLflow run id.
+
+    Anything at the path (a directory, a FIFO, a device, a symlink) is a checkpoint path,
+    refused by ``load_checkpoint``'s file rules; only a name that is not there is a run."""
     assert config.resume is not None
     path = Path(config.resume).expanduser()
-    if path.is_file():
+    if os.path.lexists(path):
         return path, None
     if path.suffix == ".pt" or "/" in config.resume:
         raise UsageError(f"resume={config.resume!r}: no such checkpoint file")
@@ -69,23 +82,77 @@ def _resume_source(config: AppConfig, workdir: Path) -> tuple[Path, str | None]:
     return download_checkpoint(config.logger, config.resume, workdir), config.resume
 
 
+def _check_resumable(
+    payload: dict[str, Any], path: Path, config: AppConfig, space: DesignSpace
+) -> None:
+    """Refuse, before a tracking run or Ray starts (so a resumed MLflow run is not marked
+    FAILED for it), a checkpoint that is no training checkpoint (the reference network,
+    say) or whose design space or network is not this config's; the trainer checks the
+    rest when it loads it."""
+    source = f"checkpoint {path}"
+    check_training_checkpoint(payload, source)
+    slots = entry(payload, "design_space.slots", list, source)
+    modules = entry(payload, "design_space.modules", list, source)
+    mine = [s.name for s in space.slots], list(space.modules)
+    if (slots, modules) != mine:
+        raise UsageError(
+            f"{source}: design space {payload['design_space'].get('name')!r} (slots {slots}, "
+            f"modules {modules}) does not match this config's {space.name!r} (slots "
+            f"{mine[0]}, modules {mine[1]})"
+        )
+    expected = make_q_network(config, space).state_dict()
+    check_weights(
+        entry(payload, "learner.online", dict, source), expected, "learner.online", source
+    )
+
+
+def _remove_if_empty(folder: Path) -> None:
+    """A fresh run's folder that never got a checkpoint (the run failed first) goes."""
+    with contextlib.suppress(OSError):
+        folder.rmdir()
+
+
 def train(
     config: AppConfig, progress: bool = True, sweep: SweepMembership | None = None
 ) -> TrainSummary:
-    """Train with the configured pool and tracker; returns the run's summary."""
+    """Train with the configured pool and tracker; returns the run's summary.
+
+    One writer per run: the checkpoint being written is locked (``<checkpoint>.lock``,
+    held until the process ends), and so are a resumed checkpoint file and a resumed
+    MLflow run, so a second ``train resume=`` of the same checkpoint or run is refused in
+    one line while the first runs."""
     space = make_design_space(config)
     name = run_name(config, sweep)
-    with tempfile.TemporaryDirectory(prefix="designrl-resume-") as workdir:
+    with (
+        tempfile.TemporaryDirectory(prefix="designrl-resume-") as workdir,
+        contextlib.ExitStack() as locks,
+    ):
         resume_path: Path | None = None
         resume_run: str | None = None
+        locked: set[Path] = set()
+        checkpoint_dir = Path(config.train.checkpoint_dir).resolve()
         if config.resume:
             resume_path, resume_run = _resume_source(config, Path(workdir))
-            saved_run = load_checkpoint(resume_path).get("run_id")
+            payload = load_checkpoint(resume_path)
+            _check_resumable(payload, resume_path, config, space)
+            saved_run = payload.get("run_id")
+            del payload  # the trainer loads it again; not held twice for the whole run
             resume_run = resume_run or (str(saved_run) if saved_run else None)
+            if resume_run is not None:
+                # The run goes on in a new folder: the run is what two resumes must not share
+                # (the lock lives in train.checkpoint_dir, so runs started from one folder
+                # see each other).
+                if not RUN_ID.fullmatch(resume_run):  # it names the lock file
+                    raise UsageError(f"resume={resume_run!r}: not an MLflow run id")
+                run_lock = checkpoint_dir / f"mlflow-run-{resume_run}"
+                locks.enter_context(exclusive_lock(run_lock, f"MLflow run {resume_run}"))
+            else:  # the checkpoint itself is written on: no other run may resume it now
+                locks.enter_context(exclusive_lock(resume_path, f"checkpoint {resume_path}"))
+                locked.add(resume_path.resolve())
         checkpoint_path = (
             resume_path
             if resume_path is not None and resume_run is None
-            else Path(config.train.checkpoint_dir).resolve() / name / CHECKPOINT_NAME
+            else checkpoint_dir / name / CHECKPOINT_NAME
         )
         tracker: Tracker = NullTracker()
         if config.logger.name is LoggerName.mlflow:
@@ -103,6 +170,13 @@ def train(
                 resume_run_id=resume_run,
             )
         try:
+            if checkpoint_path.resolve() not in locked:
+                # A fresh folder: taken after the tracking run starts, so a store that is
+                # not there leaves no folder behind.
+                locks.callback(_remove_if_empty, checkpoint_path.parent)
+                locks.enter_context(
+                    exclusive_lock(checkpoint_path, f"checkpoint {checkpoint_path}")
+                )
             summary = _train_with_ray(
                 config, space, checkpoint_path, tracker, resume_path, progress
             )

@@ -12,6 +12,7 @@ replay exactly once, then the learner takes ``updates_per_episode`` optimizer st
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import time
 from collections import deque
@@ -25,8 +26,15 @@ import torch
 from tqdm import tqdm
 
 from designrl.config.schema import DQNConfig, ObservationConfig, ReplayConfig, TrainConfig
-from designrl.errors import UsageError
-from designrl.rl.checkpoint import load_checkpoint, save_checkpoint
+from designrl.errors import ServiceError, UsageError, first_line
+from designrl.rl.checkpoint import (
+    ANY,
+    check_like,
+    check_optimizer_state,
+    load_checkpoint,
+    save_checkpoint,
+    to_safe,
+)
 from designrl.rl.episodes import (
     EpisodeKind,
     EpisodePool,
@@ -38,6 +46,7 @@ from designrl.rl.learner import DQNLearner, LinearSchedule
 from designrl.rl.network import QNetwork
 from designrl.rl.policy import choose_design
 from designrl.rl.replay import PrioritizedReplay, Transition
+from designrl.rl.resume_checks import check_compatible, check_progress
 from designrl.rl.validation import INVALID_REWARD, Validator
 from designrl.runtime.tracking import NullTracker, Tracker
 from designrl.sim.design import DesignSpace
@@ -141,6 +150,8 @@ class Trainer:
         self.clock = clock
         self.progress = progress
         self.checkpoint_path = checkpoint_path
+        # The episode count of the last checkpoint written or resumed from (None: none yet).
+        self.saved_episodes: int | None = None
         torch.manual_seed(seed)
         # The learner shares the machine with the actors: one intra-op thread. Denormal
         # floats from trained weights make CPU inference crawl (measured by the authors'
@@ -328,38 +339,81 @@ class Trainer:
     def save(self) -> None:
         """Flush metrics first, then checkpoint: the store never holds steps the checkpoint
         does not know about, so a resume logs each step once. Metrics the store did not take
-        (a tracking server that is away) go into the checkpoint, so none is lost."""
+        (a tracking server that is away) go into the checkpoint, so none is lost.
+
+        A checkpoint that cannot be written (a full disk, a file-size limit, an I/O error)
+        ends the run with ``ServiceError`` naming the last good checkpoint, which the atomic
+        write left as it was. The run stops rather than training on: every episode after
+        the last good checkpoint is at risk from then on, the final checkpoint (the run's
+        result) could not be written either, and stopping costs at most one checkpoint
+        interval, which ``resume=`` recovers once there is space again."""
         self.tracker.flush()
         state = self.state_dict()
         state["unlogged_metrics"] = self.tracker.unlogged_metrics()
-        save_checkpoint(state, self.checkpoint_path)
+        try:
+            save_checkpoint(state, self.checkpoint_path)
+        except OSError as error:
+            code = errno.errorcode.get(error.errno or 0, str(error.errno))
+            reason = f"{error.strerror or first_line(error)}, {code}"
+            if self.saved_episodes is None or not self.checkpoint_path.is_file():
+                kept = f"no earlier checkpoint of this run to keep at {self.checkpoint_path}"
+            else:
+                kept = (
+                    f"kept the last good checkpoint {self.checkpoint_path} (episode "
+                    f"{self.saved_episodes}): free space, then continue with designrl train "
+                    f"resume={self.checkpoint_path}"
+                )
+            raise ServiceError(
+                f"could not write the checkpoint at episode {self.completed} ({reason}); {kept}"
+            ) from None
+        self.saved_episodes = self.completed
         self.tracker.log_artifact(self.checkpoint_path, "checkpoints")
 
     def load(self, path: Path) -> None:
+        """Resume from a checkpoint this trainer could have written; anything else (another
+        design space or grid, a missing key, a wrong type, shape or dtype, NaN weights,
+        counts that disagree) is refused in one line (``UsageError``), checked before any
+        of it is used."""
         state = load_checkpoint(path)
-        mine = [s.name for s in self.space.slots], list(self.space.modules)
-        theirs = state["design_space"]["slots"], state["design_space"]["modules"]
-        if tuple(mine) != tuple(theirs):
+        source = f"checkpoint {path}"
+        check_compatible(state, self.space, self.train.terrain.observation, source)
+        template = to_safe(self.state_dict())
+        template["design_space"] = ANY  # checked above, with a message that says why
+        template["learner"]["optimizer"] = ANY  # checked against the optimizer below
+        for key, value in template["replay"].items():
+            if isinstance(value, torch.Tensor):
+                template["replay"][key] = value[:0]  # rows: any number (checked below)
+        template["completed_ids"] = template["completed_ids"][:0]
+        template["pending"] = []
+        check_like(state, template, "", source)
+        check_optimizer_state(
+            state["learner"]["optimizer"], self.learner.optimizer, "learner.optimizer", source
+        )
+        check_progress(state, self.space, self.replay.capacity, source)
+        try:
+            self.learner.load_state_dict(state["learner"])
+            self.replay.load_state_dict(state["replay"])
+            counters = state["counters"]
+            self.completed = int(counters["completed"])
+            self.next_episode_id = int(counters["next_episode_id"])
+            self.duplicates = int(counters["duplicates"])
+            if self.validator is not None:
+                self.validator.round = int(counters["eval_round"])
+            self.completed_ids = {int(i) for i in state["completed_ids"].tolist()}
+            self.rng.bit_generator.state = state["rng"]
+            torch.set_rng_state(state["torch_rng"])
+        except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as error:
+            # What the checks above cannot know (a random generator's own state format):
+            # the library's reason, by type and first line.
             raise UsageError(
-                f"checkpoint {path}: design space {state['design_space']['name']!r} "
-                f"(slots {theirs[0]}, modules {theirs[1]}) does not match this config's "
-                f"{self.space.name!r} (slots {mine[0]}, modules {mine[1]})"
-            )
-        self.learner.load_state_dict(state["learner"])
-        self.replay.load_state_dict(state["replay"])
-        counters = state["counters"]
-        self.completed = int(counters["completed"])
-        self.next_episode_id = int(counters["next_episode_id"])
-        self.duplicates = int(counters["duplicates"])
-        if self.validator is not None:
-            self.validator.round = int(counters["eval_round"])
-        self.completed_ids = {int(i) for i in state["completed_ids"].tolist()}
-        self.rng.bit_generator.state = state["rng"]
-        torch.set_rng_state(state["torch_rng"])
+                f"{source}: not a checkpoint this run can resume "
+                f"({type(error).__name__}: {first_line(error)})"
+            ) from None
         self.tracker.restore_metrics(list(state.get("unlogged_metrics", [])))
+        self.saved_episodes = self.completed
         # Episodes that were out on the pool when the checkpoint was written run again.
-        for entry in state["pending"]:
-            pending = self._track(int(entry["episode_id"]), tuple(entry["actions"]))
+        for out in state["pending"]:
+            pending = self._track(int(out["episode_id"]), tuple(out["actions"]))
             self.pool.submit(pending.request)
 
     # -- the loop ------------------------------------------------------------------------

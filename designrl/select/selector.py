@@ -8,6 +8,7 @@ config the user asked for is refused rather than silently used.
 from __future__ import annotations
 
 import json
+import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,8 +22,14 @@ from designrl.config.schema import (
     ObservationConfig,
     SlotConfig,
 )
-from designrl.errors import UsageError
-from designrl.rl.checkpoint import load_checkpoint
+from designrl.errors import UsageError, first_line
+from designrl.rl.checkpoint import (
+    check_value,
+    check_weights,
+    entry,
+    int_list,
+    load_checkpoint,
+)
 from designrl.rl.network import QNetwork
 from designrl.runtime.tracking import download_checkpoint, load_logged_model
 from designrl.sim.design import DesignSpace
@@ -42,59 +49,133 @@ class TrainedSelector:
     training_terrain: dict[str, Any] | None = None
 
 
-def _space_from(recorded: dict[str, Any]) -> DesignSpace:
-    slots = [SlotConfig(s["name"], list(s["mounts"])) for s in recorded["slots"]]
-    config = DesignSpaceConfig(
-        recorded["name"],
-        list(recorded["modules"]),
-        dict(recorded["module_kinds"]),
-        recorded["empty_module"],
+def _space_from(recorded: Any, source: str = "checkpoint") -> DesignSpace:
+    """The design space a training config recorded (its ``design_space`` section)."""
+    at = "design_space"
+    if not isinstance(recorded, dict):
+        raise UsageError(f"{source}: not a usable designrl checkpoint: {at!r} is not a mapping")
+    slots = []
+    for index, slot in enumerate(entry(recorded, "slots", list, source, at)):
+        where = f"{at}.slots[{index}]"
+        mounts = entry(slot, "mounts", list, source, where)
+        if not all(isinstance(m, str) for m in mounts):
+            raise UsageError(f"{source}: not a usable designrl checkpoint: {where}.mounts {mounts}")
+        slots.append(SlotConfig(entry(slot, "name", str, source, where), list(mounts)))
+    kinds = entry(recorded, "module_kinds", dict, source, at)
+    modules = entry(recorded, "modules", list, source, at)
+    required = entry(recorded, "required", list, source, at)
+    texts = [*modules, *required, *kinds.keys(), *kinds.values()]
+    if not all(isinstance(t, str) for t in texts):
+        raise UsageError(
+            f"{source}: not a usable designrl checkpoint: 'design_space' holds non-text names"
+        )
+    space_config = DesignSpaceConfig(
+        entry(recorded, "name", str, source, at),
+        list(modules),
+        dict(kinds),
+        entry(recorded, "empty_module", str, source, at),
         slots,
-        list(recorded["required"]),
+        list(required),
     )
-    return DesignSpace.from_config(config)
+    try:
+        return DesignSpace.from_config(space_config)
+    except ValueError as error:
+        raise UsageError(f"{source}: not a usable designrl checkpoint: {error}") from None
+
+
+def _observation_from(config: dict[str, Any], source: str) -> ObservationConfig:
+    key = "train.terrain.observation"
+    shape = int_list(config, f"{key}.shape", source, length=2)
+    ranges = []
+    for name in ("x_range", "y_range"):
+        values = entry(config, f"{key}.{name}", list, source)
+        numbers = [
+            check_value(v, float, f"{key}.{name}[{i}]", source) for i, v in enumerate(values)
+        ]
+        if len(numbers) != 2 or not numbers[0] < numbers[1]:
+            raise UsageError(
+                f"{source}: not a usable designrl checkpoint: {key}.{name}={values} is not "
+                "[low, high] with low < high"
+            )
+        ranges.append(numbers)
+    if min(shape) < 1:
+        raise UsageError(f"{source}: not a usable designrl checkpoint: {key}.shape={shape}")
+    return ObservationConfig(shape=shape, x_range=ranges[0], y_range=ranges[1])
 
 
 def _selector(
-    config: dict[str, Any], weights: Any, source: str, episodes: int, run_id: str | None
+    config: Any,
+    weights: Any,
+    source: str,
+    episodes: int,
+    run_id: str | None,
+    weights_key: str = "weights",
 ) -> TrainedSelector:
-    """Rebuild the network a training config describes and load its weights."""
+    """Rebuild the network a training config describes and load its weights.
+
+    The network is first built on PyTorch's meta device (shapes, no memory), so recorded
+    layer sizes that do not match the weights are refused before anything is allocated."""
+    if not isinstance(config, dict):
+        raise UsageError(f"{source}: not a usable designrl checkpoint: its config is not a mapping")
+    observation = _observation_from(config, source)
+    space = _space_from(entry(config, "design_space", dict, source), source)
+    sizes = (
+        observation.shape,
+        space.state_size,
+        space.n_modules,
+        int_list(config, "dqn.conv_channels", source),
+        entry(config, "dqn.kernel_size", int, source),
+        int_list(config, "dqn.hidden_sizes", source),
+        entry(config, "dqn.height_scale", float, source),
+    )
     try:
-        dqn = config["dqn"]
-        observation = ObservationConfig(**config["train"]["terrain"]["observation"])
-        space = _space_from(config["design_space"])
-        network = QNetwork(
-            observation.shape,
-            space.state_size,
-            space.n_modules,
-            dqn["conv_channels"],
-            dqn["kernel_size"],
-            dqn["hidden_sizes"],
-            dqn["height_scale"],
-        )
-        network.load_state_dict(weights)
-    except (KeyError, TypeError, ValueError, RuntimeError) as error:
-        raise UsageError(f"{source}: not a designrl Q-network ({error})") from None
+        with torch.device("meta"):
+            layout = QNetwork(*sizes)
+    except (ValueError, RuntimeError, TypeError) as error:
+        raise UsageError(
+            f"{source}: not a designrl Q-network (its recorded layer sizes do not build one: "
+            f"{first_line(error)})"
+        ) from None
+    check_weights(weights, layout.state_dict(), weights_key, source)
+    network = QNetwork(*sizes)
+    network.load_state_dict(weights)
     network.eval()
     torch.set_flush_denormal(True)  # trained weights produce denormals that stall CPU math
     terrain = config["train"].get("terrain")
     return TrainedSelector(
-        network, space, observation, source, episodes, run_id, terrain if terrain else None
+        network,
+        space,
+        observation,
+        source,
+        episodes,
+        run_id,
+        terrain if isinstance(terrain, dict) and terrain else None,
     )
 
 
 def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSelector:
+    """A selector from a checkpoint file: a training checkpoint (its online network) or a
+    network-only one (the reference network); every field it uses is checked first."""
     payload = load_checkpoint(path)
+    source = source or f"checkpoint {path}"
+    text = entry(payload, "config", str, source)
     try:
-        config = json.loads(payload["config"])
-        weights = payload["learner"]["online"] if "learner" in payload else payload["network"]
-    except (KeyError, TypeError, ValueError) as error:
+        config = json.loads(text)
+    except (ValueError, RecursionError) as error:
         raise UsageError(
-            f"checkpoint {path}: not a designrl Q-network checkpoint ({error})"
+            f"{source}: not a usable designrl checkpoint: 'config' is not JSON "
+            f"({first_line(error)})"
         ) from None
-    episodes = int(payload.get("counters", {}).get("completed", payload.get("episodes", 0)))
-    run_id = str(payload.get("run_id") or "") or None
-    return _selector(config, weights, source or f"checkpoint {path}", episodes, run_id)
+    weights_key = "learner.online" if "learner" in payload else "network"
+    weights = entry(payload, weights_key, dict, source)
+    if "learner" in payload:
+        episodes = entry(payload, "counters.completed", int, source)
+    else:
+        episodes = entry(payload, "episodes", int, source) if "episodes" in payload else 0
+    run_id = payload.get("run_id")
+    if run_id is not None and not isinstance(run_id, str):
+        raise UsageError(f"{source}: not a usable designrl checkpoint: 'run_id' is not text")
+    return _selector(config, weights, source, max(episodes, 0), run_id or None, weights_key)
 
 
 def selector_from_model_uri(uri: str, logger: LoggerConfig) -> TrainedSelector:
@@ -106,12 +187,15 @@ def selector_from_model_uri(uri: str, logger: LoggerConfig) -> TrainedSelector:
 
 
 def load_selector(source: str, logger: LoggerConfig) -> TrainedSelector:
-    """From a checkpoint path, an MLflow model URI, or the latest checkpoint of a run id."""
+    """From a checkpoint path, an MLflow model URI, or the latest checkpoint of a run id.
+
+    Anything at the path (a directory, a FIFO, a device, a symlink) is taken as a checkpoint
+    path and refused by ``load_checkpoint``'s file rules; it never opens a tracking store."""
     path = Path(source).expanduser()
-    if path.is_file():
-        return selector_from_checkpoint(path)
     if source.startswith("models:/"):
         return selector_from_model_uri(source, logger)
+    if os.path.lexists(path):
+        return selector_from_checkpoint(path)
     if path.suffix == ".pt" or "/" in source:
         raise UsageError(f"checkpoint={source!r}: no such checkpoint file")
     with tempfile.TemporaryDirectory(prefix="designrl-select-") as folder:

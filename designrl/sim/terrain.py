@@ -9,17 +9,26 @@ the network sees a max-pooled grid of it.
 from __future__ import annotations
 
 import hashlib
+import io
+import math
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO, Final
 
 import numpy as np
 
 from designrl.config.schema import ObservationConfig, TerrainConfig
-from designrl.errors import UsageError
+from designrl.errors import UsageError, first_line
+from designrl.runtime.files import describe_size, open_regular_file
 
 FILE_SUFFIXES = (".npy", ".png", ".txt", ".csv")
 MAX_FILE_CELLS = 4096 * 4096
+# A 4096 x 4096 float64 .npy is 128 MiB and the same grid as CSV about 150 MiB: 256 MiB
+# holds the largest map MAX_FILE_CELLS allows and refuses /dev/zero or a stray dump unread.
+MAX_FILE_BYTES: Final = 256 << 20
+ZIP_MAGIC = b"PK\x03\x04"  # .npz archives (and so any zip) start so
 MAX_ABS_HEIGHT = 5.0
 
 
@@ -175,61 +184,130 @@ def generate_height_map(config: TerrainConfig) -> HeightMap:
     return HeightMap(heights, config.cell_size, origin)
 
 
-def _read_grid(path: Path, height_scale: float, max_cells: int) -> np.ndarray:
-    """Read a file into a float grid, rows = y (top row = largest y), columns = x."""
-    suffix = path.suffix.lower()
-    if suffix == ".npy":
-        try:
-            # Memory-mapped: a huge array is refused by its header, before it is read.
-            grid = np.load(path, allow_pickle=False, mmap_mode="r")
-        except (ValueError, EOFError, OSError) as error:
-            raise UsageError(
-                f"terrain file {path}: not a plain numeric .npy array ({error or 'empty file'})"
-            ) from None
-        if not isinstance(grid, np.ndarray):  # an .npz archive under a .npy name
-            grid.close()
-            raise UsageError(f"terrain file {path}: an .npz archive, not a single .npy array")
-        if grid.dtype.kind not in "fiub":
-            raise UsageError(f"terrain file {path}: dtype {grid.dtype} is not numeric")
-        if grid.size > max_cells:
-            raise UsageError(
-                f"terrain file {path}: {grid.size} cells is over the limit of {max_cells}"
-            )
-        return np.asarray(grid, dtype=np.float64) * height_scale
-    if suffix == ".png":
-        from PIL import Image, UnidentifiedImageError
+def _read_npy(handle: BinaryIO, path: Path, size: int, max_cells: int) -> np.ndarray:
+    """An ``.npy`` array, refused by its header (dtype, cell count, data size) before the
+    data is read."""
 
-        try:
-            with Image.open(path) as image:
+    def refuse(reason: str) -> UsageError:
+        return UsageError(f"terrain file {path}: not a plain numeric .npy array ({reason})")
+
+    if handle.read(len(ZIP_MAGIC)) == ZIP_MAGIC:
+        raise UsageError(f"terrain file {path}: an .npz archive, not a single .npy array")
+    handle.seek(0)
+    try:
+        version = np.lib.format.read_magic(handle)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(handle)
+        elif version == (2, 0):
+            shape, _, dtype = np.lib.format.read_array_header_2_0(handle)
+        else:
+            raise refuse(f"format version {version[0]}.{version[1]} is not supported")
+    except UsageError:
+        raise
+    except Exception as error:
+        # The header is a Python literal that numpy tokenizes and evaluates: on garbage that
+        # raises ValueError, SyntaxError, tokenize.TokenError, ...: named by type.
+        raise refuse(
+            f"{type(error).__name__}: {first_line(error)}" if size else "empty file"
+        ) from None
+    if dtype.hasobject or dtype.fields is not None or dtype.kind not in "fiub":
+        raise refuse(f"dtype {dtype} is not numeric")
+    if any(side < 0 for side in shape):
+        raise refuse(f"shape {shape}")
+    cells = math.prod(shape)
+    if cells > max_cells:
+        raise UsageError(f"terrain file {path}: {cells} cells is over the limit of {max_cells}")
+    data = size - handle.tell()
+    if data < cells * dtype.itemsize:
+        raise refuse(
+            f"truncated: its header describes {shape} of {dtype}, {cells * dtype.itemsize} "
+            f"bytes, the file holds {data}"
+        )
+    handle.seek(0)
+    try:
+        grid = np.lib.format.read_array(handle, allow_pickle=False)
+    except Exception as error:  # numpy's reader on a hostile file: named by type
+        raise refuse(f"{type(error).__name__}: {first_line(error)}") from None
+    return np.asarray(grid, dtype=np.float64)
+
+
+def _read_png(handle: BinaryIO, path: Path, max_cells: int) -> np.ndarray:
+    """A grayscale reading of a PNG image in [0, 1], refused by its header's size first."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # DecompressionBombWarning: the size is checked
+            with Image.open(handle, formats=["PNG"]) as image:
                 if image.width * image.height > max_cells:
                     raise UsageError(
                         f"terrain file {path}: {image.width}x{image.height} pixels is over the "
                         f"limit of {max_cells} cells"
                     )
                 pixels = np.asarray(image.convert("L"), dtype=np.float64)
-        except (
-            UnidentifiedImageError,
-            OSError,
-            SyntaxError,
-            Image.DecompressionBombError,
-        ) as error:
-            # A decompression bomb: a tiny file whose header claims billions of pixels.
-            raise UsageError(f"terrain file {path}: not a readable PNG image ({error})") from None
-        return pixels / 255.0 * height_scale
-    text = path.read_text(errors="replace")
+    except UsageError:
+        raise
+    except UnidentifiedImageError:
+        raise UsageError(f"terrain file {path}: not a readable PNG image (not PNG data)") from None
+    except Exception as error:
+        # PIL on a hostile file raises UnidentifiedImageError, OSError, SyntaxError,
+        # ValueError, struct.error, DecompressionBombError (a tiny file whose header claims
+        # billions of pixels), ...: named by type.
+        raise UsageError(
+            f"terrain file {path}: not a readable PNG image ({type(error).__name__}: "
+            f"{first_line(error)})"
+        ) from None
+    return pixels / 255.0
+
+
+def _read_text(handle: BinaryIO, path: Path, suffix: str, max_cells: int) -> np.ndarray:
+    """A text grid; refused by a count of its rows and columns before it is parsed."""
+    data = handle.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:  # it grew after it was checked
+        raise UsageError(
+            f"terrain file {path}: over the {describe_size(MAX_FILE_BYTES)} limit for a "
+            "height-map file"
+        )
+    text = data.decode(errors="replace")
+    del data
     delimiter = "," if suffix == ".csv" or ("," in text) else None
+    first = next((line for line in io.StringIO(text) if line.strip()), "")
+    # At least the grid's rows (blank lines aside; comment lines count).
+    rows = text.count("\n") + (not text.endswith("\n")) - text.count("\n\n")
+    columns = len(first.split(delimiter))
+    if rows * columns > max_cells:
+        raise UsageError(
+            f"terrain file {path}: about {rows} rows of {columns} values is over the limit of "
+            f"{max_cells} cells"
+        )
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # an empty file: reported below as no grid
-            grid = np.loadtxt(path, delimiter=delimiter, dtype=np.float64, ndmin=2)
-    except ValueError as error:
-        raise UsageError(f"terrain file {path}: not a numeric grid ({error})") from None
-    return grid * height_scale
+            return np.loadtxt(io.StringIO(text), delimiter=delimiter, dtype=np.float64, ndmin=2)
+    except ValueError as error:  # numpy's own words: "could not convert string ..."
+        raise UsageError(f"terrain file {path}: not a numeric grid ({first_line(error)})") from None
+    except Exception as error:  # anything else numpy's parser raises on garbage, by type
+        raise UsageError(
+            f"terrain file {path}: not a numeric grid ({type(error).__name__}: {first_line(error)})"
+        ) from None
+
+
+def _read_grid(handle: BinaryIO, path: Path, size: int, max_cells: int) -> np.ndarray:
+    """Read a file into a float grid, rows = y (top row = largest y), columns = x."""
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        return _read_npy(handle, path, size, max_cells)
+    if suffix == ".png":
+        return _read_png(handle, path, max_cells)
+    return _read_text(handle, path, suffix, max_cells)
 
 
 def load_height_map(config: TerrainConfig, max_cells: int = MAX_FILE_CELLS) -> HeightMap:
     """A height map from ``config.file``; rejects anything that is not a finite 2-D grid,
-    and grids over ``max_cells`` (``.npy`` and ``.png`` by their headers, before decoding)."""
+    grids over ``max_cells`` (``.npy`` and ``.png`` by their headers, text by its rows and
+    columns, before decoding), and, from ``os.stat`` before reading, anything that is not a
+    regular file (a directory, FIFO, device or a symlink to one) or is over
+    ``MAX_FILE_BYTES``."""
     assert config.file is not None
     path = Path(config.file).expanduser()
     if path.suffix.lower() not in FILE_SUFFIXES:
@@ -237,16 +315,11 @@ def load_height_map(config: TerrainConfig, max_cells: int = MAX_FILE_CELLS) -> H
             f"terrain file {path}: unknown format {path.suffix!r} "
             f"(allowed: {', '.join(FILE_SUFFIXES)})"
         )
-    if not path.is_file():
-        raise UsageError(f"terrain file {path}: no such file")
     if config.file_cell_size <= 0:
         raise UsageError(f"terrain.file_cell_size={config.file_cell_size}: must be positive")
-    try:
-        grid = _read_grid(path, config.file_height_scale, max_cells)
-    except PermissionError:
-        raise UsageError(f"terrain file {path}: not readable (permission denied)") from None
-    except UnicodeDecodeError:
-        raise UsageError(f"terrain file {path}: not a text grid") from None
+    with open_regular_file(path, "terrain file", "height-map file", MAX_FILE_BYTES) as handle:
+        size = os.fstat(handle.fileno()).st_size
+        grid = _read_grid(handle, path, size, max_cells) * config.file_height_scale
     if grid.ndim != 2 or min(grid.shape) < 2:
         raise UsageError(
             f"terrain file {path}: shape {grid.shape} is not a 2-D grid of at least 2 x 2 cells"

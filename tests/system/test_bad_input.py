@@ -4,8 +4,10 @@ left RUNNING, and no file written (writes are atomic: nothing half-written eithe
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -64,8 +66,31 @@ CASES = [
     ("explore checkpoint", ["explore", "checkpoint=truncated.pt"], "truncated.pt"),
     ("explore pickled", ["explore", "checkpoint=pickled.pt"], "pickled.pt"),
     ("explore design space", ["explore", "design_space=asymmetric"], "design space"),
+    # Hostile checkpoint and terrain files: refused from os.stat or their first bytes, in
+    # one line, whatever their name; a FIFO or a device read would hang or never end.
+    ("ckpt passwd", ["select", "checkpoint=/etc/passwd"], "/etc/passwd: not a designrl check"),
+    ("ckpt directory", ["select", "checkpoint=ckpts"], "ckpts: is a directory, not a checkpoint"),
+    ("ckpt device", ["select", "checkpoint=/dev/zero"], "/dev/zero: is a character device"),
+    ("ckpt fifo", ["select", "checkpoint=pipe.pt"], "pipe.pt: is a FIFO (named pipe), not a"),
+    ("ckpt device link", ["select", "checkpoint=zero.pt"], "is a symlink to /dev/zero, a char"),
+    ("ckpt zip lookalike", ["select", "checkpoint=lookalike.pt"], "lookalike.pt: not a designrl"),
+    ("resume text", ["train", "resume=notes.txt", "logger=none"], "notes.txt: not a designrl"),
+    ("evaluate passwd", ["evaluate", "checkpoint=/etc/passwd"], "/etc/passwd: not a designrl"),
+    ("explore passwd", ["explore", "checkpoint=/etc/passwd"], "/etc/passwd: not a designrl"),
+    ("terrain directory", ["rank", "terrain.file=x.npy"], "x.npy: is a directory, not a height"),
+    ("terrain device link", ["rank", "terrain.file=z.csv"], "z.csv: is a symlink to /dev/zero"),
+    ("terrain fifo", ["rank", "terrain.file=f.csv"], "f.csv: is a FIFO (named pipe), not a"),
+    # Values the schema bounds, refused while the config is composed.
+    ("batch zero", ["train", "dqn.batch_size=0"], "dqn.batch_size=0: must be between 1 and"),
+    ("lr negative", ["train", "dqn.lr=-1"], "dqn.lr=-1.0: must be between 0 (excluded) and 1"),
+    ("seed negative", ["simulate", "design=lwl", "seed=-3"], "seed=-3: must be between 0 and"),
+    (
+        "terrain seed negative",
+        ["simulate", "design=lwl", "terrain.seed=-1"],
+        "terrain.seed=-1: must be between 0 and",
+    ),
     ("unknown bench", ["bench", "speed"], "unknown benchmark 'speed' (allowed:"),
-    ("soak minutes", ["bench", "soak", "soak.minutes=0"], "soak.minutes=0.0: must be positive"),
+    ("soak minutes", ["bench", "soak", "soak.minutes=0"], "soak.minutes=0.0: must be"),
     ("unknown command", ["fly"], "unknown command 'fly' (allowed:"),
     ("not an override", ["simulate", "lwl"], "argument 'lwl' is not a key=value override"),
 ]
@@ -99,6 +124,16 @@ def _files(folder: Path) -> None:
             return (exec, ("open('PWNED', 'w').write('x')",))
 
     (folder / "pickled.pt").write_bytes(pickle.dumps({"payload": Boom()}))
+    (folder / "ckpts").mkdir()
+    os.mkfifo(folder / "pipe.pt")
+    (folder / "zero.pt").symlink_to("/dev/zero")
+    with zipfile.ZipFile(folder / "lookalike.pt", "w") as lookalike:  # torch's layout only
+        lookalike.writestr("archive/data.pkl", b"\x80\x02}q\x00(X\x01garbage")
+        lookalike.writestr("archive/version", "3\n")
+    (folder / "notes.txt").write_text("notes from a run, not a checkpoint\n")
+    (folder / "x.npy").mkdir()
+    (folder / "z.csv").symlink_to("/dev/zero")
+    os.mkfifo(folder / "f.csv")
 
 
 @pytest.fixture(scope="module")

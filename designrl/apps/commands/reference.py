@@ -11,7 +11,7 @@ from pathlib import Path
 from designrl.config.loading import load_config
 from designrl.config.schema import LoggerName
 from designrl.errors import UsageError
-from designrl.rl.checkpoint import load_checkpoint
+from designrl.rl.checkpoint import check_training_checkpoint, load_checkpoint
 from designrl.runtime.tracking import git_commit, run_git_commit
 from designrl.select.reference import REFERENCE_DIR, export_network
 
@@ -21,9 +21,12 @@ COMMAND_KEY = "train_command="
 def run(overrides: Sequence[str]) -> int:
     command = [o for o in overrides if o.startswith(COMMAND_KEY)]
     config = load_config([o for o in overrides if not o.startswith(COMMAND_KEY)])
-    if not config.checkpoint or not Path(config.checkpoint).is_file():
-        raise UsageError(f"checkpoint={config.checkpoint!r}: give a training checkpoint file")
+    if not config.checkpoint:
+        raise UsageError("checkpoint=None: give a training checkpoint file")
+    # The file rules (a regular file under the size limit, a designrl checkpoint) and the
+    # training checkpoint's layout, each refused in one line before anything is written.
     payload = load_checkpoint(Path(config.checkpoint))
+    check_training_checkpoint(payload, f"checkpoint {config.checkpoint}")
     training_commit = "unknown"
     if payload.get("run_id") and config.logger.name is LoggerName.mlflow:
         training_commit = run_git_commit(config.logger, str(payload["run_id"]))

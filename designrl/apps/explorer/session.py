@@ -10,6 +10,7 @@ simulation does not (see ``live``).
 from __future__ import annotations
 
 import base64
+import os
 import tempfile
 import threading
 import time
@@ -109,12 +110,15 @@ class ExplorerSession:
         source = source.strip()
         if not source:
             raise UsageError("checkpoint: give the path of a checkpoint file on this machine")
-        if not Path(source).expanduser().is_file():
+        path = Path(source).expanduser()
+        if not os.path.lexists(path):
             raise UsageError(
                 f"checkpoint={source!r}: no such file (the page loads checkpoint files; for an "
                 "MLflow run or model start designrl explore checkpoint=<run id or models:/...>)"
             )
-        selector = selector_from_checkpoint(Path(source).expanduser())
+        # A directory, FIFO, device or symlink to one, a file over the size limit, and
+        # anything that is not a designrl checkpoint are refused there, never read.
+        selector = selector_from_checkpoint(path)
         check_compatible(selector, self.space, self.config.terrain.observation)
         with self._lock:
             self.selector = selector
