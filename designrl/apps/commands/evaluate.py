@@ -7,7 +7,7 @@ import json
 from collections.abc import Sequence
 
 from designrl.apps.commands.json_output import stdout_for_json_only
-from designrl.apps.evaluate_job import evaluate
+from designrl.apps.evaluation_run import evaluate
 from designrl.config.loading import load_config
 from designrl.config.schema import Output
 from designrl.evaluate.report import json_summary, markdown

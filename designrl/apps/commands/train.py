@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from designrl.apps.sweep.runner import run_sweep
-from designrl.apps.train_job import train
+from designrl.apps.training_run import train
 from designrl.config.loading import load_config
 from designrl.runtime.tracking import default_tracking_uri
 

@@ -43,7 +43,7 @@ from designrl.apps.sweep.records import (
     summary_tables,
     write_json,
 )
-from designrl.apps.train_job import SweepMembership, train
+from designrl.apps.training_run import SweepMembership, train
 from designrl.config.loading import CONF_DIR
 from designrl.config.schema import AppConfig, LoggerConfig, LoggerName, RayConfig
 from designrl.config.store import register_configs
