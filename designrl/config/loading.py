@@ -27,6 +27,7 @@ from designrl.errors import UsageError
 # points at another folder of the same shape.
 PACKAGE_CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 CONF_DIR = Path(os.environ.get("DESIGNRL_CONF", PACKAGE_CONF_DIR))
+NESTED_TOO_DEEPLY = "a value is nested too deeply (brackets or interpolations)"
 GROUPS = (
     "design_space",
     "robot",
@@ -103,8 +104,21 @@ def compose_config(overrides: Sequence[str], return_hydra_config: bool = False) 
             )
     except MissingConfigException as error:
         raise _unknown_preset(error) from None
-    except (HydraException, OmegaConfBaseException, ValueError) as error:
+    except (HydraException, OmegaConfBaseException, ValueError, OverflowError) as error:
+        # OverflowError: an integer too large for a float field (OmegaConf converts it).
         raise _bad_value(error) from None
+    except RecursionError:  # Hydra's parser and merge recurse once per bracket
+        raise UsageError(f"bad config: {NESTED_TOO_DEEPLY}") from None
+    except Exception as error:
+        # Some hostile overrides trip Hydra's own asserts and type errors (``+=x``,
+        # ``+hydra/launcher=[a,1]``, found by tests/unit/test_fuzz_inputs.py). conf/ itself
+        # composes (tests/unit/test_config.py), so what fails here is the overrides.
+        shown = " ".join(overrides)
+        shown = shown if len(shown) <= 200 else f"{shown[:197]}..."
+        raise UsageError(
+            f"bad config: the overrides {shown!r} do not compose "
+            f"({type(error).__name__}: {one_line(error) or 'no details'})"
+        ) from None
 
 
 def to_app_config(config: DictConfig) -> AppConfig:
@@ -114,11 +128,16 @@ def to_app_config(config: DictConfig) -> AppConfig:
         typed = OmegaConf.to_object(config)
     except OmegaConfBaseException as error:
         raise _bad_value(error) from None
-    except ValueError as error:
+    except (ValueError, OverflowError) as error:
         raise UsageError(f"bad config: {one_line(error)}") from None
+    except RecursionError:
+        raise UsageError(f"bad config: {NESTED_TOO_DEEPLY}") from None
     if not isinstance(typed, AppConfig):
         raise UsageError(f"bad config: composed {type(typed).__name__}, not AppConfig")
-    return validate(typed)
+    try:
+        return validate(typed)
+    except RecursionError:
+        raise UsageError(f"bad config: {NESTED_TOO_DEEPLY}") from None
 
 
 def load_config(overrides: Sequence[str]) -> AppConfig:

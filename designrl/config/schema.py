@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -20,6 +21,10 @@ from typing import Any
 MAX_SEED = 2**63 - 1  # numpy's SeedSequence and torch.manual_seed take any of these
 # The largest height grid a course may have (generated or read from a file): 4096 x 4096.
 MAX_TERRAIN_CELLS = 4096 * 4096
+# The most blocks a generated course may hold: Poisson-disc sampling places about one per
+# square of the minimum distance, at roughly 0.1-0.5 ms each, so 100,000 take seconds; a
+# 1000 m course at 5 cm spacing passed validation and took hours and gigabytes.
+MAX_COURSE_BLOCKS = 100_000
 BOUNDS = "bounds"
 
 
@@ -62,7 +67,9 @@ class Bounds:
         return "a finite number"
 
     def allows(self, value: float) -> bool:
-        if not math.isfinite(value):
+        # Compared as given: an int of 400 digits has no float (OverflowError), but compares
+        # with the bounds exactly.
+        if isinstance(value, float) and not math.isfinite(value):
             return False
         return not (
             (self.ge is not None and value < self.ge)
@@ -78,14 +85,16 @@ class Bounds:
         if isinstance(value, list):
             if self.length is not None and len(value) != self.length:
                 return f"expected {self.length} values"
-            if any(not self.allows(float(v)) for v in value):
+            if not all(isinstance(v, numbers.Real) for v in value):
+                return "each value must be a number"
+            if any(not self.allows(v) for v in value):
                 return f"each value must be {self.describe()}"
             pairs = list(itertools.pairwise(value))
             if self.ordered and any(b < a or (self.strict and b == a) for a, b in pairs):
                 relation = "<" if self.strict else "<="
                 return f"expected [low, high] with low {relation} high"
             return None
-        if isinstance(value, int | float) and not self.allows(float(value)):
+        if isinstance(value, int | float) and not self.allows(value):
             return f"must be {self.describe()}"
         return None
 
@@ -654,9 +663,11 @@ class SoakConfig:
         sample_interval_s: how often the learner's and actors' memory is sampled.
     """
 
-    minutes: float = bounded(10.0, gt=0)
-    kill_interval_s: float = bounded(60.0, gt=0)
-    sample_interval_s: float = bounded(10.0, gt=0)
+    # At most 10**6 (minutes: about two years): soak.minutes=1e308 passed, and a timeout
+    # beyond the platform's time_t makes the soak's waiting threads raise OverflowError.
+    minutes: float = bounded(10.0, gt=0, le=10**6)
+    kill_interval_s: float = bounded(60.0, gt=0, le=10**6)
+    sample_interval_s: float = bounded(10.0, gt=0, le=10**6)
 
 
 @dataclass
@@ -785,6 +796,15 @@ def cross_field_problems(config: AppConfig) -> list[str]:
                 f"{name}.x_start={terrain.x_start}: the course [{terrain.x_start}, "
                 f"{terrain.x_start + terrain.length}] m must contain the start x=0"
             )
+        spacing, heights = terrain.min_block_distance, terrain.max_block_height
+        if terrain.file is None and len(spacing) == 2 and len(heights) == 2 and heights[1] > 0:
+            blocks = terrain.length * terrain.width / spacing[0] ** 2
+            if blocks > MAX_COURSE_BLOCKS:
+                problems.append(
+                    f"{name}.min_block_distance={spacing}: a {terrain.length} x "
+                    f"{terrain.width} m course would hold about {blocks:.0f} blocks, over the "
+                    f"limit of {MAX_COURSE_BLOCKS}"
+                )
     low, high = explore.height_range
     if not low <= explore.height <= high:
         problems.append(f"explore.height={explore.height}: must lie in {explore.height_range}")
