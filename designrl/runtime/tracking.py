@@ -351,6 +351,19 @@ def q_network_signature(grid_shape: tuple[int, int], state_size: int, n_actions:
     )
 
 
+def existing_store(config: LoggerConfig, key: str, value: str) -> str:
+    """The tracking URI to look ``value`` (a run id or model URI) up in. A SQLite store that
+    does not exist is refused instead of opened: opening it would create an empty one, and
+    a refused command must leave nothing behind."""
+    uri = default_tracking_uri(config)
+    if uri.startswith("sqlite:///") and not Path(uri.removeprefix("sqlite:///")).is_file():
+        raise UsageError(
+            f"{key}={value!r}: not a checkpoint file, and there is no MLflow store at {uri} "
+            "to look it up in (set logger.tracking_uri or MLFLOW_TRACKING_URI)"
+        )
+    return uri
+
+
 def download_checkpoint(
     config: LoggerConfig, run_id: str, destination: Path, key: str = "resume"
 ) -> Path:
@@ -359,7 +372,7 @@ def download_checkpoint(
     from mlflow.exceptions import MlflowException
     from mlflow.tracking import MlflowClient
 
-    client = MlflowClient(tracking_uri=default_tracking_uri(config))
+    client = MlflowClient(tracking_uri=existing_store(config, key, run_id))
     try:
         client.get_run(run_id)
         local = client.download_artifacts(run_id, "checkpoints/checkpoint.pt", str(destination))
@@ -387,7 +400,7 @@ def load_logged_model(uri: str, config: LoggerConfig) -> LoggedModel:
     import yaml
     from mlflow.exceptions import MlflowException
 
-    mlflow.set_tracking_uri(default_tracking_uri(config))
+    mlflow.set_tracking_uri(existing_store(config, "checkpoint", uri))
     try:
         info = mlflow.models.get_model_info(uri)
         model = mlflow.pytorch.load_model(uri)
@@ -422,7 +435,7 @@ def run_git_commit(config: LoggerConfig, run_id: str) -> str:
     from mlflow.tracking import MlflowClient
 
     try:
-        run = MlflowClient(default_tracking_uri(config)).get_run(run_id)
+        run = MlflowClient(existing_store(config, "run", run_id)).get_run(run_id)
         return str(run.data.tags.get("git_commit", "unknown"))
     except Exception:  # the training store is elsewhere: the commit stays unknown
         return "unknown"

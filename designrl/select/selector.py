@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from designrl.config.schema import (
@@ -103,6 +104,29 @@ def _observation_from(config: dict[str, Any], source: str) -> ObservationConfig:
     return ObservationConfig(shape=shape, x_range=ranges[0], y_range=ranges[1])
 
 
+def _check_estimates_are_finite(network: QNetwork, space: DesignSpace, source: str) -> None:
+    """Finite weights can still overflow (weights of 1e30 give Q-values of inf): probe the
+    network on flat and on tall ground, at every decision, and refuse it if any Q-value is
+    not a finite number, rather than rank designs by NaN."""
+    grids = torch.stack(
+        [torch.zeros(network.grid_shape), torch.full(network.grid_shape, 0.15)]
+    ).float()
+    states = torch.as_tensor(np.stack([space.encode([0] * step) for step in range(space.n_slots)]))
+    with torch.no_grad():
+        features = network.terrain_features(grids)
+        q = torch.cat(
+            [
+                network.q_from_features(features[i : i + 1].expand(len(states), -1), states)
+                for i in range(len(grids))
+            ]
+        )
+    if not bool(torch.isfinite(q).all()):
+        raise UsageError(
+            f"{source}: not a usable designrl Q-network: its estimates are not finite numbers "
+            "(its weights overflow)"
+        )
+
+
 def _selector(
     config: Any,
     weights: Any,
@@ -141,6 +165,7 @@ def _selector(
     network.load_state_dict(weights)
     network.eval()
     torch.set_flush_denormal(True)  # trained weights produce denormals that stall CPU math
+    _check_estimates_are_finite(network, space, source)
     terrain = config["train"].get("terrain")
     return TrainedSelector(
         network,

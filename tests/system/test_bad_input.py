@@ -166,8 +166,8 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(
     assert expected in lines[0], lines[0]
     assert "Traceback" not in result.stderr + result.stdout
     written = _listing(folder) - before
-    # A command that opened the MLflow store may have created it; nothing else appears.
-    assert written <= {"mlflow.db"}, written
+    # Not even an MLflow store: a run id is looked up only in a store that exists.
+    assert written == set(), written
     assert not (folder / "PWNED").exists()
     if (folder / "mlflow.db").exists():
         from mlflow.tracking import MlflowClient

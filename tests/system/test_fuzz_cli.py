@@ -45,11 +45,8 @@ class RefusalWroteFilesError(AssertionError):
     """A refused run (exit 2) left files in its folder."""
 
 
-# `select checkpoint=<run id or model URI>` that does not exist opens (so creates) the
-# SQLite tracking store ./mlflow.db before it refuses: pinned by the regression test below.
-CLI_OPEN = (
-    KnownOpen("test_open_a_missing_run_id_leaves_no_mlflow_db", RefusalWroteFilesError, None),
-)
+# Findings still open (counted, not failed, by the properties); none at present.
+CLI_OPEN: tuple[KnownOpen, ...] = ()
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -114,23 +111,21 @@ def test_long_generated_command_lines(run: tuple[str, list[str], bool]) -> None:
 
 
 @pytest.mark.parametrize("checkpoint", ["abc123", "models:/no_such_model/1"])
-def test_open_a_missing_run_id_leaves_no_mlflow_db(tmp_path: Path, checkpoint: str) -> None:
-    """OPEN, fails until fixed in the tracking/selector code (found by
-    test_generated_command_lines): ``select checkpoint=<run id or model URI>`` that does not
-    exist is refused in one line, exit 2, but first creates ./mlflow.db (looking the run up
-    opens, and so creates, the default SQLite store). tests/system/test_bad_input.py
-    tolerates that file; a refused command should leave nothing behind."""
+def test_a_missing_run_id_leaves_no_mlflow_db(tmp_path: Path, checkpoint: str) -> None:
+    """Found by test_generated_command_lines: ``select checkpoint=<run id or model URI>``
+    that does not exist was refused in one line, but first created ./mlflow.db (looking the
+    run up opened, and so created, the default SQLite store). A run id is now looked up only
+    in a store that exists (``runtime.tracking.existing_store``)."""
     result = run_designrl(tmp_path, "select", f"checkpoint={checkpoint}", timeout=TIMEOUT_S)
     assert result.returncode == 2 and len(result.stderr.splitlines()) == 1, result.stderr
     assert sorted(os.listdir(tmp_path)) == []
 
 
-def test_open_a_checkpoint_whose_estimates_overflow_is_refused(tmp_path: Path) -> None:
-    """OPEN, fails until the selector or select is fixed (found while fuzzing checkpoints in
-    tests/unit/test_fuzz_inputs.py): the reference network with its weights scaled by 1e30
-    is finite, so it loads, but its Q-values overflow; ``select output=json`` exits 0 with
-    ``"estimate": NaN``, which is not JSON, and a ranking that means nothing. It should be
-    refused in one line (or its estimates reported as finite numbers)."""
+def test_a_checkpoint_whose_estimates_overflow_is_refused(tmp_path: Path) -> None:
+    """Found while fuzzing checkpoints (tests/unit/test_fuzz_inputs.py): the reference
+    network with its weights scaled by 1e30 is finite, so it loaded, but its Q-values
+    overflow, and ``select output=json`` printed ``"estimate": NaN`` (not JSON). The
+    selector now probes the network and refuses non-finite estimates in one line."""
     from designrl.rl.checkpoint import load_checkpoint, save_checkpoint
     from designrl.select.reference import reference_checkpoint
 
@@ -139,9 +134,8 @@ def test_open_a_checkpoint_whose_estimates_overflow_is_refused(tmp_path: Path) -
     payload["network"] = {k: v * 1e30 for k, v in payload["network"].items()}
     save_checkpoint(payload, tmp_path / "huge.pt")
     result = run_designrl(tmp_path, "select", "checkpoint=huge.pt", "output=json")
-    assert "Traceback" not in result.stderr, result.stderr[-3000:]
-    if result.returncode == 2:
-        assert len(result.stderr.splitlines()) == 1, result.stderr
-    else:
-        assert result.returncode == 0, result.stderr[-3000:]
-        _strict_json(result.stdout)
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert result.stderr.strip().splitlines() == [
+        "designrl: error: checkpoint huge.pt: not a usable designrl "
+        "Q-network: its estimates are not finite numbers (its weights overflow)"
+    ]

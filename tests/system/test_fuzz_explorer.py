@@ -52,11 +52,8 @@ class PlainErrorBodyError(AssertionError):
     """A 4xx whose body is not a JSON ``{"error": ...}``."""
 
 
-# Starlette answers an unknown path under /api/ (404) and a wrong method (405) itself, in
-# plain text, before any of the app's handlers: pinned by the regression test below.
-EXPLORER_OPEN = (
-    KnownOpen("test_open_unrouted_api_requests_answer_json_errors", PlainErrorBodyError, None),
-)
+# Findings still open (counted, not failed, by the properties); none at present.
+EXPLORER_OPEN: tuple[KnownOpen, ...] = ()
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -259,13 +256,10 @@ def test_long_generated_requests(app: Explorer, data: st.DataObject) -> None:
     [("GET", "/api/no-such-endpoint"), ("GET", "/api/select"), ("DELETE", "/api/health")],
     ids=["unknown-path", "get-on-post", "wrong-method"],
 )
-def test_open_unrouted_api_requests_answer_json_errors(
-    app: Explorer, method: str, path: str
-) -> None:
-    """OPEN, fails until explorer/app.py is fixed (found by test_generated_requests): a path
-    under /api/ with no route (404) or a route asked with another method (405) is answered
-    by Starlette in plain text ("Not Found", "Method Not Allowed"), not with the JSON
-    ``{"error": ...}`` every other refusal of the API carries."""
+def test_unrouted_api_requests_answer_json_errors(app: Explorer, method: str, path: str) -> None:
+    """Found by test_generated_requests: a path under /api/ with no route (404) or a route
+    asked with another method (405) was answered by Starlette in plain text; it now gets
+    the JSON ``{"error": ...}`` every other refusal of the API carries."""
     answer = send(app, Request(method, path, None, {}))
     assert answer.status in (404, 405)
     assert _error_of(answer) is not None, answer.body[:200]

@@ -38,6 +38,7 @@ import torch
 import uvicorn
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException
 from starlette.middleware import Middleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.requests import Request
@@ -341,6 +342,9 @@ def create_app(
         return _json(Health(live.pid, live.restarts, live.cancelled, live.last_cancel))
 
     return Starlette(
+        # Routing's own refusals (no such path, another method) answer like every other
+        # refusal of the API: a JSON error, not Starlette's plain text.
+        exception_handlers={HTTPException: _http_error},
         # Answers only to the names this app is reached by: a DNS-rebinding page that
         # points its own name at 127.0.0.1 is refused.
         middleware=[
@@ -402,6 +406,15 @@ class _Server(uvicorn.Server):
         self.shutting_down.set()
         self.live.notifier.notify()
         super().handle_exit(sig, frame)
+
+
+async def _http_error(request: Request, error: Exception) -> Response:
+    assert isinstance(error, HTTPException)
+    return JSONResponse(
+        {"error": f"{request.method} {request.url.path}: {error.detail}"},
+        status_code=error.status_code,
+        headers=error.headers,
+    )
 
 
 def serve(session: ExplorerSession) -> int:
