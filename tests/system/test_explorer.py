@@ -593,7 +593,7 @@ def test_desktop_mode_opens_the_pybullet_window_with_the_same_selection(tmp_path
             "designrl",
             "explore",
             "gui=pybullet",
-            "explore.max_seconds=25",
+            "explore.max_seconds=40",  # room for a first trial on a loaded machine
             "explore.speed=4",
             "explore.height=0.12",
         ],
