@@ -58,7 +58,7 @@ test: lint system-deps
 
 # The developer loop: the unit tier only (no simulator, Ray, MLflow or subprocess), < 1 min.
 test-fast: install
-	$(BIN)/pytest -q -m unit tests/unit
+	$(BIN)/pytest -q -m "unit and not fuzz" tests/unit
 
 # The long fuzz run: at least 10,000 generated inputs over every input surface.
 fuzz: install
