@@ -24,6 +24,7 @@ from designrl.rl.checkpoint import (
     entry,
     load_checkpoint,
 )
+from designrl.rl.resume_checks import check_design_space
 from designrl.rl.trainer import CHECKPOINT_NAME, TrainSummary
 from designrl.runtime.files import exclusive_lock
 from designrl.runtime.tracking import (
@@ -91,15 +92,7 @@ def _check_resumable(
     rest when it loads it."""
     source = f"checkpoint {path}"
     check_training_checkpoint(payload, source)
-    slots = entry(payload, "design_space.slots", list, source)
-    modules = entry(payload, "design_space.modules", list, source)
-    mine = [s.name for s in space.slots], list(space.modules)
-    if (slots, modules) != mine:
-        raise UsageError(
-            f"{source}: design space {payload['design_space'].get('name')!r} (slots {slots}, "
-            f"modules {modules}) does not match this config's {space.name!r} (slots "
-            f"{mine[0]}, modules {mine[1]})"
-        )
+    check_design_space(payload, space, source)
     expected = make_q_network(config, space).state_dict()
     check_weights(
         entry(payload, "learner.online", dict, source), expected, "learner.online", source

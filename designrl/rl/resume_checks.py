@@ -15,10 +15,8 @@ from designrl.rl.checkpoint import entry, int_list, to_safe
 from designrl.sim.design import DesignSpace
 
 
-def check_compatible(
-    state: Mapping[str, Any], space: DesignSpace, observation: ObservationConfig, source: str
-) -> None:
-    """The checkpoint's design space and observation grid are the ones this run uses."""
+def check_design_space(state: Mapping[str, Any], space: DesignSpace, source: str) -> None:
+    """The checkpoint was trained for this design space (its slots and modules)."""
     name = entry(state, "design_space.name", str, source)
     slots = entry(state, "design_space.slots", list, source)
     modules = entry(state, "design_space.modules", list, source)
@@ -28,6 +26,13 @@ def check_compatible(
             f"{source}: design space {name!r} (slots {slots}, modules {modules}) does not "
             f"match this config's {space.name!r} (slots {mine[0]}, modules {mine[1]})"
         )
+
+
+def check_compatible(
+    state: Mapping[str, Any], space: DesignSpace, observation: ObservationConfig, source: str
+) -> None:
+    """The checkpoint's design space and observation grid are the ones this run uses."""
+    check_design_space(state, space, source)
     theirs = entry(state, "observation", dict, source)
     grid = to_safe(dataclasses.asdict(observation))  # tuples: lists
     if theirs != grid:
