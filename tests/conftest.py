@@ -8,6 +8,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import torch
 
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
@@ -28,6 +29,15 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                 f"{item.nodeid}: tests live in tests/unit, tests/integration or tests/system"
             )
         item.add_marker(getattr(pytest.mark, tier))
+
+
+@pytest.fixture(autouse=True)
+def _ieee_floats_after_each_test() -> Iterator[None]:
+    """Building a trainer or loading a network flushes denormal floats for the whole process
+    (``torch.set_flush_denormal``, for fast CPU inference); a later test in the same process
+    must not inherit it (Hypothesis refuses to draw floats under it)."""
+    yield
+    torch.set_flush_denormal(False)
 
 
 @pytest.fixture()
