@@ -559,6 +559,9 @@ class TrainConfig:
         checkpoint_dir: folder for checkpoints (one subfolder per run).
         course_pool: if > 0, episodes cycle through this many fixed courses instead of a
             new one each (the learning check trains on a small fixed set).
+        deterministic: take results in episode order, so that a run is reproduced by its
+            seed (and its actor count) whatever order the actors finish in; costs some
+            throughput (the README has the figure).
         terrain: the training distribution of courses (a terrain preset).
     """
 
@@ -571,6 +574,7 @@ class TrainConfig:
     eval_terrains: int = bounded(4, ge=0, le=1000)
     checkpoint_dir: str = "checkpoints"
     course_pool: int = bounded(0, ge=0)
+    deterministic: bool = False
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
 
 

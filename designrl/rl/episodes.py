@@ -1,12 +1,20 @@
 """Episodes as data: what the learner asks a rollout worker for and what comes back, and the
 plain worker that answers (one simulator, one PyBullet client). ``designrl.runtime.ray_pool``
-runs it inside Ray actors; tests use it directly through ``LocalPool``."""
+runs it inside Ray actors; tests use it directly through ``LocalPool``.
+
+Courses are built where they are simulated. A request may ask its worker to prepare the
+course of a later episode after its own work: the worker generates that course, keeps its
+height map, and returns only the small observation grid, from which the learner chooses the
+design; the simulation request that follows goes to the same worker and finds the course
+built. Nothing larger than a grid crosses the wire, and the learner generates no course.
+"""
 
 from __future__ import annotations
 
 import os
 import socket
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol
@@ -16,7 +24,7 @@ import numpy as np
 from designrl.config.schema import TerrainConfig
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import SimulatorSections, make_simulator
-from designrl.sim.terrain import generate_height_map
+from designrl.sim.terrain import HeightMap, generate_height_map, observation_grid
 
 
 class EpisodeKind(StrEnum):
@@ -26,11 +34,21 @@ class EpisodeKind(StrEnum):
     VALIDATION = "validation"  # a greedy design on a held-out course, during training
     EVALUATION = "evaluation"  # a (course, design) job of `designrl evaluate` or a bench
     WARMUP = "warmup"  # starts an actor's simulator before a measurement
+    PREPARE = "prepare"  # simulates nothing: only prepares a course (``prepare``)
+
+
+@dataclass(frozen=True)
+class CoursePreparation:
+    """Build the course of training episode ``episode_id`` and return its observation grid."""
+
+    episode_id: int
+    terrain: TerrainConfig
 
 
 @dataclass(frozen=True)
 class EpisodeRequest:
-    """Simulate ``design`` on the course ``terrain`` (a preset with its seed)."""
+    """Simulate ``design`` on the course ``terrain`` (a preset with its seed), then prepare
+    the course in ``prepare``, if any. A ``PREPARE`` request only prepares."""
 
     episode_id: int
     design: str
@@ -38,6 +56,14 @@ class EpisodeRequest:
     trials: int
     seed: int
     kind: EpisodeKind = EpisodeKind.TRAIN
+    prepare: CoursePreparation | None = None
+
+    @staticmethod
+    def preparation(prepare: CoursePreparation) -> EpisodeRequest:
+        """A request that only prepares a course."""
+        return EpisodeRequest(
+            prepare.episode_id, "", prepare.terrain, 0, 0, EpisodeKind.PREPARE, prepare
+        )
 
 
 @dataclass(frozen=True)
@@ -51,6 +77,10 @@ class EpisodeResult:
     sim_seconds: float
     worker: str
     kind: EpisodeKind = EpisodeKind.TRAIN
+    # Where a later simulation of the prepared course finds it built (see the module doc).
+    worker_index: int = 0
+    prepared_id: int | None = None
+    prepared_grid: np.ndarray | None = None
 
     @property
     def reward(self) -> float:
@@ -64,26 +94,61 @@ def course_seed(run_seed: int, episode_id: int) -> int:
 
 
 class RolloutWorker:
-    """Simulates completed designs; owns one simulator for its whole life."""
+    """Simulates completed designs; owns one simulator for its whole life, and keeps the
+    courses it prepared until they are simulated."""
+
+    # Prepared courses kept: a worker holds at most its requests in flight, and training
+    # runs with a few; an evicted course is only generated again, never lost.
+    KEPT_COURSES = 16
 
     def __init__(self, settings: SimulatorSections, worker_index: int = 0) -> None:
         self.space = DesignSpace.from_config(settings.design_space)
         self.simulator = make_simulator(settings, self.space)
+        self.index = worker_index
         self.name = f"{socket.gethostname()}:{os.getpid()}:{worker_index}"
+        self._courses: OrderedDict[str, HeightMap] = OrderedDict()
+        self.courses_generated = 0
+
+    def course(self, terrain: TerrainConfig) -> HeightMap:
+        """The height map of a generated course, from the kept ones when prepared here."""
+        key = repr(terrain)
+        height_map = self._courses.get(key)
+        if height_map is None:
+            height_map = generate_height_map(terrain)
+            self.courses_generated += 1
+            self._courses[key] = height_map
+            if len(self._courses) > self.KEPT_COURSES:
+                self._courses.popitem(last=False)
+        else:
+            self._courses.move_to_end(key)
+        return height_map
 
     def run(self, request: EpisodeRequest) -> EpisodeResult:
         start = time.perf_counter()
-        design = self.space.parse(request.design)
-        height_map = generate_height_map(request.terrain)
-        result = self.simulator.simulate(design, height_map, request.trials, request.seed)
+        distances: tuple[float, ...] = ()
+        failures: tuple[str | None, ...] = ()
+        if request.kind is not EpisodeKind.PREPARE:
+            design = self.space.parse(request.design)
+            result = self.simulator.simulate(
+                design, self.course(request.terrain), request.trials, request.seed
+            )
+            distances = tuple(result.distances)
+            failures = tuple(t.failure for t in result.trials)
+        grid = None
+        if request.prepare is not None:
+            terrain = request.prepare.terrain
+            grid = observation_grid(self.course(terrain), terrain.observation)
         return EpisodeResult(
             request.episode_id,
             request.design,
-            tuple(result.distances),
-            tuple(t.failure for t in result.trials),
+            distances,
+            failures,
             time.perf_counter() - start,
             self.name,
             request.kind,
+            self.index,
+            request.prepare.episode_id if request.prepare is not None else None,
+            grid,
         )
 
     def close(self) -> None:
@@ -108,7 +173,9 @@ class EpisodePool(Protocol):
     def resubmitted(self) -> int:
         """Episodes run again because their worker died."""
 
-    def submit(self, request: EpisodeRequest) -> None: ...
+    def submit(self, request: EpisodeRequest, worker: int | None = None) -> None:
+        """Queue a request for any worker, or for ``worker`` (an ``EpisodeResult``'s
+        ``worker_index``: where the course it prepared is kept)."""
 
     def wait(self, timeout: float) -> list[EpisodeResult]:
         """Results finished so far (at least one unless the timeout passes first)."""
@@ -138,7 +205,7 @@ class LocalPool:
     def resubmitted(self) -> int:
         return 0
 
-    def submit(self, request: EpisodeRequest) -> None:
+    def submit(self, request: EpisodeRequest, worker: int | None = None) -> None:
         self._queue.append(request)
 
     def wait(self, timeout: float) -> list[EpisodeResult]:

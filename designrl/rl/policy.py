@@ -50,10 +50,36 @@ def roll_out(
     """
     if designs < 1:
         raise ValueError(f"designs={designs}: must be at least 1")
+    features = network.terrain_features(torch.as_tensor(grid[None], dtype=torch.float32))
+    return _fill_slots(network, space, features.expand(designs, -1), temperature, rng)
+
+
+@torch.no_grad()
+def roll_out_each(
+    network: QNetwork,
+    space: DesignSpace,
+    grids: np.ndarray,
+    temperature: float | None = None,
+    rng: np.random.Generator | None = None,
+) -> Rollout:
+    """One design per terrain grid (``grids``: courses x H x W), all in one batch: the
+    learner chooses the next designs of every idle actor with one forward pass per slot."""
+    if grids.ndim != 3 or len(grids) < 1:
+        raise ValueError(f"grids of shape {grids.shape}: expected (courses, H, W)")
+    features = network.terrain_features(torch.as_tensor(grids, dtype=torch.float32))
+    return _fill_slots(network, space, features, temperature, rng)
+
+
+def _fill_slots(
+    network: QNetwork,
+    space: DesignSpace,
+    features: torch.Tensor,
+    temperature: float | None,
+    rng: np.random.Generator | None,
+) -> Rollout:
     if temperature is not None and rng is None:
         raise ValueError("sampling with a temperature needs an rng")
-    features = network.terrain_features(torch.as_tensor(grid[None], dtype=torch.float32))
-    features = features.expand(designs, -1)
+    designs = features.shape[0]
     actions = np.zeros((designs, space.n_slots), dtype=np.int64)
     terminal = np.zeros(designs)
     for slot in range(space.n_slots):

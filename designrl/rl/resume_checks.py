@@ -92,7 +92,11 @@ def check_progress(
     for index, pending in enumerate(state["pending"]):
         at = f"pending[{index}]"
         episode_id = entry(pending, "episode_id", int, source, at)
-        actions = int_list(pending, "actions", source, space.n_slots, at)
+        # No actions: a course that was being prepared, its design not chosen yet.
+        actions = int_list(pending, "actions", source, None, at)
+        if len(actions) not in (0, space.n_slots):
+            expected = f"expected 0 or {space.n_slots}"
+            raise refuse(f"{at}.actions", f"has {len(actions)} entries, {expected}")
         if not 0 <= episode_id < int(counters["next_episode_id"]):
             raise refuse(f"{at}.episode_id", f"is {episode_id}, never started")
         if not all(0 <= a < space.n_modules for a in actions):

@@ -2,11 +2,17 @@
 and trains between arrivals. Plain Python: the pool, the validator and the tracker are
 injected (``designrl.rl.builder`` wires them from an ``AppConfig``).
 
-Per episode: a new random course (seed derived from the run seed and the episode id), the
-design chosen module by module with Boltzmann exploration on the current network
-(``designrl.rl.policy``), then either an immediate -10 (invalid design, never simulated) or a
-simulation on the pool. Each finished episode adds its N_max transitions to prioritized
-replay exactly once, then the learner takes ``updates_per_episode`` optimizer steps.
+Per episode: a new random course (seed derived from the run seed and the episode id),
+prepared by a rollout worker, which returns its observation grid; the design chosen module
+by module with Boltzmann exploration on the current network (``designrl.rl.policy``, one
+batched pass for every course that is in), then either an immediate -10 (invalid design,
+never simulated) or a simulation on the worker that holds the course, which prepares the
+course of a later episode in the same request. Each finished episode adds its N_max
+transitions to prioritized replay exactly once, and the learner takes
+``updates_per_episode`` optimizer steps per finished episode, after the next designs are
+out, so no update delays a worker (each has a second request queued while it waits).
+``train.deterministic`` trades some of that for a run that its seed reproduces
+(``designrl.rl.schedule``).
 """
 
 from __future__ import annotations
@@ -25,7 +31,13 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from designrl.config.schema import DQNConfig, ObservationConfig, ReplayConfig, TrainConfig
+from designrl.config.schema import (
+    DQNConfig,
+    ObservationConfig,
+    ReplayConfig,
+    TerrainConfig,
+    TrainConfig,
+)
 from designrl.errors import ServiceError, UsageError, first_line
 from designrl.rl.checkpoint import (
     ANY,
@@ -36,6 +48,7 @@ from designrl.rl.checkpoint import (
     to_safe,
 )
 from designrl.rl.episodes import (
+    CoursePreparation,
     EpisodeKind,
     EpisodePool,
     EpisodeRequest,
@@ -44,9 +57,10 @@ from designrl.rl.episodes import (
 )
 from designrl.rl.learner import DQNLearner, LinearSchedule
 from designrl.rl.network import QNetwork
-from designrl.rl.policy import choose_design
+from designrl.rl.policy import roll_out_each
 from designrl.rl.replay import PrioritizedReplay, Transition
 from designrl.rl.resume_checks import check_compatible, check_progress
+from designrl.rl.schedule import Episode, EpisodeSchedule
 from designrl.rl.validation import INVALID_REWARD, Validator
 from designrl.runtime.tracking import NullTracker, Tracker
 from designrl.sim.design import DesignSpace
@@ -75,15 +89,6 @@ def make_network(dqn: DQNConfig, observation: ObservationConfig, space: DesignSp
         dqn.hidden_sizes,
         dqn.height_scale,
     )
-
-
-@dataclass
-class _Pending:
-    """An episode out on the pool: enough to rebuild its transitions when it returns."""
-
-    request: EpisodeRequest
-    terrain: np.ndarray
-    actions: tuple[int, ...]
 
 
 @dataclass
@@ -181,7 +186,11 @@ class Trainer:
         self.next_episode_id = 0
         self.completed_ids: set[int] = set()
         self.duplicates = 0
-        self.pending: dict[int, _Pending] = {}
+        self.schedule = EpisodeSchedule(
+            pool.num_workers * train.in_flight_per_actor, train.deterministic
+        )
+        self._owed_updates = 0
+        self._stopping = False
         self.recent_rewards: deque[float] = deque(maxlen=50)
         self._window: dict[str, list[float]] = {}
         self._busy_seconds = 0.0
@@ -198,61 +207,91 @@ class Trainer:
         return self.validator is not None and self.validator.pending
 
     # -- designs -------------------------------------------------------------------------
-    def _observe(self, seed: int) -> tuple[Any, np.ndarray]:
-        terrain = replace(self.train.terrain, seed=seed)
-        return terrain, observation_grid(generate_height_map(terrain), terrain.observation)
-
-    def _choose(self, grid: np.ndarray) -> tuple[int, ...]:
-        """The design of a training episode: Boltzmann exploration at this step's T."""
-        temperature = self.temperature.value(self.completed)
-        actions, _ = choose_design(self.learner.online, self.space, grid, temperature, self.rng)
-        return actions
-
     def episode_course_seed(self, episode_id: int) -> int:
         pool = self.train.course_pool
         return course_seed(self.seed, episode_id % pool if pool > 0 else episode_id)
 
-    def _track(self, episode_id: int, actions: tuple[int, ...] | None = None) -> _Pending:
-        """Draw the episode's course, choose its design unless given, and hold it pending."""
-        terrain, grid = self._observe(self.episode_course_seed(episode_id))
-        if actions is None:
-            actions = self._choose(grid)
-        request = EpisodeRequest(
-            episode_id,
-            str(self.space.from_actions(actions)),
-            terrain,
-            self.trials,
-            course_seed(self.seed + 1, episode_id),
-            EpisodeKind.TRAIN,
-        )
-        self.pending[episode_id] = _Pending(request, grid, actions)
-        return self.pending[episode_id]
+    def _course(self, episode_id: int) -> TerrainConfig:
+        return replace(self.train.terrain, seed=self.episode_course_seed(episode_id))
 
-    def _start_episode(self) -> None:
+    def _allocate(self) -> CoursePreparation | None:
+        """The next episode, to be prepared by a worker (None: none left to start)."""
+        if self._stopping or self.next_episode_id >= self.train.episodes:
+            return None
         episode_id = self.next_episode_id
         self.next_episode_id += 1
-        pending = self._track(episode_id)
-        if self.space.is_valid(self.space.from_actions(pending.actions)):
-            self.pool.submit(pending.request)
-        else:  # invalid designs are never simulated: the terminal reward is -10 at once
-            self._finish(episode_id, INVALID_REWARD, None)
+        terrain = self._course(episode_id)
+        self.schedule.add(Episode(episode_id, terrain))
+        return CoursePreparation(episode_id, terrain)
+
+    def _prepare_next(self, worker: int | None) -> None:
+        """Keep ``worker`` busy: ask it to prepare the next course (if any is left)."""
+        preparation = self._allocate()
+        if preparation is not None:
+            self.pool.submit(EpisodeRequest.preparation(preparation), worker)
+
+    def _request(self, episode: Episode, prepare: CoursePreparation | None) -> EpisodeRequest:
+        assert episode.actions is not None
+        return EpisodeRequest(
+            episode.episode_id,
+            str(self.space.from_actions(episode.actions)),
+            episode.terrain,
+            self.trials,
+            course_seed(self.seed + 1, episode.episode_id),
+            EpisodeKind.TRAIN,
+            prepare,
+        )
+
+    def _choose(self, episodes: list[Episode]) -> None:
+        """Designs for prepared courses by Boltzmann exploration at this step's temperature,
+        in one batch; each valid one goes out to the worker holding its course, with the
+        next course to prepare."""
+        if not episodes:
+            return
+        grids = np.stack([e.grid for e in episodes if e.grid is not None])
+        temperature = self.temperature.value(self.completed)
+        rollout = roll_out_each(self.learner.online, self.space, grids, temperature, self.rng)
+        for episode, row in zip(episodes, rollout.actions, strict=True):
+            actions = tuple(int(a) for a in row)
+            self.schedule.choose(episode.episode_id, actions)
+            if self.space.is_valid(self.space.from_actions(actions)):
+                self.pool.submit(self._request(episode, self._allocate()), episode.worker)
+            else:  # invalid designs are never simulated: the terminal reward is -10 at once
+                self.schedule.arrive(episode.episode_id, INVALID_REWARD, None)
+                self._prepare_next(episode.worker)
+
+    def _take(self, result: EpisodeResult) -> None:
+        """A result of a training or preparation request."""
+        if result.prepared_id is not None and result.prepared_grid is not None:
+            self.schedule.take_grid(result.prepared_id, result.prepared_grid, result.worker_index)
+        elif not self._stopping:
+            # The request carried no next course (a resumed episode, a course no longer
+            # needed): the worker gets one now, or it would fall idle.
+            self._prepare_next(result.worker_index)
+        arrived = result.kind is EpisodeKind.TRAIN
+        if arrived and not self.schedule.arrive(result.episode_id, result.reward, result):
+            self.duplicates += 1  # a result that came back twice never enters replay twice
 
     # -- learning ------------------------------------------------------------------------
     def _finish(self, episode_id: int, reward: float, result: EpisodeResult | None) -> None:
-        pending = self.pending.pop(episode_id, None)
-        if pending is None or episode_id in self.completed_ids:
-            self.duplicates += 1  # a result that came back twice never enters replay twice
+        """Put a finished episode's transitions into replay (once: a second delivery is
+        counted and dropped), and owe its optimizer steps."""
+        episode = self.schedule.get(episode_id)
+        if episode is None or episode.actions is None or episode_id in self.completed_ids:
+            self.duplicates += 1
             return
         if not np.isfinite(reward):
             raise RuntimeError(f"episode {episode_id}: non-finite reward {reward}")
+        assert episode.grid is not None
+        self.schedule.finish(episode_id)
         self.completed_ids.add(episode_id)
-        actions = pending.actions
+        actions = episode.actions
         transitions = []
         for step in range(self.space.n_slots):
             last = step == self.space.n_slots - 1
             transitions.append(
                 Transition(
-                    pending.terrain,
+                    episode.grid,
                     self.space.encode(actions[:step]),
                     actions[step],
                     reward if last else 0.0,
@@ -270,10 +309,38 @@ class Trainer:
             self._evaluations += 1
             self._note("train/trial_failures", sum(f is not None for f in result.failures))
         if self.completed >= self.train.learning_starts:
-            for _ in range(self.dqn.updates_per_episode):
-                self._update()
+            self._owed_updates += self.dqn.updates_per_episode
         if self.completed % self.train.log_interval == 0:
             self._log_window()
+
+    def _pay_updates(self) -> None:
+        while self._owed_updates > 0:
+            self._owed_updates -= 1
+            self._update()
+
+    def _advance(self) -> None:
+        """Finish what has arrived, send out the next designs, then train.
+
+        Deterministic order: one episode at a time, each followed by its updates and by the
+        choice it makes room for (``designrl.rl.schedule``)."""
+        if not self.train.deterministic:
+            for episode in self.schedule.finishable():
+                self._finish(episode.episode_id, episode.reward, episode.result)
+            if not self._stopping:
+                self._choose(self.schedule.choosable())
+            self._pay_updates()
+            return
+        while True:
+            if not self._stopping:
+                for episode in self.schedule.choosable():
+                    self._choose([episode])  # one at a time: the same draws every run
+                if self.schedule.blocked():
+                    return
+            ready = self.schedule.finishable()
+            if not ready:
+                return
+            self._finish(ready[0].episode_id, ready[0].reward, ready[0].result)
+            self._pay_updates()
 
     def _update(self) -> None:
         batch = self.replay.sample(self.dqn.batch_size, self.beta.value(self.completed))
@@ -327,9 +394,10 @@ class Trainer:
                 "eval_round": self.validator.round if self.validator is not None else 0,
             },
             "completed_ids": np.array(sorted(self.completed_ids), dtype=np.int64),
+            # Episodes not in replay yet; a course still being prepared has no actions.
             "pending": [
-                {"episode_id": p.request.episode_id, "actions": list(p.actions)}
-                for p in self.pending.values()
+                {"episode_id": e.episode_id, "actions": list(e.actions or ())}
+                for e in self.schedule
             ],
             "rng": self.rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(),
@@ -411,18 +479,30 @@ class Trainer:
             ) from None
         self.tracker.restore_metrics(list(state.get("unlogged_metrics", [])))
         self.saved_episodes = self.completed
-        # Episodes that were out on the pool when the checkpoint was written run again.
+        # Episodes that were out on the pool when the checkpoint was written run again (the
+        # learner draws their grids itself: they are few, and once), and courses that were
+        # being prepared are prepared again.
         for out in state["pending"]:
-            pending = self._track(int(out["episode_id"]), tuple(out["actions"]))
-            self.pool.submit(pending.request)
+            episode_id = int(out["episode_id"])
+            terrain = self._course(episode_id)
+            if not out["actions"]:
+                self.schedule.add(Episode(episode_id, terrain))
+                self.pool.submit(EpisodeRequest.preparation(CoursePreparation(episode_id, terrain)))
+                continue
+            grid = observation_grid(generate_height_map(terrain), terrain.observation)
+            episode = Episode(episode_id, terrain, grid=grid, actions=tuple(out["actions"]))
+            self.schedule.add(episode)
+            if self.space.is_valid(self.space.from_actions(episode.actions or ())):
+                self.pool.submit(self._request(episode, None))
+            else:
+                self.schedule.arrive(episode_id, INVALID_REWARD, None)
 
     # -- the loop ------------------------------------------------------------------------
     def run(self, should_stop: Callable[[], bool] | None = None) -> TrainSummary:
         """Train to ``train.episodes``, or until ``should_stop()`` says so: then no new
         episode starts and the ones out on the pool are waited for, so none is lost."""
         train = self.train
-        stopping = False
-        capacity = self.pool.num_workers * train.in_flight_per_actor
+        self._stopping = False
         bar = tqdm(
             # Stopped by time (should_stop), the count has no meaningful end to show.
             total=train.episodes if should_stop is None else None,
@@ -438,25 +518,25 @@ class Trainer:
         ) * train.checkpoint_interval
         next_eval = (self.completed // train.eval_interval + 1) * train.eval_interval
         try:
+            # Every worker gets its requests in flight: courses to prepare (after a resume,
+            # the pending episodes went out in ``load``).
+            for _ in range(self.schedule.capacity - len(self.schedule)):
+                self._prepare_next(None)
             while (
-                (self.completed < train.episodes and not stopping)
+                (self.completed < train.episodes and not self._stopping)
                 or self.validating
-                or (stopping and self.pending)
+                or (self._stopping and self.schedule.out > 0)
             ):
-                stopping = stopping or (should_stop is not None and should_stop())
-                while (
-                    not stopping
-                    and len(self.pending) < capacity
-                    and self.next_episode_id < train.episodes
-                ):
-                    self._start_episode()
+                if not self._stopping and should_stop is not None and should_stop():
+                    self._stopping = True
                 before = self.completed
                 for result in self.pool.wait(timeout=1.0):
                     if result.kind is EpisodeKind.VALIDATION:
                         if self.validator is not None:
                             self.validator.take(result, self.completed)
                     else:
-                        self._finish(result.episode_id, result.reward, result)
+                        self._take(result)
+                self._advance()
                 bar.update(self.completed - before)
                 bar.set_postfix(
                     evals_s=f"{self._evaluations / max(self.clock() - self._wall_start, 1e-9):.2f}",
@@ -468,7 +548,7 @@ class Trainer:
                     self.validator is not None
                     and self.completed >= next_eval
                     and not self.validating
-                    and not stopping
+                    and not self._stopping
                 ):
                     next_eval += train.eval_interval
                     self.validator.start(self.learner.online, self.completed)

@@ -4,13 +4,16 @@ Each actor (one CPU) owns one worker, built in the actor's process by the factor
 given (for rollouts: one ``RolloutWorker``, so one PyBullet client, for its whole life).
 ``RayActorPool`` keeps a bounded number of requests in flight per actor, takes results in
 completion order with ``ray.wait``, and re-runs a request whose actor died (actors restart
-by themselves, ``max_restarts``), so every request comes back exactly once. It knows
+by themselves, ``max_restarts``), so every request comes back exactly once. A request goes
+to the least loaded actor, or to a named one (a worker that keeps state for it, such as a
+prepared course: a restarted actor has lost that state, so the worker must cope). It knows
 nothing of robots: what a request and a result are is the worker's business.
 """
 
 from __future__ import annotations
 
 import os
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, Protocol, TypeVar
@@ -128,10 +131,11 @@ class RayActorPool(Generic[Request, Result]):
         # The factory goes by value: a restarted actor must not depend on an object-store copy.
         self._actors: list[Any] = [remote.remote(make_worker, i) for i in range(num_actors)]
         self._limit = in_flight_per_actor
-        # ref -> (request, actor index, dispatch number)
-        self._in_flight: dict[Any, tuple[Request, int, int]] = {}
+        # ref -> (request, actor index, dispatch number, whether it was for that actor only)
+        self._in_flight: dict[Any, tuple[Request, int, int, bool]] = {}
         self._load = [0] * num_actors
-        self._queue: list[Request] = []
+        self._queue: deque[Request] = deque()  # for any actor
+        self._queues: list[deque[Request]] = [deque() for _ in range(num_actors)]  # for one
         self._restarts = 0
         self._resubmitted = 0
         # Restarts are counted from failed requests. Per actor: dispatches up to this
@@ -155,21 +159,34 @@ class RayActorPool(Generic[Request, Result]):
     def resubmitted(self) -> int:
         return self._resubmitted
 
-    def submit(self, request: Request) -> None:
-        self._queue.append(request)
+    def submit(self, request: Request, worker: int | None = None) -> None:
+        """Queue ``request`` for any actor, or for actor ``worker``."""
+        if worker is None:
+            self._queue.append(request)
+        else:
+            if not 0 <= worker < len(self._actors):
+                raise ValueError(f"worker={worker}: the pool has {len(self._actors)} actors")
+            self._queues[worker].append(request)
         self._dispatch()
 
+    def _send(self, index: int, request: Request, targeted: bool) -> None:
+        ref = self._actors[index].run.remote(request)
+        self._dispatched += 1
+        self._last_dispatch[index] = self._dispatched
+        self._in_flight[ref] = (request, index, self._dispatched, targeted)
+        self._load[index] += 1
+
     def _dispatch(self) -> None:
+        # An actor's own requests first (they wait for nobody else), then shared ones to
+        # whichever actor is least loaded.
+        for index, queue in enumerate(self._queues):
+            while queue and self._load[index] < self._limit:
+                self._send(index, queue.popleft(), targeted=True)
         while self._queue:
             index = min(range(len(self._actors)), key=self._load.__getitem__)
             if self._load[index] >= self._limit:
                 return
-            request = self._queue.pop(0)
-            ref = self._actors[index].run.remote(request)
-            self._dispatched += 1
-            self._last_dispatch[index] = self._dispatched
-            self._in_flight[ref] = (request, index, self._dispatched)
-            self._load[index] += 1
+            self._send(index, self._queue.popleft(), targeted=False)
 
     def wait(self, timeout: float) -> list[Result]:
         if not self._in_flight:
@@ -181,7 +198,7 @@ class RayActorPool(Generic[Request, Result]):
             ready = list(dict.fromkeys([*ready, *more]))
         results: list[Result] = []
         for ref in ready:
-            request, index, number = self._in_flight.pop(ref)
+            request, index, number, targeted = self._in_flight.pop(ref)
             self._load[index] -= 1
             try:
                 results.append(ray.get(ref))
@@ -193,7 +210,9 @@ class RayActorPool(Generic[Request, Result]):
                     # Everything sent to it so far may have died with it: the same death.
                     self._accounted_through[index] = self._last_dispatch[index]
                 self._resubmitted += 1
-                self._queue.insert(0, request)
+                # A request for this actor waits for its restart (same index); any other
+                # goes to whichever actor is free first.
+                (self._queues[index] if targeted else self._queue).appendleft(request)
         self._dispatch()
         return results
 

@@ -78,3 +78,29 @@ def test_an_evaluation_lost_with_a_killed_actor_is_run_again(runtime) -> None:  
         assert new_pids[0] != pids[0] and new_pids[1] == pids[1]
     finally:
         pool.close()
+
+
+def test_a_request_for_one_actor_runs_there_and_its_prepared_course_comes_back(runtime) -> None:  # type: ignore[no-untyped-def]
+    from designrl.rl.episodes import CoursePreparation, EpisodeKind
+    from designrl.runtime.ray_pool import RayActorPool
+
+    config = load_config(QUICK)
+    pool = RayActorPool(functools.partial(RolloutWorker, SimulatorSettings.of(config)), 2, 2)
+    try:
+        requests = _requests(config, 6)
+        for k, request in enumerate(requests):
+            prepare = CoursePreparation(100 + k, replace(config.train.terrain, seed=k))
+            pool.submit(replace(request, prepare=prepare), worker=k % 2)
+        with pytest.raises(ValueError, match="has 2 actors"):
+            pool.submit(requests[0], worker=2)
+        results = []
+        while len(results) < 6:
+            results += pool.wait(timeout=60)
+        names = {r.worker_index: r.worker for r in results}
+        for r in results:
+            assert r.worker_index == r.episode_id % 2 and r.worker == names[r.worker_index]
+            assert r.prepared_id == 100 + r.episode_id and r.kind is EpisodeKind.TRAIN
+            assert r.prepared_grid is not None
+            assert list(r.prepared_grid.shape) == list(config.train.terrain.observation.shape)
+    finally:
+        pool.close()

@@ -128,3 +128,77 @@ def test_checkpoints_refuse_pickled_code_and_truncation(tmp_path: Path) -> None:
     with pytest.raises(UsageError, match="no such file"):
         load_checkpoint(tmp_path / "missing.pt")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["evil.pt", "good.pt", "truncated.pt"]
+
+
+class ShufflingPool(LocalPool):
+    """Claims several workers and answers a random share of the queue in a random order, as
+    Ray actors finishing at their own pace do."""
+
+    def __init__(self, config, workers: int, seed: int) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(config)
+        self._workers = workers
+        self._rng = np.random.default_rng(seed)
+
+    @property
+    def num_workers(self) -> int:
+        return self._workers
+
+    def wait(self, timeout: float) -> list[EpisodeResult]:
+        if not self._queue:
+            return []
+        order = self._rng.permutation(len(self._queue))[: int(self._rng.integers(1, 4))]
+        picked = [self._queue[i] for i in order]
+        for request in picked:
+            self._queue.remove(request)
+        return [self._worker.run(request) for request in picked]
+
+
+def _weights(trainer: Trainer) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in trainer.learner.online.parameters()]
+
+
+def _shuffled_run(tmp_path: Path, deterministic: bool, seed: int) -> Trainer:
+    config = load_config([*TINY, "train.episodes=24", f"train.deterministic={deterministic}"])
+    trainer = make_trainer(
+        config,
+        make_design_space(config),
+        ShufflingPool(config, workers=3, seed=seed),
+        tmp_path / f"{deterministic}-{seed}" / "checkpoint.pt",
+    )
+    trainer.run()
+    return trainer
+
+
+def test_deterministic_training_ends_with_equal_weights_whatever_order_results_come_in(
+    tmp_path: Path,
+) -> None:
+    first = _shuffled_run(tmp_path, deterministic=True, seed=1)
+    second = _shuffled_run(tmp_path, deterministic=True, seed=2)
+    assert first.completed == second.completed == 24
+    for a, b in zip(_weights(first), _weights(second), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    np.testing.assert_array_equal(first.replay.episode_id, second.replay.episode_id)
+    np.testing.assert_array_equal(first.replay.action, second.replay.action)
+    # The check can fail: taken in arrival order, the same two arrival orders part ways.
+    third = _shuffled_run(tmp_path, deterministic=False, seed=1)
+    fourth = _shuffled_run(tmp_path, deterministic=False, seed=2)
+    assert any(
+        not torch.equal(a, b) for a, b in zip(_weights(third), _weights(fourth), strict=True)
+    )
+
+
+def test_courses_are_generated_by_the_workers_once_each_and_never_by_the_learner(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import designrl.rl.trainer as trainer_module
+
+    def refuse(*_: object) -> None:
+        raise AssertionError("the learner generated a course")
+
+    monkeypatch.setattr(trainer_module, "generate_height_map", refuse)
+    config = load_config([*TINY, "train.episodes=12", "train.eval_terrains=0"])
+    pool = LocalPool(config)
+    trainer = make_trainer(config, make_design_space(config), pool, tmp_path / "c.pt")
+    trainer.run()
+    assert trainer.completed == 12
+    assert pool._worker.courses_generated == 12

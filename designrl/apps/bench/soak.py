@@ -161,7 +161,7 @@ def bench_soak(config: AppConfig) -> dict[str, Any]:
         "kill_interval_s": soak.kill_interval_s,
         "episodes_submitted": submitted,
         "episodes_in_replay": in_replay,
-        "episodes_lost": submitted - in_replay - len(trainer.pending),
+        "episodes_lost": submitted - in_replay - len(trainer.schedule),
         "episodes_duplicated": int(np.sum(counts > n_slots)),
         "duplicate_deliveries_dropped": summary.duplicates,
         "replay_transitions_per_episode_ok": bool(overflowed or np.all(counts == n_slots)),

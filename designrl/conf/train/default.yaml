@@ -7,3 +7,4 @@ checkpoint_interval: 250
 eval_interval: 500
 eval_terrains: 4
 checkpoint_dir: checkpoints
+deterministic: false
