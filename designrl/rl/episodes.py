@@ -81,6 +81,11 @@ class EpisodeResult:
     worker_index: int = 0
     prepared_id: int | None = None
     prepared_grid: np.ndarray | None = None
+    # The trials alone, course and robot already built: what the simulator limit is made of.
+    trial_seconds: float = 0.0
+    # Wall-clock time (time.time()) the worker started on it: with ``sim_seconds``, the
+    # worker's idle gaps between requests, seen from its side.
+    started_at: float = 0.0
 
     @property
     def reward(self) -> float:
@@ -124,14 +129,19 @@ class RolloutWorker:
         return height_map
 
     def run(self, request: EpisodeRequest) -> EpisodeResult:
+        started_at = time.time()
         start = time.perf_counter()
         distances: tuple[float, ...] = ()
         failures: tuple[str | None, ...] = ()
+        trial_seconds = 0.0
         if request.kind is not EpisodeKind.PREPARE:
             design = self.space.parse(request.design)
-            result = self.simulator.simulate(
-                design, self.course(request.terrain), request.trials, request.seed
-            )
+            height_map = self.course(request.terrain)
+            self.simulator.set_terrain(height_map)
+            self.simulator.load_robot(design)
+            trials_start = time.perf_counter()
+            result = self.simulator.simulate(design, height_map, request.trials, request.seed)
+            trial_seconds = time.perf_counter() - trials_start
             distances = tuple(result.distances)
             failures = tuple(t.failure for t in result.trials)
         grid = None
@@ -149,6 +159,8 @@ class RolloutWorker:
             self.index,
             request.prepare.episode_id if request.prepare is not None else None,
             grid,
+            trial_seconds,
+            started_at,
         )
 
     def close(self) -> None:

@@ -1,106 +1,307 @@
-"""``designrl bench pipeline``: rollout throughput with one and two actors while the learner
-trains, the actors' busy fraction, and the learner's update rate."""
+"""``designrl bench pipeline``: training throughput against the simulator's own limit, and
+how many actors one learner could feed.
+
+All in one run, on the same episodes:
+
+1. Training with 1 actor, then with 2, the learner as configured (its default replay
+   ratio). Figures are steady state: the episodes finished between the first and last
+   tenth of the run, so start-up and the last stragglers do not count.
+2. The limit: the 2-actor run's episodes (same designs, courses and trial seeds) simulated
+   again on both actors with no learner at all, each actor timing the trials alone (course
+   and robot already built). Two cores can do no more than ``actors / trial seconds per
+   episode``; every throughput figure is also given as a ratio of it. Both actors run at
+   once, so what two simulators cost each other (memory, caches) is in the limit too.
+   The 2-actor run is then repeated with ``train.deterministic=true``, for its cost.
+3. Where the CPU went during the 2-actor run: the learner, the actors, Ray's own processes
+   and anything else on the machine (a loaded machine shows up here).
+4. The learner alone against an instant pool (every request answered at once with real
+   observation grids and distances): the episodes/s it ingests and the updates/s it makes at
+   the configured replay ratio, and from that the actors it could keep busy at this
+   simulator's speed.
+"""
 
 from __future__ import annotations
 
+import itertools
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
+from designrl.apps.bench.cpu import cores_by_role, cpu_seconds_by_role
 from designrl.config.schema import AppConfig
-from designrl.rl.builder import make_q_network, make_rollout_pool, make_trainer
-from designrl.rl.episodes import EpisodeKind, EpisodeRequest
-from designrl.rl.learner import DQNLearner
-from designrl.rl.replay import PrioritizedReplay, Transition
+from designrl.rl.builder import RolloutPool, make_rollout_pool, make_trainer
+from designrl.rl.episodes import EpisodeKind, EpisodePool, EpisodeRequest, EpisodeResult
 from designrl.sim.factory import make_design_space
+from designrl.sim.terrain import generate_height_map, observation_grid
+
+TARGETS = {"train_vs_limit": 0.9, "scaling_2_vs_1": 1.85, "actor_utilization": 0.95}
+ACTORS_PER_LEARNER_TARGET = 64
 
 
-def _pipeline_run(config: AppConfig, actors: int, episodes: int) -> dict[str, float]:
-    """Train ``episodes`` with ``actors`` warm rollout actors; steady-state figures."""
-    config = replace(
+class _Recording:
+    """A pool that remembers the training requests sent and when each result came back."""
+
+    def __init__(self, pool: EpisodePool) -> None:
+        self.pool = pool
+        self.requests: list[EpisodeRequest] = []
+        self.arrivals: list[tuple[float, EpisodeResult]] = []  # training episodes
+        self.work: list[EpisodeResult] = []  # everything the actors did for training
+
+    @property
+    def num_workers(self) -> int:
+        return self.pool.num_workers
+
+    @property
+    def restarts(self) -> int:
+        return self.pool.restarts
+
+    @property
+    def resubmitted(self) -> int:
+        return self.pool.resubmitted
+
+    def submit(self, request: EpisodeRequest, worker: int | None = None) -> None:
+        if request.kind is EpisodeKind.TRAIN:
+            self.requests.append(request)
+        self.pool.submit(request, worker)
+
+    def wait(self, timeout: float) -> list[EpisodeResult]:
+        results = self.pool.wait(timeout)
+        now = time.perf_counter()
+        self.arrivals += [(now, r) for r in results if r.kind is EpisodeKind.TRAIN]
+        self.work += [r for r in results if r.kind in (EpisodeKind.TRAIN, EpisodeKind.PREPARE)]
+        return results
+
+    def workers(self) -> list[str]:
+        return self.pool.workers()
+
+    def close(self) -> None:
+        self.pool.close()
+
+    def steady_state(self) -> dict[str, float]:
+        """Evaluations/s and the actors' busy fraction between the first and last tenth."""
+        times = [t for t, _ in self.arrivals]
+        first, last = len(times) // 10, len(times) - 1 - len(times) // 10
+        window = max(times[last] - times[first], 1e-9)
+        return {
+            "evals_per_s": (last - first) / window,
+            "actor_utilization": 1 - self.gap_fraction(
+                self.arrivals[first][1].started_at, self.arrivals[last][1].started_at
+            ),
+            "window_s": window,
+        }
+
+    def gap_fraction(self, since: float, until: float) -> float:
+        """From the actors' side: the share of their time between two moments (wall clock)
+        spent between requests, waiting for work."""
+        by_worker: dict[int, list[EpisodeResult]] = {}
+        for result in self.work:
+            if since <= result.started_at <= until:
+                by_worker.setdefault(result.worker_index, []).append(result)
+        idle = span = 0.0
+        for results in by_worker.values():
+            results.sort(key=lambda r: r.started_at)
+            span += results[-1].started_at + results[-1].sim_seconds - results[0].started_at
+            idle += sum(
+                max(b.started_at - (a.started_at + a.sim_seconds), 0.0)
+                for a, b in itertools.pairwise(results)
+            )
+        return idle / max(span, 1e-9)
+
+
+def _bench_config(config: AppConfig, episodes: int) -> AppConfig:
+    """The configured training, with no validation or checkpoints in the way."""
+    return replace(
         config,
-        ray=replace(config.ray, num_actors=actors),
         train=replace(
             config.train,
             episodes=episodes,
-            learning_starts=min(20, episodes),
+            learning_starts=min(config.train.learning_starts, episodes // 4),
             eval_terrains=0,
             checkpoint_interval=10**9,
             eval_interval=10**9,
         ),
     )
-    space = make_design_space(config)
-    pool, _ = make_rollout_pool(config, actors)
-    try:
-        # Warm every actor (process start, PyBullet client) before the clock starts.
-        warm = replace(config.train.terrain, seed=0)
-        for i in range(actors):
-            pool.submit(EpisodeRequest(i, "lll", warm, 1, 0, EpisodeKind.WARMUP))
-        got = 0
-        while got < actors:
-            got += len(pool.wait(timeout=60))
-        with tempfile.TemporaryDirectory() as folder:
-            trainer = make_trainer(config, space, pool, Path(folder) / "checkpoint.pt")
-            summary = trainer.run()
-    finally:
-        pool.close()
+
+
+def _warm(pool: RolloutPool, config: AppConfig) -> None:
+    """Start every actor's simulator before a clock starts."""
+    warm = replace(config.train.terrain, seed=0)
+    for i in range(pool.num_workers):
+        pool.submit(EpisodeRequest(i, "lll", warm, 1, 0, EpisodeKind.WARMUP), worker=i)
+    got = 0
+    while got < pool.num_workers:
+        got += len(pool.wait(timeout=60))
+
+
+def _train(config: AppConfig, pool: EpisodePool) -> tuple[_Recording, float]:
+    recording = _Recording(pool)
+    with tempfile.TemporaryDirectory() as folder:
+        trainer = make_trainer(config, make_design_space(config), recording, Path(folder) / "c.pt")
+        start = time.perf_counter()
+        trainer.run()
+    return recording, time.perf_counter() - start
+
+
+def _bare_trials(pool: RolloutPool, requests: Sequence[EpisodeRequest]) -> list[float]:
+    """Trial seconds of each request's episode, simulated with nothing else running."""
+    for request in requests:
+        pool.submit(replace(request, kind=EpisodeKind.EVALUATION, prepare=None))
+    seconds: list[float] = []
+    while len(seconds) < len(requests):
+        seconds += [r.trial_seconds for r in pool.wait(timeout=120)]
+    return seconds
+
+
+class _InstantPool:
+    """Answers every request at once: real observation grids and distances, no simulation."""
+
+    def __init__(self, workers: int, grids: list[np.ndarray], distances: list[float]) -> None:
+        self._workers = workers
+        self._grids = grids
+        self._distances = itertools.cycle(distances)
+        self._queue: list[tuple[EpisodeRequest, int | None]] = []
+        self._next_worker = itertools.cycle(range(workers))
+
+    @property
+    def num_workers(self) -> int:
+        return self._workers
+
+    @property
+    def restarts(self) -> int:
+        return 0
+
+    @property
+    def resubmitted(self) -> int:
+        return 0
+
+    def submit(self, request: EpisodeRequest, worker: int | None = None) -> None:
+        self._queue.append((request, worker))
+
+    def wait(self, timeout: float) -> list[EpisodeResult]:
+        results = []
+        for request, worker in self._queue:
+            simulated = request.kind is not EpisodeKind.PREPARE
+            distances = tuple(next(self._distances) for _ in range(request.trials))
+            prepared = request.prepare
+            results.append(
+                EpisodeResult(
+                    request.episode_id,
+                    request.design,
+                    distances if simulated else (),
+                    (None,) * len(distances) if simulated else (),
+                    0.0,
+                    "instant",
+                    request.kind,
+                    next(self._next_worker) if worker is None else worker,
+                    prepared.episode_id if prepared is not None else None,
+                    self._grids[prepared.episode_id % len(self._grids)]
+                    if prepared is not None
+                    else None,
+                )
+            )
+        self._queue = []
+        return results
+
+    def workers(self) -> list[str]:
+        return ["instant"] * self._workers
+
+    def close(self) -> None:
+        pass
+
+
+def _learner_capacity(
+    config: AppConfig, distances: list[float], episode_seconds: float, episodes: int
+) -> dict[str, float]:
+    """The learner alone, fed by an instant pool that claims 64 actors."""
+    observation = config.train.terrain.observation
+    grids = [
+        observation_grid(generate_height_map(replace(config.train.terrain, seed=k)), observation)
+        for k in range(64)
+    ]
+    pool = _InstantPool(ACTORS_PER_LEARNER_TARGET, grids, distances)
+    recording, _ = _train(_bench_config(config, episodes), pool)
+    steady = recording.steady_state()
+    eps = steady["evals_per_s"]
     return {
-        "evals_per_s": summary.evals_per_s,
-        "actor_utilization": summary.actor_utilization,
-        "episodes": float(summary.episodes),
-        "updates": float(summary.updates),
+        "episodes": episodes,
+        "episodes_per_s": round(eps, 1),
+        "updates_per_s": round(eps * config.dqn.updates_per_episode, 1),
+        "updates_per_episode": config.dqn.updates_per_episode,
+        "actor_episode_s": round(episode_seconds, 4),
+        # An actor asks for one episode every ``episode_seconds``.
+        "actors_per_learner": round(eps * episode_seconds, 1),
+        "target_actors_per_learner": ACTORS_PER_LEARNER_TARGET,
     }
 
 
-def _learner_updates_per_s(config: AppConfig, updates: int = 200) -> float:
-    space = make_design_space(config)
-    shape = config.train.terrain.observation.shape
-    replay = PrioritizedReplay(4096, (shape[0], shape[1]), space.state_size, seed=0)
-    rng = np.random.default_rng(0)
-    replay.add(
-        [
-            Transition(
-                rng.uniform(0, 0.1, (shape[0], shape[1])).astype(np.float32),
-                space.encode([]),
-                int(rng.integers(3)),
-                float(rng.uniform(0, 10)),
-                space.encode([0]),
-                bool(i % 3 == 2),
-                i // 3,
-            )
-            for i in range(3000)
-        ]
-    )
+def bench_pipeline(config: AppConfig, evals_per_actor: int = 60) -> dict[str, Any]:
+    """Training throughput with one and two actors against the simulator's limit, where the
+    CPU went, and the learner's capacity (see the module doc)."""
     torch.set_num_threads(1)
-    learner = DQNLearner(make_q_network(config, space), config.dqn)
-    start = time.perf_counter()
-    for _ in range(updates):
-        batch = replay.sample(config.dqn.batch_size, 0.5)
-        _, errors = learner.update(batch)
-        replay.update_priorities(batch.indices, errors)
-    return updates / (time.perf_counter() - start)
-
-
-def bench_pipeline(config: AppConfig, evals_per_actor: int = 40) -> dict[str, Any]:
-    """Rollout throughput with one and two actors while the learner trains as configured,
-    the actors' busy fraction, and the learner's update rate on one core."""
-    torch.set_num_threads(1)
-    # The same episodes (courses and seeds) in both runs, so only the actor count differs.
-    one = _pipeline_run(config, 1, 2 * evals_per_actor)
-    two = _pipeline_run(config, 2, 2 * evals_per_actor)
-    return {
-        "trials_per_episode": config.trials_per_design(),
+    episodes = 2 * evals_per_actor
+    bench = _bench_config(config, episodes)
+    steps = tqdm(total=5, desc="bench pipeline", unit="phase", leave=False)
+    runs: dict[int, dict[str, float]] = {}
+    with steps:
+        for actors in (1, 2):
+            # The same episodes (courses and seeds) in both runs: only the actor count differs.
+            pool, _ = make_rollout_pool(bench, actors)
+            try:
+                _warm(pool, bench)
+                before, start = cpu_seconds_by_role(), time.perf_counter()
+                recording, seconds = _train(bench, pool)
+                cores = cores_by_role(before, cpu_seconds_by_role(), time.perf_counter() - start)
+                runs[actors] = {**recording.steady_state(), "whole_run_s": seconds}
+                steps.update()
+                if actors == 2:
+                    trial_seconds = _bare_trials(pool, recording.requests)
+                    arrivals = recording.arrivals
+                    steps.update()
+                    # What taking results in episode order costs (train.deterministic).
+                    ordered = replace(bench, train=replace(bench.train, deterministic=True))
+                    runs[0] = _train(ordered, pool)[0].steady_state()
+                    steps.update()
+            finally:
+                pool.close()
+        per_episode = float(np.mean(trial_seconds))
+        limit = 2 / per_episode
+        episode_seconds = float(np.mean([r.sim_seconds for _, r in arrivals]))
+        distances = [d for _, r in arrivals for d in r.distances]
+        capacity = _learner_capacity(config, distances, episode_seconds, episodes=1000)
+        steps.update()
+    one, two = runs[1], runs[2]
+    trials = config.trials_per_design()
+    figures = {
+        "trials_per_episode": trials,
         "control_steps": config.sim.control_steps,
+        "episodes_per_run": episodes,
+        "trial_s": round(per_episode / trials, 4),
+        "limit_evals_per_s": round(limit, 3),
         "evals_per_s_1_actor": round(one["evals_per_s"], 3),
         "evals_per_s_2_actors": round(two["evals_per_s"], 3),
+        "train_vs_limit": round(two["evals_per_s"] / limit, 3),
         "scaling_2_vs_1": round(two["evals_per_s"] / one["evals_per_s"], 3),
         "actor_utilization": round(two["actor_utilization"], 3),
         "actor_utilization_1_actor": round(one["actor_utilization"], 3),
-        "learner_updates_per_s": round(_learner_updates_per_s(config), 1),
-        "targets": {"scaling_2_vs_1": 1.8, "actor_utilization": 0.9},
+        "evals_per_s_2_actors_deterministic": round(runs[0]["evals_per_s"], 3),
+        "deterministic_vs_default": round(runs[0]["evals_per_s"] / two["evals_per_s"], 3),
+        # An episode on an actor is its trials plus building the course and loading the
+        # robot; this is that building's share.
+        "episode_overhead": round(1 - per_episode / episode_seconds, 3),
+        "cores_2_actor_run": cores,
+        "learner": capacity,
+        "targets": {**TARGETS, "actors_per_learner": ACTORS_PER_LEARNER_TARGET},
     }
+    figures["missed"] = [
+        name
+        for name, target in TARGETS.items()
+        if figures[name] < target  # type: ignore[operator]
+    ] + (["actors_per_learner"] if capacity["actors_per_learner"] < 64 else [])
+    return figures
