@@ -15,7 +15,7 @@ from designrl.config.schema import AppConfig, LoggerName, TerrainConfig
 from designrl.evaluate.comparison import Evaluation, EvaluationReport
 from designrl.evaluate.plots import plot_course, plot_learning_curves
 from designrl.evaluate.report import write_reports
-from designrl.rl.builder import make_rollout_pool
+from designrl.rl.rollouts import make_rollout_pool
 from designrl.runtime.tracking import (
     MlflowTracker,
     NullTracker,

@@ -16,7 +16,7 @@ from typing import Any
 from designrl.config.loading import to_dict, to_yaml
 from designrl.config.schema import AppConfig, LoggerName
 from designrl.errors import ServiceError, UsageError
-from designrl.rl.builder import make_q_network, make_rollout_pool, make_trainer
+from designrl.rl.builder import make_q_network, make_trainer
 from designrl.rl.checkpoint import (
     RUN_ID,
     check_training_checkpoint,
@@ -25,6 +25,7 @@ from designrl.rl.checkpoint import (
     load_checkpoint,
 )
 from designrl.rl.resume_checks import check_design_space
+from designrl.rl.rollouts import make_rollout_pool
 from designrl.rl.trainer import CHECKPOINT_NAME, TrainSummary
 from designrl.runtime.files import exclusive_lock
 from designrl.runtime.tracking import (

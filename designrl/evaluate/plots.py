@@ -5,14 +5,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from designrl.evaluate.comparison import Table1Row
 from designrl.runtime.files import atomic_write
 from designrl.sim.simulator import SimulationResult
 from designrl.sim.terrain import HeightMap
+
+if TYPE_CHECKING:  # only its type: plotting a ranking needs no torch
+    from designrl.evaluate.comparison import Table1Row
 
 
 def _pyplot() -> Any:

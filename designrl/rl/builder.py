@@ -1,21 +1,19 @@
 """Wiring the learning components from an ``AppConfig``: each component gets its own
-sections, and only this module (and the commands above it) sees the whole config."""
+sections, and only this module, ``designrl.rl.rollouts`` (the pool) and the commands above
+them see the whole config."""
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 from pathlib import Path
 
 from designrl.config.schema import AppConfig
-from designrl.rl.episodes import EpisodePool, EpisodeRequest, EpisodeResult, RolloutWorker
+from designrl.rl.episodes import EpisodePool
 from designrl.rl.network import QNetwork
 from designrl.rl.trainer import Trainer, make_network
 from designrl.rl.validation import Validator
-from designrl.runtime.ray_pool import RayActorPool, RayRuntime, connect
 from designrl.runtime.tracking import NullTracker, Tracker
 from designrl.sim.design import DesignSpace
-from designrl.sim.factory import SimulatorSettings
 
 
 def make_q_network(config: AppConfig, space: DesignSpace) -> QNetwork:
@@ -60,23 +58,3 @@ def make_trainer(
         tracker=tracker,
         progress=progress,
     )
-
-
-RolloutPool = RayActorPool[EpisodeRequest, EpisodeResult]
-
-
-def make_rollout_pool(
-    config: AppConfig, num_actors: int | None = None
-) -> tuple[RolloutPool, RayRuntime]:
-    """Connect to Ray and start one rollout actor per CPU (or ``ray.num_actors``); each
-    actor builds its own simulator from the settings it is sent."""
-    runtime = connect(config.ray)
-    actors = num_actors or config.ray.num_actors or runtime.cpus
-    settings = SimulatorSettings.of(config)
-    pool: RolloutPool = RayActorPool(
-        functools.partial(RolloutWorker, settings),
-        actors,
-        config.train.in_flight_per_actor,
-        config.ray.max_restarts,
-    )
-    return pool, runtime

@@ -24,7 +24,7 @@ import numpy as np
 from designrl.config.schema import TerrainConfig
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import SimulatorSections, make_simulator
-from designrl.sim.terrain import HeightMap, generate_height_map, observation_grid
+from designrl.sim.terrain import HeightMap, make_height_map, observation_grid
 
 
 class EpisodeKind(StrEnum):
@@ -57,6 +57,9 @@ class EpisodeRequest:
     seed: int
     kind: EpisodeKind = EpisodeKind.TRAIN
     prepare: CoursePreparation | None = None
+    # A course given as data (a terrain file's map, which a worker on another machine
+    # cannot read); a generated course is rebuilt from its preset and seed instead.
+    height_map: HeightMap | None = None
 
     @staticmethod
     def preparation(prepare: CoursePreparation) -> EpisodeRequest:
@@ -115,11 +118,12 @@ class RolloutWorker:
         self.courses_generated = 0
 
     def course(self, terrain: TerrainConfig) -> HeightMap:
-        """The height map of a generated course, from the kept ones when prepared here."""
+        """The height map of a course (generated, or read from its file), from the kept ones
+        when prepared here."""
         key = repr(terrain)
         height_map = self._courses.get(key)
         if height_map is None:
-            height_map = generate_height_map(terrain)
+            height_map = make_height_map(terrain)
             self.courses_generated += 1
             self._courses[key] = height_map
             if len(self._courses) > self.KEPT_COURSES:
@@ -136,7 +140,7 @@ class RolloutWorker:
         trial_seconds = 0.0
         if request.kind is not EpisodeKind.PREPARE:
             design = self.space.parse(request.design)
-            height_map = self.course(request.terrain)
+            height_map = request.height_map or self.course(request.terrain)
             self.simulator.set_terrain(height_map)
             self.simulator.load_robot(design)
             trials_start = time.perf_counter()

@@ -122,3 +122,25 @@ def test_bench_pipeline_measures_training_against_the_limit_of_the_same_episodes
     assert learner["episodes_per_s"] > 10 and learner["actors_per_learner"] > 0
     missed = {name for name, target in TARGETS.items() if figures[name] < target}
     assert missed <= set(figures["missed"])
+
+
+def test_ranking_on_the_pool_gives_the_in_process_answer(runtime) -> None:  # type: ignore[no-untyped-def]
+    from designrl.evaluate.pooled_ranking import rank_on_pool
+    from designrl.rl.rollouts import make_rollout_pool
+    from designrl.sim.exhaustive import rank_by_simulation
+    from designrl.sim.factory import make_design_space, make_simulator
+    from designrl.sim.terrain import generate_height_map
+
+    config = load_config([*QUICK, "terrain=mid", "trials=2"])
+    space = make_design_space(config)
+    designs = space.valid_designs()
+    with make_simulator(config, space) as simulator:
+        local = rank_by_simulation(
+            simulator, designs, generate_height_map(config.terrain), 2, seed=5
+        )
+    pool, _ = make_rollout_pool(config, 2)
+    try:
+        pooled = rank_on_pool(pool, [str(d) for d in designs], config.terrain, 2, seed=5)
+    finally:
+        pool.close()
+    assert [(r.design, r.distances) for r in pooled] == [(r.design, r.distances) for r in local]

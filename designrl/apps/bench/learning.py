@@ -12,8 +12,9 @@ from typing import Any
 import numpy as np
 
 from designrl.config.schema import AppConfig
-from designrl.rl.builder import make_rollout_pool, make_trainer
+from designrl.rl.builder import make_trainer
 from designrl.rl.episodes import EpisodeKind, EpisodeRequest
+from designrl.rl.rollouts import make_rollout_pool
 from designrl.select.sampling import greedy_design, terminal_q
 from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import make_height_map, observation_grid

@@ -36,8 +36,9 @@ from tqdm import tqdm
 
 from designrl.apps.bench.cpu import cores_by_role, cpu_seconds_by_role
 from designrl.config.schema import AppConfig
-from designrl.rl.builder import RolloutPool, make_rollout_pool, make_trainer
+from designrl.rl.builder import make_trainer
 from designrl.rl.episodes import EpisodeKind, EpisodePool, EpisodeRequest, EpisodeResult
+from designrl.rl.rollouts import RolloutPool, make_rollout_pool
 from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import generate_height_map, observation_grid
 
@@ -91,7 +92,8 @@ class _Recording:
         window = max(times[last] - times[first], 1e-9)
         return {
             "evals_per_s": (last - first) / window,
-            "actor_utilization": 1 - self.gap_fraction(
+            "actor_utilization": 1
+            - self.gap_fraction(
                 self.arrivals[first][1].started_at, self.arrivals[last][1].started_at
             ),
             "window_s": window,

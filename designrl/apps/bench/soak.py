@@ -23,7 +23,8 @@ import torch
 
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
-from designrl.rl.builder import make_rollout_pool, make_trainer
+from designrl.rl.builder import make_trainer
+from designrl.rl.rollouts import make_rollout_pool
 from designrl.runtime.ray_pool import local_node_id
 from designrl.sim.factory import make_design_space
 

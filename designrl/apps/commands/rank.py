@@ -1,4 +1,5 @@
-"""``designrl rank``: every valid design simulated on one terrain, ranked by mean distance."""
+"""``designrl rank``: every valid design simulated on one terrain, ranked by mean distance,
+on the rollout actors (every core of this machine, or a cluster's)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,9 @@ from designrl.apps.output import format_ranking, ranking_json, terrain_summary
 from designrl.config.loading import load_config
 from designrl.config.schema import Output
 from designrl.evaluate.plots import save_ranking_plot
-from designrl.sim.exhaustive import rank_by_simulation
-from designrl.sim.factory import make_design_space, make_simulator
+from designrl.evaluate.pooled_ranking import rank_on_pool
+from designrl.rl.rollouts import make_rollout_pool
+from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import make_height_map
 
 
@@ -23,10 +25,21 @@ def run(overrides: Sequence[str]) -> int:
         check_writable(config.plot, "plot", ".png")
     space = make_design_space(config)
     height_map = make_height_map(config.terrain)
-    with make_simulator(config, space) as simulator:
-        results = rank_by_simulation(
-            simulator, space.valid_designs(), height_map, trials, config.seed, progress=True
+    designs = [str(d) for d in space.valid_designs()]
+    pool, _ = make_rollout_pool(config, min(len(designs), config.ray.num_actors or 0) or None)
+    try:
+        results = rank_on_pool(
+            pool,
+            designs,
+            config.terrain,
+            trials,
+            config.seed,
+            # A file's map goes to the actors as data; a generated course goes as its seed.
+            height_map=height_map if config.terrain.file else None,
+            progress=True,
         )
+    finally:
+        pool.close()
     summary = terrain_summary(config.terrain, height_map)
     if config.plot:
         save_ranking_plot(Path(config.plot), summary.label, height_map, results)
