@@ -1,6 +1,10 @@
-"""``designrl train``: wires config, MLflow, Ray and the trainer together, in that order, so
-a bad store fails before any actor starts and a failed run is marked FAILED, never left
-RUNNING."""
+"""``designrl train``: wires config, MLflow, Ray and the trainer together.
+
+A resumed checkpoint is checked before anything starts. Then the Ray runtime and its actors
+start while, in a second thread, the MLflow run is created (each costs seconds, and neither
+needs the other); a store that refuses stops the actors again, and the checkpoint folder is
+only taken once the run exists, so a bad store leaves nothing behind. A failed run is marked
+FAILED, never left RUNNING. Each stage prints one line as it starts (``StageLog``)."""
 
 from __future__ import annotations
 
@@ -9,10 +13,12 @@ import os
 import sys
 import tempfile
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from designrl.apps.startup import StageLog
 from designrl.config.loading import to_dict, to_yaml
 from designrl.config.schema import AppConfig, LoggerName
 from designrl.errors import ServiceError, UsageError
@@ -25,13 +31,15 @@ from designrl.rl.checkpoint import (
     load_checkpoint,
 )
 from designrl.rl.resume_checks import check_design_space
-from designrl.rl.rollouts import make_rollout_pool
+from designrl.rl.rollouts import RolloutPool, make_rollout_pool
 from designrl.rl.trainer import CHECKPOINT_NAME, TrainSummary
 from designrl.runtime.files import exclusive_lock
+from designrl.runtime.ray_pool import RayRuntime
 from designrl.runtime.tracking import (
     MlflowTracker,
     NullTracker,
     Tracker,
+    default_tracking_uri,
     download_checkpoint,
     flatten,
     git_commit,
@@ -148,21 +156,15 @@ def train(
             if resume_path is not None and resume_run is None
             else checkpoint_dir / name / CHECKPOINT_NAME
         )
-        tracker: Tracker = NullTracker()
-        if config.logger.name is LoggerName.mlflow:
-            tracker = MlflowTracker.start(
-                config.logger,
-                name,
-                params=flatten(to_dict(config)),
-                tags={
-                    "git_commit": git_commit(),
-                    "design_space": space.name,
-                    "experiment": config.experiment_name,
-                    "seed": str(config.seed),
-                    **(sweep.tags() if sweep is not None else {}),
-                },
-                resume_run_id=resume_run,
+        stage = StageLog(enabled=progress)
+        stage(f"checkpoint folder {checkpoint_path.parent}")
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mlflow-start") as starter:
+            tracking = (
+                starter.submit(_start_tracker, config, name, space, sweep, resume_run, stage)
+                if config.logger.name is LoggerName.mlflow
+                else None
             )
+            pool, runtime, tracker = _start_pool_and_tracker(config, tracking, stage)
         try:
             if checkpoint_path.resolve() not in locked:
                 # A fresh folder: taken after the tracking run starts, so a store that is
@@ -171,8 +173,8 @@ def train(
                 locks.enter_context(
                     exclusive_lock(checkpoint_path, f"checkpoint {checkpoint_path}")
                 )
-            summary = _train_with_ray(
-                config, space, checkpoint_path, tracker, resume_path, progress
+            summary = _train_on(
+                pool, runtime, config, space, checkpoint_path, tracker, resume_path, stage
             )
         except KeyboardInterrupt:
             _finish_after_error(tracker, "KILLED")
@@ -184,6 +186,8 @@ def train(
         except BaseException:
             _finish_after_error(tracker, "FAILED")
             raise
+        finally:
+            pool.close()
     tracker.finish("FINISHED")
     return summary
 
@@ -196,17 +200,79 @@ def _finish_after_error(tracker: Tracker, status: str, wait: bool = True) -> Non
         print(f"designrl: warning: {error}", file=sys.stderr)
 
 
-def _train_with_ray(
+def _start_tracker(
+    config: AppConfig,
+    name: str,
+    space: DesignSpace,
+    sweep: SweepMembership | None,
+    resume_run: str | None,
+    stage: StageLog,
+) -> Tracker:
+    uri = default_tracking_uri(config.logger)
+    stage(f"MLflow: {'reopening run ' + resume_run if resume_run else 'creating a run'} in {uri}")
+    tracker = MlflowTracker.start(
+        config.logger,
+        name,
+        params=flatten(to_dict(config)),
+        tags={
+            "git_commit": git_commit(),
+            "design_space": space.name,
+            "experiment": config.experiment_name,
+            "seed": str(config.seed),
+            **(sweep.tags() if sweep is not None else {}),
+        },
+        resume_run_id=resume_run,
+    )
+    stage(f"MLflow: run {tracker.run_id} ready")
+    return tracker
+
+
+def _start_pool_and_tracker(
+    config: AppConfig, tracking: Future[Tracker] | None, stage: StageLog
+) -> tuple[RolloutPool, RayRuntime, Tracker]:
+    """The rollout actors (started here) and the tracker (started by ``tracking``, in
+    another thread, meanwhile); if either fails, the other is undone."""
+    try:
+        address = config.ray.address or os.environ.get("RAY_ADDRESS")
+        stage(f"Ray: joining the cluster at {address}" if address else "Ray: starting a runtime")
+        pool, runtime = make_rollout_pool(config)
+        stage(_ray_line(runtime, pool.num_workers))
+    except BaseException:
+        if tracking is not None:
+            with contextlib.suppress(Exception):
+                _finish_after_error(tracking.result(), "FAILED")
+        raise
+    try:
+        return pool, runtime, tracking.result() if tracking is not None else NullTracker()
+    except BaseException:
+        pool.close()
+        raise
+
+
+def _ray_line(runtime: RayRuntime, actors: int) -> str:
+    where = "embedded runtime" if runtime.embedded else "cluster"
+    return (
+        f"Ray: {where} at {runtime.address}, {runtime.cpus} CPUs; {actors} rollout actors starting"
+    )
+
+
+def _train_on(
+    pool: RolloutPool,
+    runtime: RayRuntime,
     config: AppConfig,
     space: DesignSpace,
     checkpoint_path: Path,
     tracker: Tracker,
     resume_path: Path | None,
-    progress: bool,
+    stage: StageLog,
 ) -> TrainSummary:
-    pool, runtime = make_rollout_pool(config)
-    try:
+    placed = False
+
+    def record_placements() -> None:
         # Where the actors run: the cluster tests and the sweep summary read these back.
+        # Asked once the actors are up (after the first episode), not waited for before.
+        nonlocal placed
+        placed = True
         placements = pool.placements()
         tracker.set_tags(
             {
@@ -215,19 +281,32 @@ def _train_with_ray(
                 "ray.actor_pids": ",".join(str(pid) for _, pid in placements),
             }
         )
-        trainer = make_trainer(config, space, pool, checkpoint_path, tracker, progress=progress)
-        if resume_path is not None:
-            trainer.load(resume_path)
-        else:
-            tracker.log_text(to_yaml(config), "config.yaml")
-        summary = trainer.run()
-        shape = config.train.terrain.observation.shape
-        network = make_q_network(config, space)
-        network.load_state_dict(trainer.learner.online.state_dict())
-        signature = q_network_signature((shape[0], shape[1]), space.state_size, space.n_modules)
-        # The model can only go to the store once every metric has (and the store is there).
-        tracker.wait_for_store("logging the final model", checkpoint_path)
-        tracker.log_model(network, signature)
-        return summary
-    finally:
-        pool.close()
+
+    def first_episode() -> None:
+        stage("first episode finished: training")
+        record_placements()
+
+    trainer = make_trainer(
+        config,
+        space,
+        pool,
+        checkpoint_path,
+        tracker,
+        progress=stage.enabled,
+        on_first_episode=first_episode,
+    )
+    if resume_path is not None:
+        trainer.load(resume_path)
+    else:
+        tracker.log_text(to_yaml(config), "config.yaml")
+    summary = trainer.run()
+    if not placed:  # no episode was left to run
+        record_placements()
+    shape = config.train.terrain.observation.shape
+    network = make_q_network(config, space)
+    network.load_state_dict(trainer.learner.online.state_dict())
+    signature = q_network_signature((shape[0], shape[1]), space.state_size, space.n_modules)
+    # The model can only go to the store once every metric has (and the store is there).
+    tracker.wait_for_store("logging the final model", checkpoint_path)
+    tracker.log_model(network, signature)
+    return summary

@@ -5,6 +5,7 @@ them see the whole config."""
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 
 from designrl.config.schema import AppConfig
@@ -27,6 +28,7 @@ def make_trainer(
     checkpoint_path: Path,
     tracker: Tracker | None = None,
     progress: bool = False,
+    on_first_episode: Callable[[], None] | None = None,
 ) -> Trainer:
     """A trainer (with its validator, unless ``train.eval_terrains`` is 0) for ``config``."""
     tracker = tracker or NullTracker()
@@ -57,4 +59,5 @@ def make_trainer(
         validator=validator,
         tracker=tracker,
         progress=progress,
+        on_first_episode=on_first_episode,
     )

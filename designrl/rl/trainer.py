@@ -142,6 +142,7 @@ class Trainer:
         tracker: Tracker | None = None,
         clock: Callable[[], float] = time.perf_counter,
         progress: bool = False,
+        on_first_episode: Callable[[], None] | None = None,
     ) -> None:
         self.train = train
         self.dqn = dqn
@@ -154,6 +155,8 @@ class Trainer:
         self.tracker: Tracker = tracker or NullTracker()
         self.clock = clock
         self.progress = progress
+        self.on_first_episode = on_first_episode  # called once, when this process's first
+        # episode enters replay (start-up lines)
         self.checkpoint_path = checkpoint_path
         # The episode count of the last checkpoint written or resumed from (None: none yet).
         self.saved_episodes: int | None = None
@@ -301,6 +304,9 @@ class Trainer:
                 )
             )
         self.replay.add(transitions)
+        if self.on_first_episode is not None:
+            self.on_first_episode()
+            self.on_first_episode = None
         self.completed += 1
         self.recent_rewards.append(reward)
         self._note("train/episode_reward", reward)
@@ -311,6 +317,9 @@ class Trainer:
         if self.completed >= self.train.learning_starts:
             self._owed_updates += self.dqn.updates_per_episode
         if self.completed % self.train.log_interval == 0:
+            # A metric point holds the updates of every episode up to it (one dispatch in
+            # log_interval waits for them), so no point is logged twice at one step.
+            self._pay_updates()
             self._log_window()
 
     def _pay_updates(self) -> None:
@@ -555,6 +564,7 @@ class Trainer:
                 if self.completed >= next_checkpoint and not self.validating:
                     next_checkpoint += train.checkpoint_interval
                     self.save()
+            self._pay_updates()
             if self._window:
                 self._log_window()
             self.save()

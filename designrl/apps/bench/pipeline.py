@@ -11,10 +11,15 @@ All in one run, on the same episodes:
    and robot already built). Two cores can do no more than ``actors / trial seconds per
    episode``; every throughput figure is also given as a ratio of it. Both actors run at
    once, so what two simulators cost each other (memory, caches) is in the limit too.
-   The 2-actor run is then repeated with ``train.deterministic=true``, for its cost.
+   The 2-actor run is then repeated with ``train.deterministic=true``, for its cost, and
+   on an oversubscribed runtime (four actors per core): does the learner keep every actor's
+   queue non-empty, and does every episode enter replay once?
 3. Where the CPU went during the 2-actor run: the learner, the actors, Ray's own processes
    and anything else on the machine (a loaded machine shows up here).
-4. The learner alone against an instant pool (every request answered at once with real
+4. Start-up: ``designrl train experiment=quick`` in a fresh process and folder (a new
+   MLflow store, a new embedded Ray runtime), and the seconds from its start to each of its
+   start-up lines, the first finished episode among them.
+5. The learner alone against an instant pool (every request answered at once with real
    observation grids and distances): the episodes/s it ingests and the updates/s it makes at
    the configured replay ratio, and from that the actors it could keep busy at this
    simulator's speed.
@@ -23,6 +28,10 @@ All in one run, on the same episodes:
 from __future__ import annotations
 
 import itertools
+import os
+import re
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Sequence
@@ -39,11 +48,15 @@ from designrl.config.schema import AppConfig
 from designrl.rl.builder import make_trainer
 from designrl.rl.episodes import EpisodeKind, EpisodePool, EpisodeRequest, EpisodeResult
 from designrl.rl.rollouts import RolloutPool, make_rollout_pool
+from designrl.rl.trainer import Trainer
+from designrl.runtime.ray_pool import disconnect
 from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import generate_height_map, observation_grid
 
 TARGETS = {"train_vs_limit": 0.9, "scaling_2_vs_1": 1.85, "actor_utilization": 0.95}
 ACTORS_PER_LEARNER_TARGET = 64
+FIRST_EPISODE_TARGET_S = 8.0
+STAGE_LINE = re.compile(r"^designrl: \[\s*([0-9.]+) s\] (.*)$")
 
 
 class _Recording:
@@ -142,13 +155,47 @@ def _warm(pool: RolloutPool, config: AppConfig) -> None:
         got += len(pool.wait(timeout=60))
 
 
-def _train(config: AppConfig, pool: EpisodePool) -> tuple[_Recording, float]:
+def _train(config: AppConfig, pool: EpisodePool) -> tuple[_Recording, float, Trainer]:
     recording = _Recording(pool)
     with tempfile.TemporaryDirectory() as folder:
         trainer = make_trainer(config, make_design_space(config), recording, Path(folder) / "c.pt")
         start = time.perf_counter()
         trainer.run()
-    return recording, time.perf_counter() - start
+    return recording, time.perf_counter() - start, trainer
+
+
+def _oversubscribed(config: AppConfig, episodes: int) -> dict[str, Any]:
+    """More actors than cores: a runtime that claims four CPUs per core (or the cluster
+    configured), one actor per claimed CPU. Evaluations/s cannot rise (the cores are the
+    same); what is measured is whether the learner keeps every actor's queue non-empty,
+    and that every episode enters replay once."""
+    cores = os.cpu_count() or 1
+    embedded = not (config.ray.address or os.environ.get("RAY_ADDRESS"))
+    if embedded:
+        disconnect()  # the earlier phases' runtime claims one CPU per core
+        config = replace(config, ray=replace(config.ray, num_cpus=4 * cores, num_actors=None))
+    pool, _ = make_rollout_pool(config)
+    actors = pool.num_workers
+    try:
+        _warm(pool, config)
+        recording, _, trainer = _train(config, pool)
+    finally:
+        pool.close()
+        if embedded:
+            disconnect()
+    ids = trainer.replay.episode_id[: len(trainer.replay)]
+    steady = recording.steady_state()
+    return {
+        "cores": cores,
+        "actors": actors,
+        "evals_per_s": round(steady["evals_per_s"], 3),
+        "actor_utilization": round(steady["actor_utilization"], 3),
+        "episodes_in_replay_once": bool(
+            np.array_equal(
+                np.bincount(ids, minlength=episodes), np.full(episodes, trainer.space.n_slots)
+            )
+        ),
+    }
 
 
 def _bare_trials(pool: RolloutPool, requests: Sequence[EpisodeRequest]) -> list[float]:
@@ -228,7 +275,7 @@ def _learner_capacity(
         for k in range(64)
     ]
     pool = _InstantPool(ACTORS_PER_LEARNER_TARGET, grids, distances)
-    recording, _ = _train(_bench_config(config, episodes), pool)
+    recording, _, _ = _train(_bench_config(config, episodes), pool)
     steady = recording.steady_state()
     eps = steady["evals_per_s"]
     return {
@@ -243,22 +290,57 @@ def _learner_capacity(
     }
 
 
+def _start_up() -> dict[str, Any]:
+    """Seconds from process start to each start-up line of a fresh quick training run."""
+    with tempfile.TemporaryDirectory(prefix="designrl-start-") as folder:
+        result = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "designrl",
+                "train",
+                "experiment=quick",
+                f"logger.tracking_uri=sqlite:///{folder}/mlflow.db",
+                f"train.checkpoint_dir={folder}/checkpoints",
+            ],
+            cwd=folder,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+    if result.returncode != 0:
+        raise RuntimeError(f"the start-up run failed: {result.stderr.strip()[-500:]}")
+    stages = {}
+    for line in result.stdout.splitlines():
+        match = STAGE_LINE.match(line)
+        if match:
+            stages[match.group(2).split(":")[0].split(" at ")[0]] = float(match.group(1))
+    first = next(
+        float(m.group(1))
+        for m in map(STAGE_LINE.match, result.stdout.splitlines())
+        if m and m.group(2).startswith("first episode")
+    )
+    return {"first_episode_s": first, "target_s": FIRST_EPISODE_TARGET_S, "stages_s": stages}
+
+
 def bench_pipeline(config: AppConfig, evals_per_actor: int = 60) -> dict[str, Any]:
     """Training throughput with one and two actors against the simulator's limit, where the
     CPU went, and the learner's capacity (see the module doc)."""
     torch.set_num_threads(1)
     episodes = 2 * evals_per_actor
     bench = _bench_config(config, episodes)
-    steps = tqdm(total=5, desc="bench pipeline", unit="phase", leave=False)
+    steps = tqdm(total=7, desc="bench pipeline", unit="phase", leave=False)
     runs: dict[int, dict[str, float]] = {}
     with steps:
+        start_up = _start_up()  # first, while this process has started no Ray runtime
+        steps.update()
         for actors in (1, 2):
             # The same episodes (courses and seeds) in both runs: only the actor count differs.
             pool, _ = make_rollout_pool(bench, actors)
             try:
                 _warm(pool, bench)
                 before, start = cpu_seconds_by_role(), time.perf_counter()
-                recording, seconds = _train(bench, pool)
+                recording, seconds, _ = _train(bench, pool)
                 cores = cores_by_role(before, cpu_seconds_by_role(), time.perf_counter() - start)
                 runs[actors] = {**recording.steady_state(), "whole_run_s": seconds}
                 steps.update()
@@ -272,6 +354,8 @@ def bench_pipeline(config: AppConfig, evals_per_actor: int = 60) -> dict[str, An
                     steps.update()
             finally:
                 pool.close()
+        oversubscribed = _oversubscribed(bench, episodes)
+        steps.update()
         per_episode = float(np.mean(trial_seconds))
         limit = 2 / per_episode
         episode_seconds = float(np.mean([r.sim_seconds for _, r in arrivals]))
@@ -280,7 +364,7 @@ def bench_pipeline(config: AppConfig, evals_per_actor: int = 60) -> dict[str, An
         steps.update()
     one, two = runs[1], runs[2]
     trials = config.trials_per_design()
-    figures = {
+    figures: dict[str, Any] = {
         "trials_per_episode": trials,
         "control_steps": config.sim.control_steps,
         "episodes_per_run": episodes,
@@ -298,12 +382,19 @@ def bench_pipeline(config: AppConfig, evals_per_actor: int = 60) -> dict[str, An
         # robot; this is that building's share.
         "episode_overhead": round(1 - per_episode / episode_seconds, 3),
         "cores_2_actor_run": cores,
+        "start_up": start_up,
+        "oversubscribed": oversubscribed,
         "learner": capacity,
-        "targets": {**TARGETS, "actors_per_learner": ACTORS_PER_LEARNER_TARGET},
+        "targets": {
+            **TARGETS,
+            "actors_per_learner": ACTORS_PER_LEARNER_TARGET,
+            "first_episode_s": FIRST_EPISODE_TARGET_S,
+        },
     }
-    figures["missed"] = [
-        name
-        for name, target in TARGETS.items()
-        if figures[name] < target  # type: ignore[operator]
-    ] + (["actors_per_learner"] if capacity["actors_per_learner"] < 64 else [])
+    missed = [name for name, target in TARGETS.items() if figures[name] < target]
+    if capacity["actors_per_learner"] < ACTORS_PER_LEARNER_TARGET:
+        missed.append("actors_per_learner")
+    if start_up["first_episode_s"] > FIRST_EPISODE_TARGET_S:
+        missed.append("first_episode_s")
+    figures["missed"] = missed
     return figures
