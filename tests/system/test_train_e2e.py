@@ -185,3 +185,24 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
         assert 0 <= entry["overlap_top5"] <= 5 and -1 <= entry["spearman"] <= 1
     assert [row["class"] for row in summary["table1"]] == ["low", "mid", "high"]
     assert "evaluate/low/selector/regret_top1" in run.data.metrics
+
+
+def test_two_deterministic_runs_with_one_seed_end_with_equal_weights(tmp_path: Path) -> None:
+    """Real Ray actors finish in their own order; ``train.deterministic`` takes results in
+    episode order, so the networks match to the last bit."""
+    import torch
+
+    from designrl.rl.checkpoint import load_checkpoint
+
+    weights = []
+    for name in ("first", "second"):
+        (tmp_path / name).mkdir()
+        result = train(
+            tmp_path / name, "logger=none", "train.episodes=40", "train.deterministic=true"
+        )
+        assert result.returncode == 0, result.stderr[-3000:]
+        checkpoint = Path(result.stdout.split("checkpoint: ")[1].split()[0])
+        weights.append(load_checkpoint(checkpoint)["learner"]["online"])
+    assert weights[0].keys() == weights[1].keys()
+    for key in weights[0]:
+        assert torch.equal(weights[0][key], weights[1][key]), key

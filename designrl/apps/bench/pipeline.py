@@ -310,16 +310,12 @@ def _start_up() -> dict[str, Any]:
         )
     if result.returncode != 0:
         raise RuntimeError(f"the start-up run failed: {result.stderr.strip()[-500:]}")
-    stages = {}
-    for line in result.stdout.splitlines():
-        match = STAGE_LINE.match(line)
-        if match:
-            stages[match.group(2).split(":")[0].split(" at ")[0]] = float(match.group(1))
-    first = next(
-        float(m.group(1))
+    stages = [
+        (float(m.group(1)), m.group(2))
         for m in map(STAGE_LINE.match, result.stdout.splitlines())
-        if m and m.group(2).startswith("first episode")
-    )
+        if m is not None
+    ]
+    first = next(seconds for seconds, line in stages if line.startswith("first episode"))
     return {"first_episode_s": first, "target_s": FIRST_EPISODE_TARGET_S, "stages_s": stages}
 
 
