@@ -128,7 +128,7 @@ COMMANDS: dict[str, CommandSpec] = {
 
 BENCHMARK_HELP: dict[str, str] = {
     "sim": "seconds per 150-step trial and the simulator's overhead over bare PyBullet",
-    "pipeline": "evaluations/s with 1 and 2 actors, scaling, actor utilization, learner updates/s",
+    "pipeline": "training against the simulator's limit, scaling, utilization, start-up, capacity",
     "learning": "train on 4 fixed courses, compare terminal Q-values with exhaustive simulation",
     "select": "selection latency against exhaustive simulation of the same terrain",
     "soak": "train while a random actor is SIGKILLed every minute; episodes lost, memory",

@@ -562,6 +562,8 @@ class TrainConfig:
         deterministic: take results in episode order, so that a run is reproduced by its
             seed (and its actor count) whatever order the actors finish in; costs some
             throughput (the README has the figure).
+        learner_threads: torch threads of the learner's optimizer steps and design choices
+            (1: it shares the machine with the actors; more on a learner node of its own).
         terrain: the training distribution of courses (a terrain preset).
     """
 
@@ -575,6 +577,7 @@ class TrainConfig:
     checkpoint_dir: str = "checkpoints"
     course_pool: int = bounded(0, ge=0)
     deterministic: bool = False
+    learner_threads: int = bounded(1, ge=1, le=1024)
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
 
 

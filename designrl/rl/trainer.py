@@ -161,10 +161,10 @@ class Trainer:
         # The episode count of the last checkpoint written or resumed from (None: none yet).
         self.saved_episodes: int | None = None
         torch.manual_seed(seed)
-        # The learner shares the machine with the actors: one intra-op thread. Denormal
-        # floats from trained weights make CPU inference crawl (measured by the authors'
-        # code: 12x slower selection without flushing them).
-        torch.set_num_threads(1)
+        # The learner shares the machine with the actors: one intra-op thread by default
+        # (train.learner_threads). Denormal floats from trained weights make CPU inference
+        # crawl (measured by the authors' code: 12x slower selection without flushing them).
+        torch.set_num_threads(train.learner_threads)
         torch.set_flush_denormal(True)
         observation = train.terrain.observation
         self.learner = DQNLearner(make_network(dqn, observation, space), dqn)

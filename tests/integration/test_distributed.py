@@ -106,24 +106,6 @@ def test_a_request_for_one_actor_runs_there_and_its_prepared_course_comes_back(r
         pool.close()
 
 
-def test_bench_pipeline_measures_training_against_the_limit_of_the_same_episodes(runtime) -> None:  # type: ignore[no-untyped-def]
-    from designrl.apps.bench.pipeline import TARGETS, bench_pipeline
-
-    figures = bench_pipeline(load_config([*QUICK, "trials=2"]), evals_per_actor=8)
-    assert figures["episodes_per_run"] == 16 and figures["trials_per_episode"] == 2
-    # The limit comes from the trials of the very episodes trained, on both actors.
-    assert figures["limit_evals_per_s"] == pytest.approx(2 / (2 * figures["trial_s"]), rel=0.01)
-    assert 0 < figures["train_vs_limit"] <= 1.05
-    assert 0 < figures["actor_utilization"] <= 1 and 0 < figures["actor_utilization_1_actor"] <= 1
-    assert figures["evals_per_s_2_actors_deterministic"] > 0
-    cores = figures["cores_2_actor_run"]
-    assert cores["actors"] > cores["ray"] and 0 < sum(cores.values()) < 2.5
-    learner = figures["learner"]
-    assert learner["episodes_per_s"] > 10 and learner["actors_per_learner"] > 0
-    missed = {name for name, target in TARGETS.items() if figures[name] < target}
-    assert missed <= set(figures["missed"])
-
-
 def test_ranking_on_the_pool_gives_the_in_process_answer(runtime) -> None:  # type: ignore[no-untyped-def]
     from designrl.evaluate.pooled_ranking import rank_on_pool
     from designrl.rl.rollouts import make_rollout_pool

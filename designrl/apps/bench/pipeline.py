@@ -7,7 +7,8 @@ All in one run, on the same episodes:
    ratio). Figures are steady state: the episodes finished between the first and last
    tenth of the run, so start-up and the last stragglers do not count.
 2. The limit: the 2-actor run's episodes (same designs, courses and trial seeds) simulated
-   again on both actors with no learner at all, each actor timing the trials alone (course
+   again on both actors with no learner at all (as ``designrl evaluate`` and ``rank`` use
+   the pool, so this is also their throughput), each actor timing the trials alone (course
    and robot already built). Two cores can do no more than ``actors / trial seconds per
    episode``; every throughput figure is also given as a ratio of it. Both actors run at
    once, so what two simulators cost each other (memory, caches) is in the limit too.
@@ -198,14 +199,18 @@ def _oversubscribed(config: AppConfig, episodes: int) -> dict[str, Any]:
     }
 
 
-def _bare_trials(pool: RolloutPool, requests: Sequence[EpisodeRequest]) -> list[float]:
-    """Trial seconds of each request's episode, simulated with nothing else running."""
+def _bare_trials(
+    pool: RolloutPool, requests: Sequence[EpisodeRequest]
+) -> tuple[list[float], float]:
+    """Trial seconds of each request's episode, simulated with no learner (as
+    ``designrl evaluate`` and ``rank`` use the pool), and the evaluations/s of doing so."""
+    start = time.perf_counter()
     for request in requests:
         pool.submit(replace(request, kind=EpisodeKind.EVALUATION, prepare=None))
     seconds: list[float] = []
     while len(seconds) < len(requests):
         seconds += [r.trial_seconds for r in pool.wait(timeout=120)]
-    return seconds
+    return seconds, len(requests) / (time.perf_counter() - start)
 
 
 class _InstantPool:
@@ -267,8 +272,24 @@ class _InstantPool:
 
 def _learner_capacity(
     config: AppConfig, distances: list[float], episode_seconds: float, episodes: int
+) -> dict[str, Any]:
+    """The learner alone, fed by an instant pool that claims 64 actors: as configured (one
+    torch thread: it shares the machine with actors), and with every core of this machine
+    (a learner node of its own, ``train.learner_threads``)."""
+    cores = os.cpu_count() or 1
+    alone = replace(config, train=replace(config.train, learner_threads=cores))
+    try:
+        return {
+            **_learner_rate(config, distances, episode_seconds, episodes),
+            f"with_{cores}_threads": _learner_rate(alone, distances, episode_seconds, episodes),
+        }
+    finally:
+        torch.set_num_threads(1)
+
+
+def _learner_rate(
+    config: AppConfig, distances: list[float], episode_seconds: float, episodes: int
 ) -> dict[str, float]:
-    """The learner alone, fed by an instant pool that claims 64 actors."""
     observation = config.train.terrain.observation
     grids = [
         observation_grid(generate_height_map(replace(config.train.terrain, seed=k)), observation)
@@ -283,6 +304,7 @@ def _learner_capacity(
         "episodes_per_s": round(eps, 1),
         "updates_per_s": round(eps * config.dqn.updates_per_episode, 1),
         "updates_per_episode": config.dqn.updates_per_episode,
+        "learner_threads": config.train.learner_threads,
         "actor_episode_s": round(episode_seconds, 4),
         # An actor asks for one episode every ``episode_seconds``.
         "actors_per_learner": round(eps * episode_seconds, 1),
@@ -341,7 +363,7 @@ def bench_pipeline(config: AppConfig, evals_per_actor: int = 60) -> dict[str, An
                 runs[actors] = {**recording.steady_state(), "whole_run_s": seconds}
                 steps.update()
                 if actors == 2:
-                    trial_seconds = _bare_trials(pool, recording.requests)
+                    trial_seconds, evaluation_rate = _bare_trials(pool, recording.requests)
                     arrivals = recording.arrivals
                     steps.update()
                     # What taking results in episode order costs (train.deterministic).
@@ -370,6 +392,10 @@ def bench_pipeline(config: AppConfig, evals_per_actor: int = 60) -> dict[str, An
         "evals_per_s_2_actors": round(two["evals_per_s"], 3),
         "train_vs_limit": round(two["evals_per_s"] / limit, 3),
         "scaling_2_vs_1": round(two["evals_per_s"] / one["evals_per_s"], 3),
+        # The same episodes as evaluation jobs on the same pool (what `designrl evaluate`
+        # and `rank` do): no learner, each course built by the actor that simulates it.
+        "evaluate_evals_per_s": round(evaluation_rate, 3),
+        "evaluate_vs_limit": round(evaluation_rate / limit, 3),
         "actor_utilization": round(two["actor_utilization"], 3),
         "actor_utilization_1_actor": round(one["actor_utilization"], 3),
         "evals_per_s_2_actors_deterministic": round(runs[0]["evals_per_s"], 3),
@@ -388,7 +414,9 @@ def bench_pipeline(config: AppConfig, evals_per_actor: int = 60) -> dict[str, An
         },
     }
     missed = [name for name, target in TARGETS.items() if figures[name] < target]
-    if capacity["actors_per_learner"] < ACTORS_PER_LEARNER_TARGET:
+    # Against the target: the learner on a node of its own (all of its threads).
+    alone = next(v for k, v in capacity.items() if k.startswith("with_"))
+    if alone["actors_per_learner"] < ACTORS_PER_LEARNER_TARGET:
         missed.append("actors_per_learner")
     if start_up["first_episode_s"] > FIRST_EPISODE_TARGET_S:
         missed.append("first_episode_s")

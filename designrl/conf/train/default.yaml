@@ -8,3 +8,4 @@ eval_interval: 500
 eval_terrains: 4
 checkpoint_dir: checkpoints
 deterministic: false
+learner_threads: 1
