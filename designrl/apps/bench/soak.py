@@ -144,7 +144,11 @@ def bench_soak(config: AppConfig) -> dict[str, Any]:
             chaos.join(timeout=30)
             replay = trainer.replay
             ids, counts = np.unique(replay.episode_id[: replay.count], return_counts=True)
-            submitted = trainer.next_episode_id
+            # Episodes whose design went out; courses still being prepared when time ran
+            # out had none chosen yet (the final checkpoint keeps them for a resume).
+            started = trainer.next_episode_id
+            unchosen = sum(not episode.chosen for episode in trainer.schedule)
+            submitted = started - unchosen
             in_replay = len(trainer.completed_ids)
             # Replay keeps every transition of this run unless it overflowed its capacity.
             overflowed = replay.count >= replay.capacity
@@ -162,7 +166,9 @@ def bench_soak(config: AppConfig) -> dict[str, Any]:
         "kill_interval_s": soak.kill_interval_s,
         "episodes_submitted": submitted,
         "episodes_in_replay": in_replay,
-        "episodes_lost": submitted - in_replay - len(trainer.schedule),
+        "courses_prepared_not_run": unchosen,
+        # Started and neither in replay nor still scheduled: lost.
+        "episodes_lost": started - in_replay - len(trainer.schedule),
         "episodes_duplicated": int(np.sum(counts > n_slots)),
         "duplicate_deliveries_dropped": summary.duplicates,
         "replay_transitions_per_episode_ok": bool(overflowed or np.all(counts == n_slots)),
