@@ -5,6 +5,7 @@ on stderr; these lines are the run's log, not its diagnostics."""
 from __future__ import annotations
 
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -24,6 +25,9 @@ def process_age() -> float:
         return time.monotonic() - _LOADED
 
 
+_STAGE_LINE = re.compile(r"^designrl: \[\s*([0-9.]+) s\] (.*)$")
+
+
 class StageLog:
     """``stage("Ray: ...")`` prints ``designrl: [  2.9 s] Ray: ...``; silent when disabled."""
 
@@ -33,3 +37,12 @@ class StageLog:
     def __call__(self, message: str) -> None:
         if self.enabled:
             print(f"designrl: [{process_age():5.1f} s] {message}", file=sys.stdout, flush=True)
+
+
+def parse_stage_lines(output: str) -> list[tuple[float, str]]:
+    """(seconds, message) of every stage line in a command's output, in order."""
+    return [
+        (float(m.group(1)), m.group(2))
+        for m in map(_STAGE_LINE.match, output.splitlines())
+        if m is not None
+    ]

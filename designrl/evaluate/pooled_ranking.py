@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from designrl.config.schema import TerrainConfig
 from designrl.rl.episodes import EpisodeKind, EpisodePool, EpisodeRequest
+from designrl.sim.exhaustive import best_first
 from designrl.sim.simulator import SimulationResult, TrialResult
 from designrl.sim.terrain import HeightMap
 
@@ -52,4 +53,4 @@ def rank_on_pool(
                     ),
                 )
                 bar.update()
-    return sorted((found[i] for i in range(len(designs))), key=lambda r: -r.mean)
+    return best_first([found[i] for i in range(len(designs))])

@@ -6,7 +6,7 @@ Courses are built where they are simulated. A request may ask its worker to prep
 course of a later episode after its own work: the worker generates that course, keeps its
 height map, and returns only the small observation grid, from which the learner chooses the
 design; the simulation request that follows goes to the same worker and finds the course
-built. Nothing larger than a grid crosses the wire, and the learner generates no course.
+built. Nothing larger than a grid crosses the wire, and the learner generates no training course.
 """
 
 from __future__ import annotations

@@ -26,4 +26,9 @@ def rank_by_simulation(
     for design in bar:
         bar.set_postfix_str(str(design))
         results.append(simulator.simulate(design, height_map, trials, seed))
+    return best_first(results)
+
+
+def best_first(results: Sequence[SimulationResult]) -> list[SimulationResult]:
+    """Results by mean distance, best first; ties keep their order."""
     return sorted(results, key=lambda r: -r.mean)

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from designrl.apps.startup import StageLog, process_age
+from designrl.apps.startup import StageLog, parse_stage_lines, process_age
 
 
 def test_the_process_age_counts_from_the_process_start_and_grows() -> None:
@@ -28,3 +28,10 @@ def test_a_stage_line_names_the_stage_with_its_time_and_a_disabled_log_is_silent
     out, err = capsys.readouterr()
     assert re.fullmatch(r"designrl: \[\s*\d+\.\d s\] Ray: starting a runtime\n", out), out
     assert err == ""
+
+
+def test_stage_lines_read_back_from_a_command_output(capsys: pytest.CaptureFixture[str]) -> None:
+    StageLog()("MLflow: run abc ready")
+    out = capsys.readouterr().out
+    stages = parse_stage_lines("trained 60 episodes\n" + out + "checkpoint: x\n")
+    assert len(stages) == 1 and stages[0][1] == "MLflow: run abc ready" and stages[0][0] > 0

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import itertools
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -45,6 +44,7 @@ import torch
 from tqdm import tqdm
 
 from designrl.apps.bench.cpu import cores_by_role, cpu_seconds_by_role
+from designrl.apps.startup import parse_stage_lines
 from designrl.config.schema import AppConfig
 from designrl.rl.builder import make_trainer
 from designrl.rl.episodes import EpisodeKind, EpisodePool, EpisodeRequest, EpisodeResult
@@ -57,7 +57,6 @@ from designrl.sim.terrain import generate_height_map, observation_grid
 TARGETS = {"train_vs_limit": 0.9, "scaling_2_vs_1": 1.85, "actor_utilization": 0.95}
 ACTORS_PER_LEARNER_TARGET = 64
 FIRST_EPISODE_TARGET_S = 8.0
-STAGE_LINE = re.compile(r"^designrl: \[\s*([0-9.]+) s\] (.*)$")
 
 
 class _Recording:
@@ -332,12 +331,10 @@ def _start_up() -> dict[str, Any]:
         )
     if result.returncode != 0:
         raise RuntimeError(f"the start-up run failed: {result.stderr.strip()[-500:]}")
-    stages = [
-        (float(m.group(1)), m.group(2))
-        for m in map(STAGE_LINE.match, result.stdout.splitlines())
-        if m is not None
-    ]
-    first = next(seconds for seconds, line in stages if line.startswith("first episode"))
+    stages = parse_stage_lines(result.stdout)
+    first = next((seconds for seconds, line in stages if line.startswith("first episode")), None)
+    if first is None:
+        raise RuntimeError(f"the start-up run printed no first-episode line: {stages}")
     return {"first_episode_s": first, "target_s": FIRST_EPISODE_TARGET_S, "stages_s": stages}
 
 
