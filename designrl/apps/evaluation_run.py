@@ -15,7 +15,7 @@ from designrl.config.schema import AppConfig, LoggerName, TerrainConfig
 from designrl.evaluate.comparison import Evaluation, EvaluationReport
 from designrl.evaluate.plots import plot_course, plot_learning_curves
 from designrl.evaluate.report import write_reports
-from designrl.rl.rollouts import make_rollout_pool
+from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.runtime.tracking import (
     MlflowTracker,
     NullTracker,
@@ -26,6 +26,7 @@ from designrl.runtime.tracking import (
 )
 from designrl.select.reference import reference_checkpoint
 from designrl.select.selector import check_compatible, load_selector
+from designrl.sim.cache import close_store, open_store, simulator_key
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import make_design_space, make_simulator
 from designrl.sim.render import record_rollout
@@ -68,7 +69,9 @@ def _record_selected(
 
 def report_metrics(report: EvaluationReport) -> dict[str, float]:
     """The report as MLflow metrics: ``evaluate/<class>/<ranker>/<measure>`` (the mean over
-    held-out courses, left out when NaN) and ``evaluate/table1/<class>/overlap_top5``."""
+    held-out courses, left out when NaN), ``evaluate/table1/<class>/overlap_top5``, the
+    paired regret differences ``evaluate/<class>/selector_minus_<ranker>/regret_top1_mean``
+    (``_low``, ``_high``: the bootstrap interval) and how the simulations were answered."""
     metrics = {}
     for terrain_class, rankers in report.classes.items():
         for ranker, stats in rankers.items():
@@ -77,6 +80,16 @@ def report_metrics(report: EvaluationReport) -> dict[str, float]:
                     metrics[f"evaluate/{terrain_class}/{ranker}/{measure}"] = s.mean
     for row in report.table1:
         metrics[f"evaluate/table1/{row.terrain_class}/overlap_top5"] = float(row.overlap)
+    for terrain_class, comparisons in report.comparisons.items():
+        for c in comparisons:
+            at = f"evaluate/{terrain_class}/selector_minus_{c.other}/regret_top1"
+            metrics[f"{at}_mean"] = c.mean
+            metrics[f"{at}_low"] = c.low
+            metrics[f"{at}_high"] = c.high
+    if report.cost is not None:
+        metrics["evaluate/simulation/cached"] = float(report.cost.cached)
+        metrics["evaluate/simulation/simulated"] = float(report.cost.simulated)
+        metrics["evaluate/simulation/wall_seconds"] = report.cost.wall_seconds
     return metrics
 
 
@@ -90,6 +103,10 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
     presets = class_presets(config)
     # The selector knows its training run: no second read of a (large) training checkpoint.
     training_run = selector.run_id
+    # Opened first: a path that cannot hold the cache is refused before anything is written.
+    store = open_store(
+        config.evaluation.cache, config.evaluation.store_path().resolve(), "evaluation.cache_path"
+    )
     name = f"evaluate__seed{config.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     folder = Path(config.evaluation.output_dir).resolve() / name
     tracker: Tracker = NullTracker()
@@ -108,7 +125,8 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
             },
             tags=tags,
         )
-    pool, _ = make_rollout_pool(config)
+    # Started only if the cache lacks a result.
+    pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
     try:
         bar = tqdm(
             desc="simulating test courses", unit="eval", disable=not progress, mininterval=1.0
@@ -122,6 +140,8 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
             pool,
             seed=config.seed,
             samples=config.samples,
+            simulator_key=simulator_key(config),
+            store=store,
         )
         report = evaluation.run(progress=bar.update, on_total=lambda n: bar.reset(total=n))
         bar.close()
@@ -147,5 +167,6 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
         raise
     finally:
         pool.close()
+        close_store(store)
     tracker.finish("FINISHED")
     return report, folder, tracker.run_id

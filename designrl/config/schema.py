@@ -16,6 +16,7 @@ import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
+from pathlib import Path
 from typing import Any
 
 MAX_SEED = 2**63 - 1  # numpy's SeedSequence and torch.manual_seed take any of these
@@ -631,19 +632,34 @@ class EvaluationConfig:
         classes: terrain presets of the test courses (one Table 1 course each).
         terrains_per_class: held-out courses per class for the aggregate measures.
         train_terrains: training courses simulated for the best-on-average baseline.
-        trials: trials ("runs") per design per course.
+        truth_trials: trials per design per course of the ground truth (separate from the
+            training's ``trials``; chosen by ``designrl bench truth``).
+        noise_floor: also simulate every design with an independent seed set of
+            ``truth_trials`` trials, and report how well the simulator agrees with itself
+            (the best any ranker can be measured to do).
+        cache: keep simulation results in a SQLite store and reuse them.
+        cache_path: the store (empty: ``<output_dir>/simulation_cache.sqlite``).
+        bootstrap: resamples of the paired bootstrap intervals.
         hand_rule_height: the hand rule picks wheels below this tallest block (m), legs above.
         output_dir: where the markdown, CSV, JSON and plots go (one folder per evaluation).
         gifs: render a GIF of the selected design on each Table 1 course.
     """
 
     classes: list[str] = field(default_factory=lambda: ["low", "mid", "high"])
-    terrains_per_class: int = bounded(20, ge=1, le=10_000)
+    terrains_per_class: int = bounded(30, ge=1, le=10_000)
     train_terrains: int = bounded(10, ge=0, le=10_000)
-    trials: int = bounded(3, ge=1, le=1000)
+    truth_trials: int = bounded(10, ge=1, le=1000)
+    noise_floor: bool = True
+    cache: bool = True
+    cache_path: str = ""
+    bootstrap: int = bounded(10_000, ge=100, le=1_000_000)
     hand_rule_height: float = bounded(0.06, ge=0, le=2)
     output_dir: str = "evaluation"
     gifs: bool = True
+
+    def store_path(self) -> Path:
+        """Where the simulation cache lives."""
+        return Path(self.cache_path or Path(self.output_dir) / "simulation_cache.sqlite")
 
 
 @dataclass

@@ -8,8 +8,9 @@ courses' (``designrl.rl.episodes.course_seed``) and from the validation courses 
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -18,18 +19,25 @@ from designrl.evaluate.measures import (
     kendall,
     mean_absolute_error,
     overlap,
+    paired_bootstrap,
     regret,
     spearman,
     top_k,
 )
-from designrl.rl.episodes import EpisodeKind, EpisodePool, EpisodeRequest, course_seed
+from designrl.rl.episodes import EpisodePool, course_seed
+from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
 from designrl.select.sampling import sampling_tree, terminal_q
 from designrl.select.selector import TrainedSelector
+from designrl.sim.cache import NoCache, ResultStore
 from designrl.sim.design import DesignSpace
+from designrl.sim.simulator import SimulationResult
 from designrl.sim.terrain import HeightMap, generate_height_map, observation_grid
 
 TOP = 5
 MEASURES = ("overlap_top5", "spearman", "kendall", "regret_top1", "mae")
+# The rankers every evaluation measures; ``noise_floor`` is the simulator against itself.
+BASELINES = ("best_on_average", "hand_rule", "random")
+NOISE_FLOOR = "noise_floor"
 
 
 def test_seed(run_seed: int, terrain_class: str, index: int) -> int:
@@ -42,12 +50,19 @@ def test_seed(run_seed: int, terrain_class: str, index: int) -> int:
 class Simulated:
     """Exhaustive simulation of one design on one course.
 
-    Fields: ``mean``, ``min`` and ``max`` of the distance (m) over the trials.
+    Fields: ``mean``, ``min`` and ``max`` of the distance (m) over the trials, and how
+    many ``trials`` there were.
     """
 
     mean: float
     min: float
     max: float
+    trials: int = 0
+
+    @staticmethod
+    def of(result: SimulationResult) -> Simulated:
+        d = result.distances
+        return Simulated(result.mean, min(d), max(d), len(d))
 
 
 @dataclass(frozen=True)
@@ -168,18 +183,58 @@ class RankerMeasures:
 
 
 @dataclass(frozen=True)
+class PairedComparison:
+    """The selector's top-1 regret minus another ranker's, paired by held-out course.
+
+    Fields: ``other``, the other ranker; ``mean`` of the per-course differences and its 95 %
+    bootstrap interval ``low``..``high`` (negative: the selector regrets less); ``courses``;
+    ``verdict``: ``better`` (the interval lies below 0), ``worse`` (above 0) or ``tie``.
+    """
+
+    other: str
+    mean: float
+    low: float
+    high: float
+    courses: int
+    verdict: str
+
+
+@dataclass(frozen=True)
+class SimulationCost:
+    """How the evaluation's simulations were answered.
+
+    Fields: ``cached`` and ``simulated`` (course, design) jobs, ``trials_simulated``,
+    ``sim_seconds`` summed over the actors, and ``wall_seconds`` of the whole simulation
+    phase.
+    """
+
+    cached: int
+    simulated: int
+    trials_simulated: int
+    sim_seconds: float
+    wall_seconds: float
+
+
+@dataclass(frozen=True)
 class EvaluationReport:
     """What ``Evaluation.run`` measured.
 
     Fields: ``table1``, one row per terrain class, in class order; ``classes``, per terrain
-    class the measures of each ranker (``selector``, ``random``, ``best_on_average``,
-    ``hand_rule``) over its held-out courses; ``training_means``, each design's mean
-    simulated distance (m) over the training courses (empty without any).
+    class the measures of each ranker (``selector``, the ``BASELINES`` and, with a replica
+    seed set, ``noise_floor``: the simulator ranking with other trial seeds) over its
+    held-out courses; ``training_means``, each design's mean simulated distance (m) over
+    the training courses (empty without any); ``per_course``, the same measures course by
+    course; ``comparisons``, per class the selector against every other ranker, paired by
+    course; ``truth_trials``; ``cost``, how the simulations were answered.
     """
 
     table1: tuple[Table1Row, ...]
     classes: Mapping[str, Mapping[str, RankerMeasures]]
     training_means: Mapping[str, float]
+    per_course: Mapping[str, Mapping[str, tuple[CourseMeasures, ...]]] = field(default_factory=dict)
+    comparisons: Mapping[str, tuple[PairedComparison, ...]] = field(default_factory=dict)
+    truth_trials: int = 0
+    cost: SimulationCost | None = None
 
 
 @dataclass(frozen=True)
@@ -194,28 +249,11 @@ class CourseResult:
     sampled: tuple[EstimatedDesign, ...]
     invalid_samples: int
     simulated: dict[str, Simulated]
+    # The same designs with an independent seed set (None without ``noise_floor``).
+    replica: dict[str, Simulated] | None = None
 
     def simulated_means(self) -> dict[str, float]:
         return {d: s.mean for d, s in self.simulated.items()}
-
-
-def simulate_all(
-    pool: EpisodePool,
-    jobs: Sequence[tuple[TerrainConfig, str]],
-    trials: int,
-    seed: int,
-    progress: Callable[[int], None] | None = None,
-) -> list[Simulated]:
-    """Run (course, design) jobs on the pool; results in job order."""
-    results: dict[int, Simulated] = {}
-    for i, (terrain, design) in enumerate(jobs):
-        pool.submit(EpisodeRequest(i, design, terrain, trials, seed + i, EpisodeKind.EVALUATION))
-    while len(results) < len(jobs):
-        for r in pool.wait(timeout=30):
-            results[r.episode_id] = Simulated(r.reward, min(r.distances), max(r.distances))
-            if progress:
-                progress(1)
-    return [results[i] for i in range(len(jobs))]
 
 
 def measures(
@@ -258,7 +296,9 @@ class Evaluation:
 
     ``presets`` maps each terrain class of ``settings.classes`` to its preset (as
     ``terrain=<class>`` composes it, with the selector's observation grid); the
-    best-on-average baseline is measured on courses of ``training_terrain``.
+    best-on-average baseline is measured on courses of ``training_terrain``. Simulations
+    go through ``store`` (a ``designrl.sim.cache.SimulationCache``, or ``NoCache``) under
+    ``simulator_key``, the key of the config the pool's actors simulate with.
     """
 
     def __init__(
@@ -272,6 +312,8 @@ class Evaluation:
         *,
         seed: int,
         samples: int,
+        simulator_key: str,
+        store: ResultStore | None = None,
     ) -> None:
         missing = [c for c in settings.classes if c not in presets]
         if missing:
@@ -284,6 +326,8 @@ class Evaluation:
         self.pool = pool
         self.seed = seed
         self.samples = samples
+        self.simulator_key = simulator_key
+        self.store: ResultStore = store if store is not None else NoCache()
         self.valid = [str(d) for d in space.valid_designs()]
 
     def course(self, terrain_class: str, seed: int) -> TerrainConfig:
@@ -311,34 +355,64 @@ class Evaluation:
         sampled = tuple(EstimatedDesign(str(r.design), r.estimate, r.count) for r in ranked)
         return estimates, sampled, invalid
 
+    def _jobs(
+        self, terrain: TerrainConfig, height_map: HeightMap, seed_set: int
+    ) -> list[SimulationJob]:
+        seed = truth_seed(self.seed, terrain.seed, seed_set)
+        return [SimulationJob(terrain, height_map, d, seed) for d in self.valid]
+
     def run(
         self,
         progress: Callable[[int], None] | None = None,
         on_total: Callable[[int], None] | None = None,
     ) -> EvaluationReport:
-        """Simulate every valid design on every test and training course, then measure the
-        selector and the baselines against the simulations."""
+        """Simulate every valid design on every test and training course (from the store
+        where it holds them), then measure the selector and the baselines against the
+        simulations."""
         cfg = self.settings
-        courses: list[tuple[str, int, TerrainConfig]] = []
+        courses: list[tuple[str, int, TerrainConfig, HeightMap]] = []
         for terrain_class in cfg.classes:
             for index in range(cfg.terrains_per_class + 1):  # index 0 is the Table 1 course
-                seed = test_seed(self.seed, terrain_class, index)
-                courses.append((terrain_class, index, self.course(terrain_class, seed)))
-        training = [
-            replace(self.training_terrain, seed=course_seed(self.seed, i))
-            for i in range(cfg.train_terrains)
-        ]
-        jobs = [(terrain, d) for _, _, terrain in courses for d in self.valid]
-        jobs += [(terrain, d) for terrain in training for d in self.valid]
+                terrain = self.course(terrain_class, test_seed(self.seed, terrain_class, index))
+                courses.append((terrain_class, index, terrain, generate_height_map(terrain)))
+        training = []
+        for i in range(cfg.train_terrains):
+            terrain = replace(self.training_terrain, seed=course_seed(self.seed, i))
+            training.append((terrain, generate_height_map(terrain)))
+        truth = [job for _, _, t, m in courses for job in self._jobs(t, m, 0)]
+        replica = (
+            [job for _, _, t, m in courses for job in self._jobs(t, m, 1)]
+            if cfg.noise_floor
+            else []
+        )
+        train_jobs = [job for t, m in training for job in self._jobs(t, m, 0)]
+        jobs = truth + replica + train_jobs
         if on_total:
             on_total(len(jobs))
-        simulated = simulate_all(self.pool, jobs, cfg.trials, self.seed, progress)
+        counts = JobCounts()
+        started = time.perf_counter()
+        simulated = [
+            Simulated.of(r)
+            for r in simulate_jobs(
+                self.pool, self.store, self.simulator_key, jobs, cfg.truth_trials, progress, counts
+            )
+        ]
+        cost = SimulationCost(
+            counts.cached,
+            counts.simulated,
+            counts.trials_simulated,
+            counts.sim_seconds,
+            time.perf_counter() - started,
+        )
         n = len(self.valid)
         results = []
-        for c, (terrain_class, index, terrain) in enumerate(courses):
-            height_map = generate_height_map(terrain)
+        for c, (terrain_class, index, terrain, height_map) in enumerate(courses):
             estimates, sampled, invalid = self._select(height_map, terrain)
             sims = dict(zip(self.valid, simulated[c * n : (c + 1) * n], strict=True))
+            twin = None
+            if replica:
+                at = len(truth) + c * n
+                twin = dict(zip(self.valid, simulated[at : at + n], strict=True))
             results.append(
                 CourseResult(
                     terrain_class,
@@ -349,9 +423,10 @@ class Evaluation:
                     sampled,
                     invalid,
                     sims,
+                    twin,
                 )
             )
-        offset = len(courses) * n
+        offset = len(truth) + len(replica)
         training_means = (
             {
                 d: float(
@@ -362,24 +437,30 @@ class Evaluation:
             if training
             else {}
         )
-        return self._report(results, training_means)
+        return self._report(results, training_means, cost)
 
     def _report(
-        self, results: list[CourseResult], training_means: dict[str, float]
+        self,
+        results: list[CourseResult],
+        training_means: dict[str, float],
+        cost: SimulationCost | None = None,
     ) -> EvaluationReport:
         """Table 1 from each class's first course; the selector's and the baselines'
-        measures over the others."""
+        measures over the others, and the selector against each of them, paired by course."""
         cfg = self.settings
         rng = np.random.default_rng(self.seed)
         by_average = sorted(training_means, key=lambda d: -training_means[d]) or self.valid
         table1: list[Table1Row] = []
         classes: dict[str, dict[str, RankerMeasures]] = {}
+        per_course: dict[str, dict[str, tuple[CourseMeasures, ...]]] = {}
+        comparisons: dict[str, tuple[PairedComparison, ...]] = {}
         for terrain_class in cfg.classes:
             rows: dict[str, list[CourseMeasures]] = {
                 "selector": [],
                 "random": [],
                 "best_on_average": [],
                 "hand_rule": [],
+                NOISE_FLOOR: [],
             }
             for r in (r for r in results if r.terrain_class == terrain_class):
                 sims = r.simulated_means()
@@ -396,10 +477,40 @@ class Evaluation:
                 )
                 rule = self._hand_rule(r.max_height)
                 rows["hand_rule"].append(measures({}, rule, rule[0], sims))
-            classes[terrain_class] = {
-                name: summarise(values) for name, values in rows.items() if values
-            }
-        return EvaluationReport(tuple(table1), classes, training_means)
+                if r.replica is not None:
+                    twin = {d: s.mean for d, s in r.replica.items()}
+                    order = top_k(twin, len(twin))
+                    rows[NOISE_FLOOR].append(measures(twin, order, order[0], sims))
+            kept = {name: values for name, values in rows.items() if values}
+            classes[terrain_class] = {name: summarise(values) for name, values in kept.items()}
+            per_course[terrain_class] = {name: tuple(values) for name, values in kept.items()}
+            comparisons[terrain_class] = self._compare(kept, rng)
+        return EvaluationReport(
+            tuple(table1),
+            classes,
+            training_means,
+            per_course,
+            comparisons,
+            cfg.truth_trials,
+            cost,
+        )
+
+    def _compare(
+        self, rows: Mapping[str, Sequence[CourseMeasures]], rng: np.random.Generator
+    ) -> tuple[PairedComparison, ...]:
+        """The selector's regret minus each other ranker's, with a bootstrap interval."""
+        if "selector" not in rows:
+            return ()
+        mine = np.array([m.regret_top1 for m in rows["selector"]])
+        found = []
+        for other in (*BASELINES, NOISE_FLOOR):
+            if other not in rows:
+                continue
+            theirs = np.array([m.regret_top1 for m in rows[other]])
+            mean, low, high = paired_bootstrap(mine - theirs, self.settings.bootstrap, rng)
+            verdict = "better" if high < 0 else "worse" if low > 0 else "tie"
+            found.append(PairedComparison(other, mean, low, high, len(mine), verdict))
+        return tuple(found)
 
     def _hand_rule(self, max_height: float) -> list[str]:
         """Wheels below the threshold, legs above; designs ordered by how well they match."""

@@ -63,3 +63,18 @@ def regret(simulated: Mapping[str, float], chosen: str) -> float:
 
 def mean_absolute_error(estimates: Mapping[str, float], simulated: Mapping[str, float]) -> float:
     return float(np.mean([abs(estimates[d] - simulated[d]) for d in simulated]))
+
+
+def paired_bootstrap(
+    differences: Sequence[float], resamples: int, rng: np.random.Generator, level: float = 0.95
+) -> tuple[float, float, float]:
+    """(mean, low, high): the mean of paired per-course differences and its percentile
+    bootstrap interval at ``level``, resampling courses with replacement."""
+    x = np.asarray(differences, dtype=np.float64)
+    if x.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    picks = rng.integers(0, x.size, size=(resamples, x.size))
+    means = x[picks].mean(axis=1)
+    tail = (1 - level) / 2 * 100
+    low, high = np.percentile(means, [tail, 100 - tail])
+    return float(x.mean()), float(low), float(high)

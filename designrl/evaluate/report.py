@@ -7,6 +7,7 @@ dicts are built here, at the output edge, and nowhere else.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -14,14 +15,17 @@ from pathlib import Path
 from typing import Any
 
 from designrl.evaluate.comparison import (
+    BASELINES,
+    NOISE_FLOOR,
     EvaluationReport,
     MeasureStats,
+    PairedComparison,
     RankerMeasures,
     Table1Row,
 )
 from designrl.runtime.files import atomic_write
 
-RANKERS = ("selector", "best_on_average", "hand_rule", "random")
+RANKERS = ("selector", NOISE_FLOOR, *BASELINES)
 MEASURE_NAMES = {
     "overlap_top5": "top-5 overlap",
     "spearman": "Spearman",
@@ -70,6 +74,35 @@ def markdown(report: EvaluationReport) -> str:
             stats = rankers[ranker]
             cells = [_cell(stats.measure(m), percent=(m == "regret_top1")) for m in MEASURE_NAMES]
             lines.append(f"| {terrain_class} | {ranker} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(
+        f"Ground truth: {report.truth_trials} trials per design per course. `{NOISE_FLOOR}` is "
+        "the simulator ranking with an independent seed set of as many trials, measured "
+        "against the truth: what a perfect ranker can be measured to reach."
+    )
+    if report.comparisons:
+        lines.extend(["", "### Selector minus each ranker, top-1 regret, paired by course", ""])
+        lines.append("| class | against | mean (points) | 95 % bootstrap interval | verdict |")
+        lines.append("| --- | --- | --- | --- | --- |")
+        for terrain_class, comparisons in report.comparisons.items():
+            for c in comparisons:
+                lines.append(
+                    f"| {terrain_class} | {c.other} | {c.mean * 100:+.2f} | "
+                    f"[{c.low * 100:+.2f}, {c.high * 100:+.2f}] | {c.verdict} |"
+                )
+        lines.append("")
+        lines.append(
+            "Negative: the selector regrets less. `better`/`worse` only where the interval "
+            "excludes 0; otherwise `tie`."
+        )
+    if report.cost is not None:
+        cost = report.cost
+        lines.append("")
+        lines.append(
+            f"Simulations: {cost.simulated} run ({cost.trials_simulated} trials, "
+            f"{cost.sim_seconds:.0f} actor-seconds), {cost.cached} from the cache; "
+            f"{cost.wall_seconds:.0f} s of wall time."
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -110,18 +143,41 @@ def table1_json(row: Table1Row) -> dict[str, Any]:
     }
 
 
+def comparison_json(c: PairedComparison) -> dict[str, Any]:
+    return {
+        "mean": c.mean,
+        "low": c.low,
+        "high": c.high,
+        "courses": c.courses,
+        "verdict": c.verdict,
+    }
+
+
 def json_summary(report: EvaluationReport) -> dict[str, Any]:
-    """Per class: the selector's means and each baseline's, plus Table 1."""
+    """Per class: the selector's means, the noise floor's, each baseline's, the paired
+    comparisons and the per-course measures; plus Table 1 and the simulation cost."""
     classes = {}
     for terrain_class, rankers in report.classes.items():
         selector = rankers["selector"]
         entry: dict[str, Any] = _means(selector)
         entry["spread"] = {m: selector.measure(m).std for m in MEASURE_NAMES}
-        entry["baselines"] = {
-            name: _means(rankers[name]) for name in RANKERS[1:] if name in rankers
+        entry["baselines"] = {name: _means(rankers[name]) for name in BASELINES if name in rankers}
+        if NOISE_FLOOR in rankers:
+            entry[NOISE_FLOOR] = _means(rankers[NOISE_FLOOR])
+        entry["selector_minus"] = {
+            c.other: comparison_json(c) for c in report.comparisons.get(terrain_class, ())
+        }
+        entry["per_course"] = {
+            name: [dataclasses.asdict(m) for m in values]
+            for name, values in report.per_course.get(terrain_class, {}).items()
         }
         classes[terrain_class] = entry
-    return {"classes": classes, "table1": [table1_json(row) for row in report.table1]}
+    return {
+        "truth_trials": report.truth_trials,
+        "classes": classes,
+        "table1": [table1_json(row) for row in report.table1],
+        "simulation": dataclasses.asdict(report.cost) if report.cost else None,
+    }
 
 
 def write_text_atomically(path: Path, text: str) -> None:

@@ -24,6 +24,7 @@ import numpy as np
 from designrl.config.schema import TerrainConfig
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import SimulatorSections, make_simulator
+from designrl.sim.simulator import SimulationResult, TrialResult
 from designrl.sim.terrain import HeightMap, make_height_map, observation_grid
 
 
@@ -89,11 +90,24 @@ class EpisodeResult:
     # Wall-clock time (time.time()) the worker started on it: with ``sim_seconds``, the
     # worker's idle gaps between requests, seen from its side.
     started_at: float = 0.0
+    # How many starts each trial took (more than 1 when a failed trial was retried).
+    attempts: tuple[int, ...] = ()
 
     @property
     def reward(self) -> float:
         """Mean distance over trials: the terminal reward of the design MDP."""
         return float(np.mean(self.distances))
+
+    def simulation(self) -> SimulationResult:
+        """The trials as the simulator returned them."""
+        attempts = self.attempts or (1,) * len(self.distances)
+        return SimulationResult(
+            self.design,
+            tuple(
+                TrialResult(d, f, a)
+                for d, f, a in zip(self.distances, self.failures, attempts, strict=True)
+            ),
+        )
 
 
 def course_seed(run_seed: int, episode_id: int) -> int:
@@ -137,6 +151,7 @@ class RolloutWorker:
         start = time.perf_counter()
         distances: tuple[float, ...] = ()
         failures: tuple[str | None, ...] = ()
+        attempts: tuple[int, ...] = ()
         trial_seconds = 0.0
         if request.kind is not EpisodeKind.PREPARE:
             design = self.space.parse(request.design)
@@ -148,6 +163,7 @@ class RolloutWorker:
             trial_seconds = time.perf_counter() - trials_start
             distances = tuple(result.distances)
             failures = tuple(t.failure for t in result.trials)
+            attempts = tuple(t.attempts for t in result.trials)
         grid = None
         if request.prepare is not None:
             terrain = request.prepare.terrain
@@ -165,6 +181,7 @@ class RolloutWorker:
             grid,
             trial_seconds,
             started_at,
+            attempts,
         )
 
     def close(self) -> None:

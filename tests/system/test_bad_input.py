@@ -57,6 +57,17 @@ CASES = [
     ("samples zero", ["select", "samples=0"], "samples=0: must be between 1 and 100000"),
     ("select mode", ["select", "mode=greedy"], "mode='greedy': allowed: sample, exhaustive"),
     ("evaluate checkpoint", ["evaluate", "checkpoint=nothere.pt"], "nothere.pt"),
+    (
+        "cache not sqlite",
+        ["evaluate", "evaluation.cache_path=/etc/passwd"],
+        "evaluation.cache_path=/etc/passwd: cannot open the simulation cache",
+    ),
+    (
+        "cache in a file",
+        ["evaluate", "evaluation.cache_path=/etc/passwd/cache.sqlite"],
+        "cannot open the simulation cache",
+    ),
+    ("truth trials zero", ["evaluate", "evaluation.truth_trials=0"], "evaluation.truth_trials=0"),
     ("explore gui", ["explore", "gui=qt"], "gui='qt': allowed: browser, pybullet"),
     ("explore height", ["explore", "explore.height=0.5"], "explore.height=0.5: must lie in"),
     ("explore range", ["explore", "explore.height_range=[0.2,0.1]"], "explore.height_range="),

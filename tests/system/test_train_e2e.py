@@ -182,9 +182,16 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
         entry = summary["classes"][terrain_class]
         assert set(entry) >= {"overlap_top5", "spearman", "kendall", "regret_top1", "mae"}
         assert set(entry["baselines"]) == {"best_on_average", "hand_rule", "random"}
+        # The simulator against itself, and the selector against every other ranker.
+        assert 0 <= entry["noise_floor"]["overlap_top5"] <= 5
+        assert set(entry["selector_minus"]) == {*entry["baselines"], "noise_floor"}
+        for c in entry["selector_minus"].values():
+            assert c["low"] <= c["mean"] <= c["high"] and c["verdict"] in {"better", "worse", "tie"}
         assert 0 <= entry["overlap_top5"] <= 5 and -1 <= entry["spearman"] <= 1
     assert [row["class"] for row in summary["table1"]] == ["low", "mid", "high"]
     assert "evaluate/low/selector/regret_top1" in run.data.metrics
+    assert "evaluate/high/selector_minus_random/regret_top1_low" in run.data.metrics
+    assert "noise_floor" in result.stdout and "paired by course" in result.stdout
 
 
 def test_two_deterministic_runs_with_one_seed_end_with_equal_weights(tmp_path: Path) -> None:

@@ -13,6 +13,7 @@ from designrl.apps.bench.replay import bench_replay
 from designrl.apps.bench.selection import bench_select
 from designrl.apps.bench.simulator import bench_sim
 from designrl.apps.bench.soak import bench_soak
+from designrl.apps.bench.truth import bench_truth
 from designrl.apps.commands.json_output import stdout_for_json_only
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
@@ -26,6 +27,7 @@ BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
     "soak": bench_soak,
     "explore": bench_explore,
     "replay": bench_replay,
+    "truth": bench_truth,
 }
 
 

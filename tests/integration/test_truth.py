@@ -1,0 +1,158 @@
+"""The ground truth of ``evaluate``: real PyBullet trials through the simulation cache (a
+real SQLite file), and the evaluation's noise floor and paired comparisons."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing
+from pathlib import Path
+
+from designrl.apps.evaluation_run import class_presets
+from designrl.config.loading import load_config
+from designrl.config.schema import AppConfig
+from designrl.evaluate.comparison import BASELINES, NOISE_FLOOR, Evaluation
+from designrl.evaluate.report import json_summary
+from designrl.rl.episodes import LocalPool
+from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
+from designrl.select.reference import reference_checkpoint
+from designrl.select.selector import load_selector
+from designrl.sim.cache import CacheKey, SimulationCache, simulator_key
+from designrl.sim.design import DesignSpace
+from designrl.sim.simulator import SimulationResult, Simulator, TrialResult
+from designrl.sim.terrain import generate_height_map
+
+
+def _result(design: str, distances: list[float]) -> SimulationResult:
+    return SimulationResult(design, tuple(TrialResult(d, None, 1) for d in distances))
+
+
+def test_the_first_trials_of_a_longer_run_are_the_shorter_run(
+    simulator: Simulator, space: DesignSpace, app_config: AppConfig
+) -> None:
+    """What lets the cache answer 3 trials from a stored 5-trial run."""
+    height_map = generate_height_map(dataclasses.replace(app_config.terrain, seed=3))
+    design = space.parse("lwl")
+    long = simulator.simulate(design, height_map, 4, seed=11)
+    short = simulator.simulate(design, height_map, 2, seed=11)
+    assert short.trials == long.trials[:2]
+
+
+def _fast(*overrides: str) -> AppConfig:
+    return load_config(["sim.control_steps=20", "sim.settle_steps=5", *overrides])
+
+
+def test_jobs_are_simulated_once_then_answered_from_the_store(tmp_path: Path) -> None:
+    config = _fast()
+    terrain = dataclasses.replace(config.terrain, seed=5)
+    height_map = generate_height_map(terrain)
+    seed = truth_seed(0, terrain.seed, 0)
+    jobs = [SimulationJob(terrain, height_map, d, seed) for d in ("lwl", "www", "lwl")]
+    key = simulator_key(config)
+    pool = LocalPool(config)
+    try:
+        with SimulationCache(tmp_path / "cache.sqlite") as cache:
+            first_counts = JobCounts()
+            first = simulate_jobs(pool, cache, key, jobs, 2, counts=first_counts)
+            # The repeated job is simulated once and answers both places.
+            assert (first_counts.simulated, first_counts.cached) == (2, 0)
+            assert first[0] == first[2] and len(first[0].trials) == 2
+            again_counts = JobCounts()
+            again = simulate_jobs(pool, cache, key, jobs[:2], 1, counts=again_counts)
+            assert (again_counts.simulated, again_counts.cached) == (0, 2)
+            assert again[1].trials == first[1].trials[:1]
+            # Another physics config is another key: simulated afresh.
+            other = simulate_jobs(pool, cache, "other", jobs[:1], 1, counts=(c := JobCounts()))
+            assert c.simulated == 1 and other[0].trials == first[0].trials[:1]
+    finally:
+        pool.close()
+
+
+def test_an_evaluation_reports_the_noise_floor_and_paired_intervals_and_a_second_runs_no_simulation(
+    tmp_path: Path,
+) -> None:
+    config = _fast(
+        "evaluation=small",
+        "evaluation.classes=[low,high]",
+        "evaluation.truth_trials=2",
+        "evaluation.train_terrains=1",
+    )
+    selector = load_selector(str(reference_checkpoint()), config.logger)
+    space = DesignSpace.from_config(config.design_space)
+    reports = []
+    pool = LocalPool(config)
+    try:
+        for _ in range(2):
+            with SimulationCache(tmp_path / "cache.sqlite") as cache:
+                evaluation = Evaluation(
+                    config.evaluation,
+                    class_presets(config),
+                    config.train.terrain,
+                    selector,
+                    space,
+                    pool,
+                    seed=0,
+                    samples=50,
+                    simulator_key=simulator_key(config),
+                    store=cache,
+                )
+                reports.append(evaluation.run())
+    finally:
+        pool.close()
+    first, second = reports
+    designs = len(space.valid_designs())
+    # Per class: Table 1 + 2 held-out courses, truth and replica; plus 1 training course.
+    assert first.cost is not None and second.cost is not None
+    assert first.cost.simulated == (2 * 3 * 2 + 1) * designs and first.cost.cached == 0
+    assert second.cost.simulated == 0 and second.cost.cached == first.cost.simulated
+    # The same numbers (compared as text: NaN, the MAE of rankers without estimates, is
+    # not equal to itself).
+    assert json.dumps(json_summary(second)["classes"]) == json.dumps(json_summary(first)["classes"])
+    assert first.truth_trials == 2
+    for terrain_class in ("low", "high"):
+        rankers = first.classes[terrain_class]
+        assert set(rankers) == {"selector", NOISE_FLOOR, *BASELINES}
+        # The replica is a real second seed set: it is not the truth itself.
+        floor = first.per_course[terrain_class][NOISE_FLOOR]
+        assert len(floor) == 2 and all(m.mae > 0 for m in floor)
+        verdicts = {c.other: c for c in first.comparisons[terrain_class]}
+        assert set(verdicts) == {*BASELINES, NOISE_FLOOR}
+        for c in verdicts.values():
+            assert c.low <= c.mean <= c.high and c.courses == 2
+            expected = "better" if c.high < 0 else "worse" if c.low > 0 else "tie"
+            assert c.verdict == expected
+
+
+def test_the_store_can_be_turned_off() -> None:
+    assert load_config(["evaluation.cache=false"]).evaluation.cache is False
+    assert load_config(["evaluation.cache_path=/x/y.sqlite"]).evaluation.store_path() == Path(
+        "/x/y.sqlite"
+    )
+    default = load_config([]).evaluation
+    assert default.store_path() == Path("evaluation") / "simulation_cache.sqlite"
+
+
+def _writer(path: str, worker: int, rounds: int) -> None:
+    with SimulationCache(Path(path)) as cache:
+        for i in range(rounds):
+            cache.put_many(
+                [
+                    (CacheKey("sim", f"course{i}", f"w{worker}d{j}", 0), _result("x", [float(j)]))
+                    for j in range(5)
+                ]
+            )
+
+
+def test_two_processes_write_one_store_at_once(tmp_path: Path) -> None:
+    path = tmp_path / "cache.sqlite"
+    SimulationCache(path).close()
+    context = multiprocessing.get_context("spawn")
+    writers = [context.Process(target=_writer, args=(str(path), w, 60)) for w in (0, 1)]
+    for p in writers:
+        p.start()
+    for p in writers:
+        p.join(timeout=120)
+    assert [p.exitcode for p in writers] == [0, 0]
+    with SimulationCache(path) as cache:
+        assert len(cache) == 2 * 60 * 5
+        assert cache.get(CacheKey("sim", "course59", "w1d4", 0), 1) == _result("w1d4", [4.0])
