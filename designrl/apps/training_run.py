@@ -32,7 +32,8 @@ from designrl.rl.checkpoint import (
 )
 from designrl.rl.resume_checks import check_design_space
 from designrl.rl.rollouts import RolloutPool, make_rollout_pool
-from designrl.rl.trainer import CHECKPOINT_NAME, TrainSummary
+from designrl.rl.trainer import CHECKPOINT_NAME, Trainer, TrainSummary
+from designrl.rl.uncertainty import calibrate_on_pool
 from designrl.runtime.files import exclusive_lock
 from designrl.runtime.ray_pool import RayRuntime
 from designrl.runtime.tracking import (
@@ -45,6 +46,7 @@ from designrl.runtime.tracking import (
     git_commit,
     q_network_signature,
 )
+from designrl.sim.cache import simulator_key
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import make_design_space
 
@@ -256,6 +258,41 @@ def _ray_line(runtime: RayRuntime, actors: int) -> str:
     )
 
 
+def _calibrate(
+    config: AppConfig,
+    space: DesignSpace,
+    pool: RolloutPool,
+    trainer: Trainer,
+    tracker: Tracker,
+    stage: StageLog,
+) -> None:
+    """Fit the estimates' uncertainty on fresh simulated courses and record it in the final
+    checkpoint (which ``select`` reads it from) and in MLflow."""
+    courses = config.train.calibration_terrains
+    stage(f"calibrating the estimates' uncertainty on {courses} simulated courses")
+    model = calibrate_on_pool(
+        pool,
+        trainer.learner.online,
+        space,
+        config.train.terrain,
+        courses,
+        config.trials_per_design(),
+        config.seed,
+        simulator_key(config),
+    )
+    trainer.uncertainty = model.to_json()
+    trainer.save()
+    tracker.log_metrics(
+        {
+            "calibration/scale": model.scale,
+            "calibration/floor": model.floor,
+            "calibration/within_1std": model.within_1std,
+            "calibration/within_2std": model.within_2std,
+        },
+        step=trainer.completed,
+    )
+
+
 def _train_on(
     pool: RolloutPool,
     runtime: RayRuntime,
@@ -302,6 +339,8 @@ def _train_on(
     summary = trainer.run()
     if not placed:  # no episode was left to run
         record_placements()
+    if config.train.calibration_terrains and summary.episodes >= config.train.episodes:
+        _calibrate(config, space, pool, trainer, tracker, stage)
     shape = config.train.terrain.observation.shape
     network = make_q_network(config, space)
     network.load_state_dict(trainer.learner.online.state_dict())

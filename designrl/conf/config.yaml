@@ -31,6 +31,7 @@ checkpoint: null   # select: checkpoint path or MLflow run id of a training run
 k: 5               # select: designs to show
 samples: 100       # select: M, the sampling tree's batch
 mode: sample       # select: sample (the paper's sampling tree) | exhaustive
+verify: 0          # select: simulate this many most hopeful designs, rank them first
 render: null       # simulate: gif | mp4, records the first trial headless (TinyRenderer)
 render_file: null  # simulate: path of the recording (default <design>_<terrain>_seed<N>.<ext>)
 gui: browser       # explore: browser (a web app on 127.0.0.1) | pybullet (PyBullet's window)

@@ -498,6 +498,8 @@ class DQNConfig:
         kernel_size: convolution kernel size.
         hidden_sizes: widths of the fully connected ReLU layers.
         height_scale: metres that map to 1.0 at the network input.
+        heads: Q-heads of the ensemble on one shared network body; their spread gives an
+            estimate's uncertainty (1: a single head, no uncertainty).
         lr: Adam learning rate.
         batch_size: transitions per optimizer step.
         updates_per_episode: optimizer steps per finished episode.
@@ -514,6 +516,7 @@ class DQNConfig:
     kernel_size: int = bounded(3, ge=1, le=15)
     hidden_sizes: list[int] = bounded_list(lambda: [128, 128], ge=1, le=16384)
     height_scale: float = bounded(0.1, gt=0, le=100)
+    heads: int = bounded(1, ge=1, le=64)
     lr: float = bounded(1e-3, gt=0, le=1)
     batch_size: int = bounded(128, ge=1, le=65536)
     updates_per_episode: int = bounded(1, ge=1, le=10_000)
@@ -557,6 +560,9 @@ class TrainConfig:
         eval_interval: episodes between validation rounds (the greedy design on fixed
             held-out courses, simulated: ``eval/greedy_distance``).
         eval_terrains: number of those validation courses (0: no validation).
+        calibration_terrains: after training, every valid design is simulated on this many
+            fresh courses of the training distribution to calibrate the estimates'
+            uncertainty (``designrl.rl.uncertainty``; 0: no calibration, no uncertainty).
         checkpoint_dir: folder for checkpoints (one subfolder per run).
         course_pool: if > 0, episodes cycle through this many fixed courses instead of a
             new one each (the learning check trains on a small fixed set).
@@ -575,6 +581,7 @@ class TrainConfig:
     checkpoint_interval: int = bounded(250, ge=1)
     eval_interval: int = bounded(500, ge=1)
     eval_terrains: int = bounded(4, ge=0, le=1000)
+    calibration_terrains: int = bounded(8, ge=0, le=1000)
     checkpoint_dir: str = "checkpoints"
     course_pool: int = bounded(0, ge=0)
     deterministic: bool = False
@@ -750,6 +757,9 @@ class AppConfig:
         k: ``select``: how many designs to show.
         samples: ``select``: M, the batch of the sampling tree.
         mode: ``select``: ``sample`` (the paper's sampling tree) or ``exhaustive``.
+        verify: ``select``: simulate this many designs of highest upper bound (estimate
+            plus one standard deviation) with ``evaluation.truth_trials`` trials and rank
+            them first, by simulated mean (0: no simulation).
         render: ``simulate``: also record the first trial as ``gif`` or ``mp4``.
         render_file: where the recording goes (default ``<design>_<terrain>_seed<N>.<ext>``).
         gui: ``explore``: ``browser`` (a local web app) or ``pybullet`` (PyBullet's window).
@@ -775,6 +785,7 @@ class AppConfig:
     k: int = bounded(5, ge=1)  # at most the number of valid designs: checked by select
     samples: int = bounded(100, ge=1, le=100_000)
     mode: SelectMode = SelectMode.sample
+    verify: int = bounded(0, ge=0, le=10_000)  # at most the valid designs: checked by select
     render: RenderFormat | None = None
     render_file: str | None = None
     design: str = "lwl"

@@ -64,6 +64,7 @@ class DQNLearner:
             config.kernel_size,
             config.hidden_sizes,
             config.height_scale,
+            network.heads,
         )
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
@@ -89,27 +90,34 @@ class DQNLearner:
         done = torch.as_tensor(batch.done)
         weights = torch.as_tensor(batch.weights)
 
-        # Q(s, a) of the modules actually chosen. s and s' share their terrain, so each
-        # network runs its convolutions once per batch.
+        # Q(s, a) of the modules actually chosen, per head: (batch, heads). s and s' share
+        # their terrain, so each network runs its convolutions once per batch.
         features = self.online.terrain_features(terrain)
-        q_all = self.online.q_from_features(features, state)
-        q_taken = q_all.gather(1, action[:, None]).squeeze(1)
+        q_all = self.online.heads_from_features(features, state)
+        heads = q_all.shape[1]
+        taken = action[:, None, None].expand(-1, heads, 1)
+        q_taken = q_all.gather(2, taken).squeeze(2)
         with torch.no_grad():
-            target_next = self.target.q_from_features(
+            target_next = self.target.heads_from_features(
                 self.target.terrain_features(terrain), next_state
             )
             # Double DQN: the online network picks the next module, the target network
-            # values it; no discount, and the last step's target is its reward alone.
+            # values it (each head with its own pick); no discount, and the last step's
+            # target is its reward alone.
             if self.config.double_q:
-                online_next = self.online.q_from_features(features.detach(), next_state)
-                next_value = target_next.gather(1, online_next.argmax(1, keepdim=True)).squeeze(1)
+                online_next = self.online.heads_from_features(features.detach(), next_state)
+                picks = online_next.argmax(2, keepdim=True)
+                next_value = target_next.gather(2, picks).squeeze(2)
             else:
-                next_value = target_next.max(dim=1).values
-            target = reward + torch.where(done, torch.zeros_like(next_value), next_value)
+                next_value = target_next.max(dim=2).values
+            target = reward[:, None] + torch.where(
+                done[:, None], torch.zeros_like(next_value), next_value
+            )
         td_error = target - q_taken
-        # Huber loss weighted by the importance-sampling weights.
+        # Huber loss weighted by the importance-sampling weights, averaged over heads and
+        # the batch (Adam's steps do not depend on the 1/heads scale of a head's gradient).
         loss = (
-            weights
+            weights[:, None]
             * nn.functional.huber_loss(
                 q_taken, target, reduction="none", delta=self.config.huber_delta
             )
@@ -122,7 +130,8 @@ class DQNLearner:
         self.updates += 1
         self._update_target()
 
-        errors = td_error.detach().abs()
+        # The priority of a transition: its |TD error| averaged over heads.
+        errors = td_error.detach().abs().mean(dim=1)
         stats = UpdateStats(
             float(loss.detach()),
             float(errors.mean()),

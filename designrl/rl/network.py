@@ -3,6 +3,11 @@
 The height grid goes through Conv2D layers and is flattened, the design state (one-hot per
 slot plus the one-hot of the slot being filled) is appended, and fully connected ReLU layers
 give one Q-value per module type.
+
+With ``heads`` > 1 the last layer is an ensemble: each head gives its own Q-values, trained
+on its own targets (see ``designrl.rl.learner``); the network's Q-value is their mean and
+their spread is the raw material of an estimate's uncertainty
+(``designrl.rl.uncertainty``).
 """
 
 from __future__ import annotations
@@ -25,12 +30,16 @@ class QNetwork(nn.Module):
         kernel_size: int = 3,
         hidden_sizes: Sequence[int] = (128, 128),
         height_scale: float = 0.1,
+        heads: int = 1,
     ) -> None:
         super().__init__()
         if len(grid_shape) != 2 or min(grid_shape) < 1:
             raise ValueError(f"grid_shape must be (rows, cols), got {tuple(grid_shape)}")
         if height_scale <= 0:
             raise ValueError(f"height_scale must be positive, got {height_scale}")
+        if heads < 1:
+            raise ValueError(f"heads must be at least 1, got {heads}")
+        self.heads = heads
         self.grid_shape = (int(grid_shape[0]), int(grid_shape[1]))
         self.state_size = state_size
         self.n_actions = n_actions
@@ -53,7 +62,7 @@ class QNetwork(nn.Module):
         for size in hidden_sizes:
             fc += [nn.Linear(width, size), nn.ReLU()]
             width = size
-        fc.append(nn.Linear(width, n_actions))
+        fc.append(nn.Linear(width, heads * n_actions))
         self.head = nn.Sequential(*fc)
 
     def forward(self, terrain: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
@@ -67,6 +76,12 @@ class QNetwork(nn.Module):
         return features
 
     def q_from_features(self, features: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """Q-values from terrain features: lets one terrain pass serve several states."""
+        """Q-values from terrain features (the heads' mean): lets one terrain pass serve
+        several states. Returns (batch, n_actions)."""
+        q = self.heads_from_features(features, state)
+        return q[:, 0] if self.heads == 1 else q.mean(dim=1)
+
+    def heads_from_features(self, features: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Every head's Q-values: (batch, heads, n_actions)."""
         q: torch.Tensor = self.head(torch.cat([features, state], dim=1))
-        return q
+        return q.view(q.shape[0], self.heads, self.n_actions)

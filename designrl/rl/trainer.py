@@ -88,6 +88,7 @@ def make_network(dqn: DQNConfig, observation: ObservationConfig, space: DesignSp
         dqn.kernel_size,
         dqn.hidden_sizes,
         dqn.height_scale,
+        dqn.heads,
     )
 
 
@@ -160,6 +161,8 @@ class Trainer:
         self.checkpoint_path = checkpoint_path
         # The episode count of the last checkpoint written or resumed from (None: none yet).
         self.saved_episodes: int | None = None
+        # The calibrated uncertainty model, as JSON, once training is over and calibrated.
+        self.uncertainty: dict[str, Any] | None = None
         torch.manual_seed(seed)
         # The learner shares the machine with the actors: one intra-op thread by default
         # (train.learner_threads). Denormal floats from trained weights make CPU inference
@@ -411,6 +414,8 @@ class Trainer:
             "rng": self.rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(),
             "run_id": self.tracker.run_id,
+            # Set once training is over (``designrl.rl.uncertainty``); absent until then.
+            **({"uncertainty": self.uncertainty} if self.uncertainty is not None else {}),
         }
 
     def save(self) -> None:

@@ -36,6 +36,7 @@ def export_network(
         "network": payload["learner"]["online"],
         "episodes": int(payload["counters"]["completed"]),
         "run_id": payload.get("run_id") or "",
+        **({"uncertainty": payload["uncertainty"]} if "uncertainty" in payload else {}),
     }
     save_checkpoint(small, destination)
     (destination.parent / "provenance.json").write_text(json.dumps(provenance, indent=2) + "\n")

@@ -32,6 +32,7 @@ from designrl.rl.checkpoint import (
     load_checkpoint,
 )
 from designrl.rl.network import QNetwork
+from designrl.rl.uncertainty import UncertaintyModel
 from designrl.runtime.tracking import download_checkpoint, load_logged_model
 from designrl.sim.design import DesignSpace
 
@@ -48,6 +49,12 @@ class TrainedSelector:
     run_id: str | None = None  # the MLflow training run the network came from, if known
     # The training distribution of courses as recorded (max_block_height, ...), if known.
     training_terrain: dict[str, Any] | None = None
+    # How far an estimate may be off (None: a checkpoint without a calibrated model).
+    uncertainty: UncertaintyModel | None = None
+
+    def std(self, spread: float) -> float | None:
+        """The standard deviation (m) of an estimate whose heads spread by ``spread``."""
+        return self.uncertainty.std(spread) if self.uncertainty is not None else None
 
 
 def _space_from(recorded: Any, source: str = "checkpoint") -> DesignSpace:
@@ -134,6 +141,7 @@ def _selector(
     episodes: int,
     run_id: str | None,
     weights_key: str = "weights",
+    uncertainty: UncertaintyModel | None = None,
 ) -> TrainedSelector:
     """Rebuild the network a training config describes and load its weights.
 
@@ -151,6 +159,7 @@ def _selector(
         entry(config, "dqn.kernel_size", int, source),
         int_list(config, "dqn.hidden_sizes", source),
         entry(config, "dqn.height_scale", float, source),
+        _heads(config, source),
     )
     try:
         with torch.device("meta"):
@@ -175,7 +184,19 @@ def _selector(
         episodes,
         run_id,
         terrain if isinstance(terrain, dict) and terrain else None,
+        uncertainty,
     )
+
+
+def _heads(config: dict[str, Any], source: str) -> int:
+    """``dqn.heads`` as recorded; checkpoints from before the ensemble have one head."""
+    dqn = config.get("dqn")
+    heads = dqn.get("heads", 1) if isinstance(dqn, dict) else 1
+    if not isinstance(heads, int) or isinstance(heads, bool) or not 1 <= heads <= 64:
+        raise UsageError(
+            f"{source}: not a usable designrl checkpoint: dqn.heads={heads!r} (1 to 64 needed)"
+        )
+    return heads
 
 
 def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSelector:
@@ -200,7 +221,14 @@ def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSe
     run_id = payload.get("run_id")
     if run_id is not None and not isinstance(run_id, str):
         raise UsageError(f"{source}: not a usable designrl checkpoint: 'run_id' is not text")
-    return _selector(config, weights, source, max(episodes, 0), run_id or None, weights_key)
+    uncertainty = (
+        UncertaintyModel.from_json(payload["uncertainty"], source)
+        if "uncertainty" in payload
+        else None
+    )
+    return _selector(
+        config, weights, source, max(episodes, 0), run_id or None, weights_key, uncertainty
+    )
 
 
 def selector_from_model_uri(uri: str, logger: LoggerConfig) -> TrainedSelector:

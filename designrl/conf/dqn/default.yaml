@@ -2,6 +2,7 @@
 conv_channels: [8, 16]
 kernel_size: 3
 hidden_sizes: [128, 128]
+heads: 1
 lr: 0.001
 batch_size: 128
 updates_per_episode: 1

@@ -11,6 +11,7 @@ train:
   checkpoint_interval: 30
   eval_interval: 30
   eval_terrains: 2
+  calibration_terrains: 2
 dqn:
   batch_size: 32
   temperature_decay_fraction: 0.5
