@@ -86,6 +86,9 @@ def report_metrics(report: EvaluationReport) -> dict[str, float]:
             metrics[f"{at}_mean"] = c.mean
             metrics[f"{at}_low"] = c.low
             metrics[f"{at}_high"] = c.high
+    for terrain_class, cal in report.calibration.items():
+        metrics[f"evaluate/{terrain_class}/calibration/within_1std"] = cal.within_1std
+        metrics[f"evaluate/{terrain_class}/calibration/within_2std"] = cal.within_2std
     if report.cost is not None:
         metrics["evaluate/simulation/cached"] = float(report.cost.cached)
         metrics["evaluate/simulation/simulated"] = float(report.cost.simulated)

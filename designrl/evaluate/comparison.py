@@ -26,7 +26,8 @@ from designrl.evaluate.measures import (
 )
 from designrl.rl.episodes import EpisodePool, course_seed
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
-from designrl.select.sampling import sampling_tree, terminal_q
+from designrl.rl.uncertainty import coverage, terminal_estimates
+from designrl.select.sampling import sampling_tree
 from designrl.select.selector import TrainedSelector
 from designrl.sim.cache import NoCache, ResultStore
 from designrl.sim.design import DesignSpace
@@ -103,6 +104,7 @@ class DesignOutcome:
     mean: float
     min: float
     max: float
+    std: float | None = None  # of the estimate, with a calibrated uncertainty model
 
 
 @dataclass(frozen=True)
@@ -200,6 +202,20 @@ class PairedComparison:
 
 
 @dataclass(frozen=True)
+class Calibration:
+    """How honest the estimates' standard deviations were on a class's held-out courses.
+
+    Fields: ``within_1std`` and ``within_2std``, the fractions of (course, design) pairs
+    whose simulated mean lies within 1 and 2 standard deviations of the estimate (a
+    Gaussian error gives 0.68 and 0.95); ``pairs`` counted.
+    """
+
+    within_1std: float
+    within_2std: float
+    pairs: int
+
+
+@dataclass(frozen=True)
 class SimulationCost:
     """How the evaluation's simulations were answered.
 
@@ -225,7 +241,8 @@ class EvaluationReport:
     held-out courses; ``training_means``, each design's mean simulated distance (m) over
     the training courses (empty without any); ``per_course``, the same measures course by
     course; ``comparisons``, per class the selector against every other ranker, paired by
-    course; ``truth_trials``; ``cost``, how the simulations were answered.
+    course; ``truth_trials``; ``cost``, how the simulations were answered;
+    ``calibration``, per class, of the estimates' standard deviations.
     """
 
     table1: tuple[Table1Row, ...]
@@ -235,6 +252,8 @@ class EvaluationReport:
     comparisons: Mapping[str, tuple[PairedComparison, ...]] = field(default_factory=dict)
     truth_trials: int = 0
     cost: SimulationCost | None = None
+    # Per class; empty for a checkpoint without a calibrated uncertainty model.
+    calibration: Mapping[str, Calibration] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -251,9 +270,23 @@ class CourseResult:
     simulated: dict[str, Simulated]
     # The same designs with an independent seed set (None without ``noise_floor``).
     replica: dict[str, Simulated] | None = None
+    # Each estimate's standard deviation (None without a calibrated uncertainty model).
+    stds: dict[str, float] | None = None
 
     def simulated_means(self) -> dict[str, float]:
         return {d: s.mean for d, s in self.simulated.items()}
+
+
+def _calibration(results: Sequence[CourseResult]) -> Calibration:
+    estimates, stds, simulated = [], [], []
+    for r in results:
+        assert r.stds is not None
+        for design, s in r.simulated.items():
+            estimates.append(r.estimates[design])
+            stds.append(r.stds[design])
+            simulated.append(s.mean)
+    within_1, within_2 = coverage(estimates, stds, simulated)
+    return Calibration(within_1, within_2, len(estimates))
 
 
 def measures(
@@ -336,15 +369,19 @@ class Evaluation:
 
     def _select(
         self, height_map: HeightMap, terrain: TerrainConfig
-    ) -> tuple[dict[str, float], tuple[EstimatedDesign, ...], int]:
-        """(terminal Q of every valid design, the sampling tree's ranking, invalid samples)."""
+    ) -> tuple[dict[str, float], dict[str, float] | None, tuple[EstimatedDesign, ...], int]:
+        """(terminal Q of every valid design, their standard deviations if known, the
+        sampling tree's ranking, invalid samples)."""
         grid = observation_grid(height_map, terrain.observation)
         network = self.selector.network
-        estimates = {
-            str(d): q
-            for d, q in terminal_q(network, self.space, grid).items()
+        both = {
+            str(d): pair
+            for d, pair in terminal_estimates(network, self.space, grid).items()
             if self.space.is_valid(d)
         }
+        estimates = {d: mean for d, (mean, _) in both.items()}
+        model = self.selector.uncertainty
+        stds = {d: model.std(spread) for d, (_, spread) in both.items()} if model else None
         ranked, invalid = sampling_tree(
             network,
             self.space,
@@ -353,7 +390,7 @@ class Evaluation:
             rng=np.random.default_rng(self.seed),
         )
         sampled = tuple(EstimatedDesign(str(r.design), r.estimate, r.count) for r in ranked)
-        return estimates, sampled, invalid
+        return estimates, stds, sampled, invalid
 
     def _jobs(
         self, terrain: TerrainConfig, height_map: HeightMap, seed_set: int
@@ -407,7 +444,7 @@ class Evaluation:
         n = len(self.valid)
         results = []
         for c, (terrain_class, index, terrain, height_map) in enumerate(courses):
-            estimates, sampled, invalid = self._select(height_map, terrain)
+            estimates, stds, sampled, invalid = self._select(height_map, terrain)
             sims = dict(zip(self.valid, simulated[c * n : (c + 1) * n], strict=True))
             twin = None
             if replica:
@@ -424,6 +461,7 @@ class Evaluation:
                     invalid,
                     sims,
                     twin,
+                    stds,
                 )
             )
         offset = len(truth) + len(replica)
@@ -454,6 +492,7 @@ class Evaluation:
         classes: dict[str, dict[str, RankerMeasures]] = {}
         per_course: dict[str, dict[str, tuple[CourseMeasures, ...]]] = {}
         comparisons: dict[str, tuple[PairedComparison, ...]] = {}
+        calibration: dict[str, Calibration] = {}
         for terrain_class in cfg.classes:
             rows: dict[str, list[CourseMeasures]] = {
                 "selector": [],
@@ -485,6 +524,9 @@ class Evaluation:
             classes[terrain_class] = {name: summarise(values) for name, values in kept.items()}
             per_course[terrain_class] = {name: tuple(values) for name, values in kept.items()}
             comparisons[terrain_class] = self._compare(kept, rng)
+            held_out = [r for r in results if r.terrain_class == terrain_class and r.index > 0]
+            if held_out and all(r.stds is not None for r in held_out):
+                calibration[terrain_class] = _calibration(held_out)
         return EvaluationReport(
             tuple(table1),
             classes,
@@ -493,6 +535,7 @@ class Evaluation:
             comparisons,
             cfg.truth_trials,
             cost,
+            calibration,
         )
 
     def _compare(
@@ -533,7 +576,13 @@ class Evaluation:
             ),
             overlap=overlap([e.design for e in estimated], simulated_top),
             designs={
-                d: DesignOutcome(r.estimates.get(d), s.mean, s.min, s.max)
+                d: DesignOutcome(
+                    r.estimates.get(d),
+                    s.mean,
+                    s.min,
+                    s.max,
+                    r.stds.get(d) if r.stds is not None else None,
+                )
                 for d, s in r.simulated.items()
             },
             invalid_samples=r.invalid_samples,

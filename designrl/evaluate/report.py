@@ -95,6 +95,19 @@ def markdown(report: EvaluationReport) -> str:
             "Negative: the selector regrets less. `better`/`worse` only where the interval "
             "excludes 0; otherwise `tie`."
         )
+    if report.calibration:
+        lines.extend(["", "### Calibration of the estimates' standard deviations", ""])
+        lines.append("| class | within 1 std | within 2 std | (course, design) pairs |")
+        lines.append("| --- | --- | --- | --- |")
+        for terrain_class, cal in report.calibration.items():
+            lines.append(
+                f"| {terrain_class} | {cal.within_1std * 100:.1f} % | "
+                f"{cal.within_2std * 100:.1f} % | {cal.pairs} |"
+            )
+        lines.append("")
+        lines.append("A Gaussian error would put 68.3 % within 1 std and 95.4 % within 2.")
+    else:
+        lines.extend(["", "This checkpoint has no calibrated uncertainty: no calibration."])
     if report.cost is not None:
         cost = report.cost
         lines.append("")
@@ -136,7 +149,7 @@ def table1_json(row: Table1Row) -> dict[str, Any]:
         ],
         "overlap": row.overlap,
         "all": {
-            d: {"estimate": o.estimate, "mean": o.mean, "min": o.min, "max": o.max}
+            d: {"estimate": o.estimate, "std": o.std, "mean": o.mean, "min": o.min, "max": o.max}
             for d, o in row.designs.items()
         },
         "invalid_samples": row.invalid_samples,
@@ -167,6 +180,8 @@ def json_summary(report: EvaluationReport) -> dict[str, Any]:
         entry["selector_minus"] = {
             c.other: comparison_json(c) for c in report.comparisons.get(terrain_class, ())
         }
+        calibration = report.calibration.get(terrain_class)
+        entry["calibration"] = dataclasses.asdict(calibration) if calibration else None
         entry["per_course"] = {
             name: [dataclasses.asdict(m) for m in values]
             for name, values in report.per_course.get(terrain_class, {}).items()

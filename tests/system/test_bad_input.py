@@ -55,6 +55,9 @@ CASES = [
     ("k zero", ["select", "k=0"], "k=0: must be at least 1"),
     ("k too big", ["select", "k=13"], "k=13: must be between 1 and 12"),
     ("samples zero", ["select", "samples=0"], "samples=0: must be between 1 and 100000"),
+    ("verify negative", ["select", "verify=-1"], "verify=-1: must be"),
+    ("verify too many", ["select", "verify=13"], "verify=13: must be between 0 and 12"),
+    ("verify not a number", ["select", "verify=three"], "'three' of type 'str'"),
     ("select mode", ["select", "mode=greedy"], "mode='greedy': allowed: sample, exhaustive"),
     ("evaluate checkpoint", ["evaluate", "checkpoint=nothere.pt"], "nothere.pt"),
     (

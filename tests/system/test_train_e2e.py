@@ -19,12 +19,13 @@ def train(cwd: Path, *overrides: str) -> subprocess.CompletedProcess[str]:
 
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
-    """A quick run of 30 episodes, then the same run resumed to 60 by its MLflow run id."""
+    """A quick run of 30 episodes, then the same run resumed to 60 by its MLflow run id; an
+    ensemble of 3 heads, calibrated at the end of each."""
     cwd = tmp_path_factory.mktemp("train")
-    first = train(cwd, "train.episodes=30")
+    first = train(cwd, "train.episodes=30", "dqn.heads=3")
     assert first.returncode == 0, first.stderr[-3000:]
     run_id = first.stdout.split("MLflow run: ")[1].split()[0]
-    second = train(cwd, "train.episodes=60", f"resume={run_id}")
+    second = train(cwd, "train.episodes=60", "dqn.heads=3", f"resume={run_id}")
     assert second.returncode == 0, second.stderr[-3000:]
     assert f"MLflow run: {run_id}" in second.stdout
     return cwd, run_id
@@ -141,6 +142,54 @@ def test_select_reads_the_trained_network_from_its_run(finished_run: tuple[Path,
         assert d["estimate"] == pytest.approx(everything[d["design"]], abs=1e-3)
 
 
+def test_select_verify_simulates_the_most_hopeful_designs_and_ranks_them_first(
+    finished_run: tuple[Path, str],
+) -> None:
+    import json
+
+    cwd, run_id = finished_run
+    calibrated = _client(cwd).get_run(run_id).data.metrics
+    assert {"calibration/scale", "calibration/floor", "calibration/within_1std"} <= set(calibrated)
+    result = run_designrl(
+        cwd,
+        "select",
+        f"checkpoint={run_id}",
+        "terrain=high",
+        "verify=3",
+        "output=json",
+        "evaluation.truth_trials=2",
+        "sim.control_steps=40",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    answer = json.loads(result.stdout)
+    designs = answer["designs"]
+    assert all({"design", "estimate", "std", "count"} <= set(d) for d in designs)
+    assert all(isinstance(d["std"], float) and d["std"] > 0 for d in designs)
+    verified, rest = designs[:3], designs[3:]
+    assert all(set(d["simulated"]) == {"mean", "min", "max", "trials"} for d in verified)
+    assert all(d["simulated"]["trials"] == 2 for d in verified)
+    assert all(
+        d["simulated"]["min"] <= d["simulated"]["mean"] <= d["simulated"]["max"] for d in verified
+    )
+    means = [d["simulated"]["mean"] for d in verified]
+    assert means == sorted(means, reverse=True)  # ranked by simulation
+    assert all("simulated" not in d for d in rest)
+    assert answer["verify"]["k"] == 3 and answer["verify"]["simulated"] == 3
+    # Asked again, the cache answers: nothing simulated, the same numbers.
+    again = run_designrl(
+        cwd,
+        "select",
+        f"checkpoint={run_id}",
+        "terrain=high",
+        "verify=3",
+        "output=json",
+        "evaluation.truth_trials=2",
+        "sim.control_steps=40",
+    )
+    repeat = json.loads(again.stdout)
+    assert repeat["verify"]["cached"] == 3 and repeat["designs"] == designs
+
+
 def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
     finished_run: tuple[Path, str],
 ) -> None:
@@ -185,6 +234,7 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
         # The simulator against itself, and the selector against every other ranker.
         assert 0 <= entry["noise_floor"]["overlap_top5"] <= 5
         assert set(entry["selector_minus"]) == {*entry["baselines"], "noise_floor"}
+        assert 0 <= entry["calibration"]["within_1std"] <= entry["calibration"]["within_2std"] <= 1
         for c in entry["selector_minus"].values():
             assert c["low"] <= c["mean"] <= c["high"] and c["verdict"] in {"better", "worse", "tie"}
         assert 0 <= entry["overlap_top5"] <= 5 and -1 <= entry["spearman"] <= 1
@@ -192,6 +242,8 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
     assert "evaluate/low/selector/regret_top1" in run.data.metrics
     assert "evaluate/high/selector_minus_random/regret_top1_low" in run.data.metrics
     assert "noise_floor" in result.stdout and "paired by course" in result.stdout
+    assert "Calibration of the estimates' standard deviations" in result.stdout
+    assert "evaluate/mid/calibration/within_2std" in run.data.metrics
 
 
 def test_two_deterministic_runs_with_one_seed_end_with_equal_weights(tmp_path: Path) -> None:

@@ -107,3 +107,67 @@ def test_schedules_and_boltzmann_exploration() -> None:
     assert boltzmann_probabilities(np.array([1e6, 0, 0]), 0.01)[0] == pytest.approx(1.0)
     with pytest.raises(ValueError):
         boltzmann_probabilities(q, 0.0)
+
+
+def test_an_ensemble_network_answers_the_mean_of_its_heads() -> None:
+    torch.manual_seed(0)
+    network = QNetwork((8, 4), 4, 3, (4,), 3, (16,), heads=5)
+    terrain, state = torch.rand(6, 8, 4), torch.rand(6, 4)
+    heads = network.heads_from_features(network.terrain_features(terrain), state)
+    assert heads.shape == (6, 5, 3)
+    torch.testing.assert_close(network(terrain, state), heads.mean(dim=1))
+    assert float(heads.detach().std(dim=1).mean()) > 0  # the heads start apart
+    with pytest.raises(ValueError, match="heads"):
+        QNetwork((8, 4), 4, 2, heads=0)
+
+
+def test_each_head_gets_its_own_double_dqn_target() -> None:
+    config = DQNConfig(lr=1e-9, target_update_interval=1000)
+    torch.manual_seed(0)
+    network = QNetwork(
+        (50, 20), 12, 3, config.conv_channels, config.kernel_size, config.hidden_sizes, heads=3
+    )
+    learner = DQNLearner(network, config)
+    assert learner.target.heads == 3
+    with torch.no_grad():
+        for p in learner.target.parameters():
+            p.add_(0.05)
+    batch = _batch([True, False, False, True], [3.0, 0.0, 0.0, -10.0])
+    terrain, state = torch.as_tensor(batch.terrain), torch.as_tensor(batch.state)
+    nxt = torch.as_tensor(batch.next_state)
+    action = torch.as_tensor(batch.action)
+    with torch.no_grad():
+        online = learner.online.heads_from_features(learner.online.terrain_features(terrain), state)
+        q = online[torch.arange(4), :, action]  # (batch, heads)
+        online_next = learner.online.heads_from_features(
+            learner.online.terrain_features(terrain), nxt
+        )
+        target_next = learner.target.heads_from_features(
+            learner.target.terrain_features(terrain), nxt
+        )
+        value = target_next.gather(2, online_next.argmax(2, keepdim=True)).squeeze(2)
+    reward = torch.as_tensor(batch.reward)[:, None]
+    done = torch.as_tensor(batch.done)[:, None]
+    expected = torch.where(done, reward.expand(-1, 3), value)
+    _, errors = learner.update(batch)
+    # A transition's priority is its |TD error| averaged over the heads.
+    np.testing.assert_allclose(
+        errors, (expected - q).abs().mean(dim=1).numpy(), rtol=1e-4, atol=1e-5
+    )
+
+
+def test_an_ensemble_learns_a_reward_with_every_head() -> None:
+    config = DQNConfig(lr=3e-3, target_update_interval=5)
+    torch.manual_seed(0)
+    network = QNetwork(
+        (50, 20), 12, 3, config.conv_channels, config.kernel_size, config.hidden_sizes, heads=4
+    )
+    learner = DQNLearner(network, config)
+    batch = _batch([True, True, True, True], [4.0, 4.0, 4.0, 4.0])
+    for _ in range(200):
+        learner.update(batch)
+    terrain, state = torch.as_tensor(batch.terrain), torch.as_tensor(batch.state)
+    with torch.no_grad():
+        heads = learner.online.heads_from_features(learner.online.terrain_features(terrain), state)
+    taken = heads[torch.arange(4), :, torch.as_tensor(batch.action)]
+    assert float((taken - 4.0).abs().max()) < 0.5

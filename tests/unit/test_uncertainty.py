@@ -1,0 +1,86 @@
+"""The uncertainty model: its fit, its coverage, its record in a checkpoint, and which
+designs ``select verify`` simulates. Plain numpy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from designrl.config.loading import load_config
+from designrl.errors import UsageError
+from designrl.rl.network import QNetwork
+from designrl.rl.uncertainty import (
+    UncertaintyModel,
+    coverage,
+    fit_uncertainty,
+    terminal_estimates,
+)
+from designrl.select.verify import Candidate, most_hopeful
+from designrl.sim.factory import make_design_space
+
+
+def test_coverage_by_hand() -> None:
+    within_1, within_2 = coverage([0, 0, 0, 0], [1, 1, 1, 1], [0.5, -1.5, 2.5, 1.0])
+    assert (within_1, within_2) == (0.5, 0.75)
+
+
+def test_the_fit_recovers_a_known_error_model() -> None:
+    """Errors drawn with std sqrt((2 spread)^2 + 0.5^2): the fit finds scale 2, floor 0.5,
+    and the fitted std covers about 68 % and 95 %."""
+    rng = np.random.default_rng(0)
+    spreads = rng.uniform(0, 2, 4000)
+    estimates = rng.uniform(0, 8, 4000)
+    simulated = estimates + rng.normal(0, np.hypot(2 * spreads, 0.5))
+    model = fit_uncertainty(estimates, spreads, simulated, courses=100)
+    assert model.scale == pytest.approx(2.0, rel=0.1)
+    assert model.floor == pytest.approx(0.5, rel=0.15)
+    assert model.within_1std == pytest.approx(0.683, abs=0.03)
+    assert model.within_2std == pytest.approx(0.954, abs=0.02)
+    assert (model.courses, model.designs) == (100, 4000)
+
+
+def test_without_a_useful_spread_the_fit_falls_back_on_the_floor() -> None:
+    rng = np.random.default_rng(1)
+    spreads = rng.uniform(0, 1, 2000)
+    simulated = rng.normal(0, 1.5, 2000)  # errors unrelated to the spread
+    model = fit_uncertainty(np.zeros(2000), spreads, simulated, courses=10)
+    assert model.scale < 0.3 and model.floor == pytest.approx(1.5, rel=0.1)
+
+
+def test_the_model_round_trips_through_json_and_refuses_bad_entries() -> None:
+    model = UncertaintyModel(1.5, 0.3, 8, 96, 0.7, 0.94)
+    assert UncertaintyModel.from_json(model.to_json(), "here") == model
+    assert model.std(0.4) == pytest.approx(np.hypot(0.6, 0.3))
+    for bad in (
+        {**model.to_json(), "scale": -1},
+        {**model.to_json(), "floor": float("nan")},
+        {**model.to_json(), "courses": "8"},
+        "scale",
+    ):
+        with pytest.raises(UsageError, match="uncertainty"):
+            UncertaintyModel.from_json(bad, "here")
+
+
+def test_terminal_estimates_are_the_heads_mean_and_spread() -> None:
+    config = load_config([])
+    space = make_design_space(config)
+    torch.manual_seed(0)
+    network = QNetwork((50, 20), space.state_size, space.n_modules, (4,), 3, (16,), heads=4)
+    grid = np.random.default_rng(0).uniform(0, 0.1, (50, 20)).astype(np.float32)
+    both = terminal_estimates(network, space, grid)
+    assert len(both) == len(space.all_designs())
+    assert all(spread > 0 for _, spread in both.values())
+    single = QNetwork((50, 20), space.state_size, space.n_modules, (4,), 3, (16,))
+    assert all(spread == 0 for _, spread in terminal_estimates(single, space, grid).values())
+
+
+def test_verify_takes_the_highest_upper_bounds() -> None:
+    candidates = [
+        Candidate("lll", 5.0, 0.1),
+        Candidate("wll", 4.6, 1.0),  # lower estimate, far less certain: bound 5.6
+        Candidate("www", 4.9, 0.0),
+        Candidate("lwl", 3.0, None),
+    ]
+    assert [c.design for c in most_hopeful(candidates, 2)] == ["wll", "lll"]
+    assert [c.design for c in most_hopeful(candidates, 4)][-1] == "lwl"
