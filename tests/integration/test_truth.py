@@ -8,6 +8,8 @@ import json
 import multiprocessing
 from pathlib import Path
 
+import pytest
+
 from designrl.apps.evaluation_run import class_presets
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
@@ -156,3 +158,41 @@ def test_two_processes_write_one_store_at_once(tmp_path: Path) -> None:
     with SimulationCache(path) as cache:
         assert len(cache) == 2 * 60 * 5
         assert cache.get(CacheKey("sim", "course59", "w1d4", 0), 1) == _result("w1d4", [4.0])
+
+
+def test_bench_truth_and_the_verify_table_on_real_actors(tmp_path: Path) -> None:
+    """Both benchmarks on one tiny set of courses; the second reads the first's results from
+    the cache, so its truth and replica are the very simulations bench truth ran."""
+    from designrl.apps.bench.selection import verify_table
+    from designrl.apps.bench.truth import bench_truth
+
+    config = _fast(
+        "evaluation.classes=[high]",
+        "evaluation.terrains_per_class=2",
+        "evaluation.truth_trials=3",
+        f"evaluation.output_dir={tmp_path}",
+        "ray.num_actors=2",
+    )
+    figures = bench_truth(config)
+    high = figures["classes"]["high"]
+    assert high["courses"] == 2 and high["simulated"] == 2 * 2 * 12 and high["cached"] == 0
+    assert list(high["by_trials"]) == ["1", "3"]
+    for agreement in high["by_trials"].values():
+        assert 0 <= agreement["regret_top1"] <= agreement["regret_top1_worst"] <= 1
+        assert 0 <= agreement["overlap_top5"] <= 5
+    assert figures["trials_tried"] == [1, 3]
+    table = verify_table(config, load_selector(str(reference_checkpoint()), config.logger))
+    assert set(table["regret_top1"]["high"]) == {
+        "verify=0",
+        "verify=1",
+        "verify=2",
+        "verify=3",
+        "exhaustive",
+    }
+    assert table["trials_per_course"]["exhaustive"] == 12 * 3
+    assert table["cost_vs_exhaustive"]["verify=3"] == 0.25
+    # Exhaustive simulation with the replica seed set, judged by the truth, is bench
+    # truth's own self-regret at the same trial count.
+    assert table["regret_top1"]["high"]["exhaustive"] == pytest.approx(
+        high["by_trials"]["3"]["regret_top1"], abs=1e-5
+    )

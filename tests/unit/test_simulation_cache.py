@@ -84,3 +84,17 @@ def test_the_interval_holds_the_mean_and_lies_within_the_data(
     mean, low, high = paired_bootstrap(differences, 300, np.random.default_rng(seed))
     assert min(differences) - 1e-9 <= low <= high <= max(differences) + 1e-9
     assert low - 1e-9 <= mean <= high + 1e-9 or len(set(differences)) > 1
+
+
+def test_self_agreement_by_hand() -> None:
+    from designrl.apps.bench.truth import self_agreement
+
+    truth = [{"a": _result("a", [4.0, 0.0]), "b": _result("b", [3.0, 3.0])}]
+    replica = [{"a": _result("a", [1.0, 4.0]), "b": _result("b", [2.0, 2.0])}]
+    # One trial: the replica picks b (2 > 1), the truth's first trial says a (4) is best.
+    one = self_agreement(truth, replica, 1)
+    assert one["regret_top1"] == pytest.approx(0.25)
+    # Two trials: the replica picks a (2.5 > 2), the truth says b (3 > 2): regret 1/3.
+    two = self_agreement(truth, replica, 2)
+    assert two["regret_top1"] == pytest.approx(1 / 3, abs=1e-4)
+    assert two["overlap_top5"] == 2

@@ -5,22 +5,33 @@ from __future__ import annotations
 
 import statistics
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import torch
 
-from designrl.config.schema import AppConfig
+from designrl.apps.evaluation_run import class_presets
+from designrl.config.schema import AppConfig, TerrainConfig
+from designrl.evaluate.comparison import test_seed
+from designrl.evaluate.measures import regret
+from designrl.rl.episodes import LocalPool
+from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
+from designrl.rl.simulation_jobs import SimulationJob, simulate_jobs, truth_seed
+from designrl.rl.uncertainty import terminal_estimates
 from designrl.select.reference import reference_checkpoint
 from designrl.select.sampling import sampling_tree
-from designrl.select.selector import check_compatible, load_selector
+from designrl.select.selector import TrainedSelector, check_compatible, load_selector
+from designrl.select.verify import Candidate, verify
+from designrl.sim.cache import NoCache, close_store, open_store, simulator_key
 from designrl.sim.factory import make_design_space, make_simulator
-from designrl.sim.terrain import make_height_map, observation_grid
+from designrl.sim.terrain import HeightMap, generate_height_map, make_height_map, observation_grid
 
 
 def bench_select(config: AppConfig, repeats: int = 200) -> dict[str, Any]:
     """Selection for one new terrain (M samples, one core) against simulating every valid
-    design with the configured trials on the same terrain (one core)."""
+    design with the configured trials on the same terrain (one core); then ``select
+    verify=K`` against exhaustive simulation over held-out courses (``verify_table``)."""
     torch.set_num_threads(1)
     source = config.checkpoint or str(reference_checkpoint())
     selector = load_selector(source, config.logger)
@@ -54,4 +65,131 @@ def bench_select(config: AppConfig, repeats: int = 200) -> dict[str, Any]:
         "trials_per_design": trials,
         "speedup": round(exhaustive_s / (select_ms / 1000)),
         "targets": {"select_ms_median": 10, "speedup": 1000},
+        "verify": verify_table(config, selector),
     }
+
+
+VERIFY_KS = (0, 1, 2, 3)
+
+
+def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]:
+    """Regret and cost of ``verify=K`` for K in ``VERIFY_KS`` and of exhaustive simulation,
+    over ``evaluation.terrains_per_class`` held-out courses per class of ``evaluate``.
+
+    The judge is the ground truth (seed set 0, ``evaluation.truth_trials`` trials); the
+    verifying simulations use the independent seed set 1, so exhaustive simulation's regret
+    is the noise floor rather than 0 by construction. Both come through the simulation
+    cache (``designrl bench truth`` and ``evaluate`` fill it). Seconds are measured apart:
+    ``select verify=K`` in one process with no cache, on the first course of each class.
+    """
+    cfg = config.evaluation
+    trials = cfg.truth_trials
+    space = selector.space
+    valid = [str(d) for d in space.valid_designs()]
+    presets = class_presets(config)
+    store = open_store(cfg.cache, cfg.store_path().resolve(), "evaluation.cache_path")
+    key = simulator_key(config)
+    pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
+    ks = [*VERIFY_KS, len(valid)]
+    table: dict[str, Any] = {}
+    seconds: dict[int, list[float]] = {k: [] for k in ks}
+    try:
+        for terrain_class in cfg.classes:
+            regrets: dict[int, list[float]] = {k: [] for k in ks}
+            for index in range(1, cfg.terrains_per_class + 1):
+                terrain = replace(
+                    presets[terrain_class], seed=test_seed(config.seed, terrain_class, index)
+                )
+                height_map = generate_height_map(terrain)
+                grid = observation_grid(height_map, terrain.observation)
+                both = terminal_estimates(selector.network, space, grid)
+                candidates = [
+                    Candidate(str(d), mean, selector.std(spread))
+                    for d, (mean, spread) in both.items()
+                    if space.is_valid(d)
+                ]
+                truth_jobs = [
+                    SimulationJob(terrain, height_map, d, truth_seed(config.seed, terrain.seed, 0))
+                    for d in valid
+                ]
+                judged = simulate_jobs(pool, store, key, truth_jobs, trials)
+                truth = {d: r.mean for d, r in zip(valid, judged, strict=True)}
+                for k in ks:
+                    if k == 0:
+                        chosen = max(candidates, key=lambda c: c.estimate).design
+                    else:
+                        verified = verify(
+                            candidates,
+                            k,
+                            pool,
+                            store,
+                            key,
+                            terrain,
+                            height_map,
+                            trials,
+                            config.seed,
+                            seed_set=1,
+                        )
+                        chosen = verified[0].candidate.design
+                    regrets[k].append(regret(truth, chosen))
+                if index == 1:
+                    for k in ks:
+                        seconds[k].append(
+                            _verify_seconds(config, candidates, k, terrain, height_map)
+                        )
+            table[terrain_class] = {
+                ("exhaustive" if k == len(valid) else f"verify={k}"): round(
+                    float(np.mean(regrets[k])), 5
+                )
+                for k in ks
+            }
+    finally:
+        pool.close()
+        close_store(store)
+    rows = {("exhaustive" if k == len(valid) else f"verify={k}"): k for k in ks}
+    mean_regret = {name: round(float(np.mean([table[c][name] for c in table])), 5) for name in rows}
+    return {
+        "courses_per_class": cfg.terrains_per_class,
+        "truth_trials": trials,
+        "regret_top1": table,
+        "regret_top1_mean": mean_regret,
+        "trials_per_course": {name: k * trials for name, k in rows.items()},
+        "seconds_per_course": {
+            name: round(float(np.mean(seconds[k])), 2) for name, k in rows.items()
+        },
+        "cost_vs_exhaustive": {name: round(k / len(valid), 3) for name, k in rows.items()},
+        "uncertainty": selector.uncertainty is not None,
+        "targets": {
+            "verify=3 regret above exhaustive (noise floor), points": 0.5,
+            "verify=3 cost vs exhaustive": 0.3,
+        },
+    }
+
+
+def _verify_seconds(
+    config: AppConfig,
+    candidates: list[Candidate],
+    k: int,
+    terrain: TerrainConfig,
+    height_map: HeightMap,
+) -> float:
+    """Wall seconds of verifying ``k`` designs in this process with no cache."""
+    if k == 0:
+        return 0.0
+    pool = LocalPool(config)
+    try:
+        start = time.perf_counter()
+        verify(
+            candidates,
+            k,
+            pool,
+            NoCache(),
+            "",
+            terrain,
+            height_map,
+            config.evaluation.truth_trials,
+            config.seed,
+        )
+        return time.perf_counter() - start
+    finally:
+        pool.close()
