@@ -120,6 +120,8 @@ def test_a_slider_position_gives_a_course_its_image_and_ranked_designs(app: Expl
     for view, height in ((low, 0.02), (high, 0.15)):
         estimates = [d["estimate"] for d in view["designs"]]
         assert estimates == sorted(estimates, reverse=True) and len(estimates) >= 3
+        # Each bar carries the estimate's standard deviation (None: an uncalibrated network).
+        assert all(d["std"] is None or d["std"] > 0 for d in view["designs"])
         assert 0.25 * height <= view["terrain"]["max_height_m"] <= height + 1e-6
         assert sum(d["count"] for d in view["designs"]) + view["invalid_samples"] <= 100
         png = base64.b64decode(view["heightmap"].split(",", 1)[1])

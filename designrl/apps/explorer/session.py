@@ -46,6 +46,7 @@ from designrl.apps.explorer.views import (
 )
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
+from designrl.rl.uncertainty import terminal_estimates
 from designrl.select.sampling import sampling_tree
 from designrl.select.selector import TrainedSelector, check_compatible, selector_from_checkpoint
 from designrl.sim.design import Design, DesignSpace
@@ -270,6 +271,9 @@ class ExplorerSession:
             explore.samples,
             rng=np.random.default_rng(seed),
         )
+        spread = {
+            d: s for d, (_, s) in terminal_estimates(selector.network, self.space, grid).items()
+        }
         selected = time.perf_counter()
         scale = max(explore.height_range[1], terrain.height_map.max_height)
         image = base64.b64encode(height_map_png(terrain.height_map, scale)).decode()
@@ -284,7 +288,12 @@ class ExplorerSession:
                 (round(y_range[0], 3), round(y_range[1], 3)),
             ),
             designs=tuple(
-                RankedDesign(self.describe(r.design), round(r.estimate, 3), r.count)
+                RankedDesign(
+                    self.describe(r.design),
+                    round(r.estimate, 3),
+                    r.count,
+                    _rounded(selector.std(spread[r.design])),
+                )
                 for r in ranked[: explore.shown]
             ),
             samples=explore.samples,
@@ -296,3 +305,7 @@ class ExplorerSession:
                 image=round((drawn - selected) * 1000, 2),
             ),
         )
+
+
+def _rounded(value: float | None) -> float | None:
+    return round(value, 3) if value is not None else None

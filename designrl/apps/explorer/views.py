@@ -270,19 +270,26 @@ TerrainDescription = GeneratedCourse | UploadedMap
 
 @dataclass(frozen=True)
 class RankedDesign:
-    """A design the sampling tree picked, with the network's estimate (m) and how many of
-    the samples it was."""
+    """A design the sampling tree picked, with the network's estimate (m), the estimate's
+    standard deviation (m; None for a checkpoint without a calibrated uncertainty model)
+    and how many of the samples it was."""
 
     sketch: DesignSketch
     estimate: float
     count: int
+    std: float | None = None
 
     @property
     def design(self) -> str:
         return self.sketch.design
 
     def to_json(self) -> dict[str, Any]:
-        return {**self.sketch.to_json(), "estimate": self.estimate, "count": self.count}
+        return {
+            **self.sketch.to_json(),
+            "estimate": self.estimate,
+            "std": self.std,
+            "count": self.count,
+        }
 
 
 @dataclass(frozen=True)

@@ -203,6 +203,16 @@ function drawRanking(view) {
     fill.style.width = `${Math.max(0, (100 * d.estimate) / best).toFixed(1)}%`;
     fill.style.background = designColour(d.slots);
     track.appendChild(fill);
+    if (d.std !== null && d.std !== undefined) {
+      // The estimate's standard deviation as a whisker around the bar's end.
+      const whisker = document.createElement("span");
+      whisker.className = "std-whisker";
+      const low = Math.max(0, d.estimate - d.std);
+      whisker.style.left = `${((100 * low) / best).toFixed(1)}%`;
+      whisker.style.width = `${Math.max(0, (100 * (d.estimate + d.std - low)) / best).toFixed(1)}%`;
+      whisker.title = `estimate ${d.estimate.toFixed(2)} ± ${d.std.toFixed(2)} m (1 std)`;
+      track.appendChild(whisker);
+    }
     const check = simulated[d.design];
     if (check) {
       // The simulated mean as a tick, its min-max as a thin band.
@@ -218,7 +228,9 @@ function drawRanking(view) {
     }
     const value = document.createElement("span");
     value.className = "value";
-    value.textContent = `${d.estimate.toFixed(2)} m`;
+    value.textContent = d.std !== null && d.std !== undefined
+      ? `${d.estimate.toFixed(2)} ± ${d.std.toFixed(2)} m`
+      : `${d.estimate.toFixed(2)} m`;
     const sampled = document.createElement("span");
     sampled.className = "sampled";
     sampled.textContent = `${d.count}/${view.samples} ×`;
