@@ -56,6 +56,14 @@ soak:                            # designrl bench soak
   kill_interval_s: 60
   sample_interval_s: 10
 
+curve:                           # designrl bench curve: quality against training episodes
+  seeds: [0, 1, 2]
+  episodes: [500, 1000, 2000, 3000]
+  variants:
+    default: []
+    authors: [replay=uniform, dqn.double_q=false, dqn.batch_size=250]
+  output_dir: curves
+
 sweep:
   metric: eval/greedy_distance   # ranks the jobs of `train -m`; Optuna optimizes it
   direction: maximize

@@ -563,6 +563,9 @@ class TrainConfig:
         calibration_terrains: after training, every valid design is simulated on this many
             fresh courses of the training distribution to calibrate the estimates'
             uncertainty (``designrl.rl.uncertainty``; 0: no calibration, no uncertainty).
+        snapshots: episode counts at which the network alone is also saved, as
+            ``snapshot_<episodes>.pt`` beside the checkpoint (a learning curve evaluates
+            them: ``designrl bench curve``).
         checkpoint_dir: folder for checkpoints (one subfolder per run).
         course_pool: if > 0, episodes cycle through this many fixed courses instead of a
             new one each (the learning check trains on a small fixed set).
@@ -582,6 +585,7 @@ class TrainConfig:
     eval_interval: int = bounded(500, ge=1)
     eval_terrains: int = bounded(4, ge=0, le=1000)
     calibration_terrains: int = bounded(8, ge=0, le=1000)
+    snapshots: list[int] = bounded_list(list, ge=1)
     checkpoint_dir: str = "checkpoints"
     course_pool: int = bounded(0, ge=0)
     deterministic: bool = False
@@ -701,6 +705,29 @@ class SoakConfig:
 
 
 @dataclass
+class CurveConfig:
+    """``designrl bench curve``: selection quality against training episodes.
+
+    Attributes:
+        seeds: training seeds of every variant (a learning result is over several).
+        episodes: the budgets; each run trains to the largest and snapshots the others.
+        variants: name to overrides of each training configuration compared (applied
+            after the command's own overrides).
+        output_dir: where the runs' checkpoints, the table and the plot go.
+    """
+
+    seeds: list[int] = bounded_list(lambda: [0, 1, 2], ge=0)
+    episodes: list[int] = bounded_list(lambda: [500, 1000, 2000, 3000], ge=1)
+    variants: dict[str, list[str]] = field(
+        default_factory=lambda: {
+            "default": [],
+            "authors": ["replay=uniform", "dqn.double_q=false", "dqn.batch_size=250"],
+        }
+    )
+    output_dir: str = "curves"
+
+
+@dataclass
 class ExploreConfig:
     """``designrl explore``: the interactive explorer (browser app or PyBullet window).
 
@@ -778,6 +805,7 @@ class AppConfig:
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     soak: SoakConfig = field(default_factory=SoakConfig)
+    curve: CurveConfig = field(default_factory=CurveConfig)
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     experiment_name: str = "default"
     resume: str | None = None

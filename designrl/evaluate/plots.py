@@ -120,3 +120,38 @@ def plot_learning_curves(history: dict[str, list[tuple[int, float]]], path: Path
         axis.set_ylabel(key.split("/")[-1])
     axes[-1, 0].set_xlabel("episode")
     save_figure(figure, path, dpi=100)
+
+
+def plot_quality_curves(
+    table: dict[str, dict[str, dict[str, Any]]],
+    noise_floor: dict[str, float] | None,
+    path: Path,
+) -> None:
+    """Top-1 regret and top-5 overlap against training episodes: one line per variant
+    (mean over seeds, a band of one std), the simulator's own noise floor dashed."""
+    plt = _pyplot()
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for axis, measure, label, scale in (
+        (axes[0], "regret_top1", "top-1 regret (%)", 100.0),
+        (axes[1], "overlap_top5", "top-5 overlap", 1.0),
+    ):
+        for variant, by_budget in table.items():
+            budgets = sorted(int(b) for b in by_budget)
+            mean = np.array([by_budget[str(b)][measure]["mean"] for b in budgets]) * scale
+            std = np.array([by_budget[str(b)][measure]["std"] for b in budgets]) * scale
+            seeds = len(by_budget[str(budgets[0])][measure]["seeds"])
+            axis.plot(budgets, mean, marker="o", label=f"{variant} ({seeds} seeds)")
+            axis.fill_between(budgets, mean - std, mean + std, alpha=0.2)
+        if noise_floor is not None:
+            axis.axhline(
+                noise_floor[measure] * scale,
+                color="grey",
+                linestyle="--",
+                label="simulator vs itself",
+            )
+        axis.set_xlabel("training episodes")
+        axis.set_ylabel(label)
+        axis.grid(alpha=0.3)
+    axes[0].legend()
+    figure.suptitle("Selection quality on held-out courses, mean over classes")
+    save_figure(figure, path, dpi=100)

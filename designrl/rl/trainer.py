@@ -163,6 +163,7 @@ class Trainer:
         self.saved_episodes: int | None = None
         # The calibrated uncertainty model, as JSON, once training is over and calibrated.
         self.uncertainty: dict[str, Any] | None = None
+        self._snapshots = set(self.train.snapshots)
         torch.manual_seed(seed)
         # The learner shares the machine with the actors: one intra-op thread by default
         # (train.learner_threads). Denormal floats from trained weights make CPU inference
@@ -319,11 +320,38 @@ class Trainer:
             self._note("train/trial_failures", sum(f is not None for f in result.failures))
         if self.completed >= self.train.learning_starts:
             self._owed_updates += self.dqn.updates_per_episode
+        if self.completed in self._snapshots:
+            self._snapshot()
         if self.completed % self.train.log_interval == 0:
             # A metric point holds the updates of every episode up to it (one dispatch in
             # log_interval waits for them), so no point is logged twice at one step.
             self._pay_updates()
             self._log_window()
+
+    def snapshot_path(self, episodes: int) -> Path:
+        return self.checkpoint_path.parent / f"snapshot_{episodes:06d}.pt"
+
+    def _snapshot(self) -> None:
+        """The network alone at this episode count (the reference network's format), for a
+        learning curve; its updates owed so far are paid first, so it holds them."""
+        self._pay_updates()
+        path = self.snapshot_path(self.completed)
+        save_checkpoint(
+            {
+                "config": json.dumps(self.recorded_config),
+                "design_space": {
+                    "name": self.space.name,
+                    "modules": list(self.space.modules),
+                    "slots": [s.name for s in self.space.slots],
+                },
+                "observation": dataclasses.asdict(self.train.terrain.observation),
+                "network": self.learner.online.state_dict(),
+                "episodes": self.completed,
+                "run_id": self.tracker.run_id or "",
+            },
+            path,
+        )
+        self.tracker.log_artifact(path, "snapshots")
 
     def _pay_updates(self) -> None:
         while self._owed_updates > 0:

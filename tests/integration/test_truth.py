@@ -196,3 +196,51 @@ def test_bench_truth_and_the_verify_table_on_real_actors(tmp_path: Path) -> None
     assert table["regret_top1"]["high"]["exhaustive"] == pytest.approx(
         high["by_trials"]["3"]["regret_top1"], abs=1e-5
     )
+
+
+@pytest.mark.slow
+def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_truth(
+    tmp_path: Path,
+) -> None:
+    """Two variants, one seed, two budgets: four evaluations of real snapshots, the three
+    after the first answered whole from the cache."""
+    from designrl.apps.bench.curve import bench_curve
+
+    overrides = [
+        "experiment=quick",
+        "logger=none",
+        "evaluation=small",
+        "evaluation.classes=[high]",
+        "evaluation.train_terrains=0",
+        f"evaluation.output_dir={tmp_path / 'evaluation'}",
+        "train.calibration_terrains=0",
+        "curve.seeds=[3]",
+        "curve.episodes=[20,40]",
+        "curve.variants={plain:[],uniform:[replay=uniform]}",
+        f"curve.output_dir={tmp_path / 'curves'}",
+        "ray.num_actors=2",
+    ]
+    config = load_config(overrides)
+    figures = bench_curve(config, overrides)
+    assert figures["budgets"] == [20, 40] and set(figures["curve"]) == {"plain", "uniform"}
+    for by_budget in figures["curve"].values():
+        for entry in by_budget.values():
+            assert 0 <= entry["regret_top1"]["mean"] <= 1
+            assert entry["regret_top1"]["std"] == 0  # one seed: no spread
+            assert len(entry["overlap_top5"]["seeds"]) == 1
+    assert figures["noise_floor"] is not None
+    for run in figures["runs"]:
+        folder = tmp_path / "curves" / run["variant"] / "seed3"
+        assert sorted(p.name for p in folder.rglob("snapshot_*.pt")) == [
+            "snapshot_000020.pt",
+            "snapshot_000040.pt",
+        ]
+    assert (tmp_path / "curves" / "quality_curves.png").stat().st_size > 10_000
+    assert (tmp_path / "curves" / "curve.json").is_file()
+    # The snapshot at 20 episodes differs from the one at 40: they are the network then.
+    from designrl.rl.checkpoint import load_checkpoint
+
+    folder = tmp_path / "curves" / "plain" / "seed3"
+    early, late = (load_checkpoint(p) for p in sorted(folder.rglob("snapshot_*.pt")))
+    assert (early["episodes"], late["episodes"]) == (20, 40)
+    assert any(not (early["network"][k] == late["network"][k]).all() for k in early["network"])

@@ -6,6 +6,7 @@ import json
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from designrl.apps.bench.curve import bench_curve
 from designrl.apps.bench.explorer import bench_explore
 from designrl.apps.bench.learning import bench_learning
 from designrl.apps.bench.pipeline import bench_pipeline
@@ -31,12 +32,22 @@ BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
 }
 
 
+# Benchmarks that compose configs of their own from the command's overrides.
+COMPOSING: dict[str, Callable[[AppConfig, Sequence[str]], dict[str, Any]]] = {
+    "curve": bench_curve,
+}
+
+
 def run(argv: Sequence[str]) -> int:
-    if not argv or argv[0] not in BENCHMARKS:
+    if not argv or (argv[0] not in BENCHMARKS and argv[0] not in COMPOSING):
         given = argv[0] if argv else "(none)"
-        raise UsageError(f"unknown benchmark {given!r} (allowed: {', '.join(BENCHMARKS)})")
+        allowed = ", ".join([*BENCHMARKS, *COMPOSING])
+        raise UsageError(f"unknown benchmark {given!r} (allowed: {allowed})")
     config = load_config(argv[1:])
     with stdout_for_json_only():
-        figures = BENCHMARKS[argv[0]](config)
+        if argv[0] in COMPOSING:
+            figures = COMPOSING[argv[0]](config, argv[1:])
+        else:
+            figures = BENCHMARKS[argv[0]](config)
     print(json.dumps(figures, indent=2))
     return 0
