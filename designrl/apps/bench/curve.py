@@ -52,8 +52,10 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
     points: dict[str, dict[int, list[dict[str, dict[str, float]]]]] = {}
     floors: list[dict[str, dict[str, float]]] = []
     runs: list[dict[str, Any]] = []
+    calibrations: dict[str, list[dict[str, Any]]] = {}
     for variant, variant_overrides in curve.variants.items():
         points[variant] = {b: [] for b in budgets}
+        calibrations[variant] = []
         for seed in curve.seeds:
             run_config = load_config(
                 [
@@ -78,7 +80,13 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
                 }
             )
             for budget in budgets:
-                snapshot = summary.checkpoint.parent / f"snapshot_{budget:06d}.pt"
+                # The last budget is the finished run: its checkpoint holds the same network
+                # and, once calibrated, the uncertainty model the snapshot was taken before.
+                snapshot = (
+                    summary.checkpoint
+                    if budget == budgets[-1]
+                    else summary.checkpoint.parent / f"snapshot_{budget:06d}.pt"
+                )
                 evaluation_config = dataclasses.replace(
                     config,
                     checkpoint=str(snapshot),
@@ -86,6 +94,10 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
                 )
                 report, _, _ = evaluate(evaluation_config, progress=True)
                 points[variant][budget].append(_class_means(report, "selector"))
+                if budget == budgets[-1]:
+                    calibrations[variant].append(
+                        {c: dataclasses.asdict(k) for c, k in report.calibration.items()}
+                    )
                 if not floors and NOISE_FLOOR in next(iter(report.classes.values())):
                     floors.append(_class_means(report, NOISE_FLOOR))
     table = _table(points)
@@ -101,6 +113,8 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
         "noise_floor": floor,
         "noise_floor_by_class": floors[0] if floors else None,
         "runs": runs,
+        # Per variant, per seed: the final network's calibration on the held-out courses.
+        "calibration": calibrations,
         "plot": str(plot),
     }
     with atomic_write(folder / "curve.json") as temporary:
