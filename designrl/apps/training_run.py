@@ -32,7 +32,7 @@ from designrl.rl.checkpoint import (
 )
 from designrl.rl.resume_checks import check_design_space
 from designrl.rl.rollouts import RolloutPool, make_rollout_pool
-from designrl.rl.trainer import CHECKPOINT_NAME, Trainer, TrainSummary
+from designrl.rl.trainer import CHECKPOINT_NAME, Trainer, TrainSummary, check_mirror
 from designrl.rl.uncertainty import calibrate_on_pool
 from designrl.runtime.files import exclusive_lock
 from designrl.runtime.ray_pool import RayRuntime
@@ -126,6 +126,7 @@ def train(
     MLflow run, so a second ``train resume=`` of the same checkpoint or run is refused in
     one line while the first runs."""
     space = make_design_space(config)
+    check_mirror(config.train, space)  # refused before any run or folder exists
     name = run_name(config, sweep)
     with (
         tempfile.TemporaryDirectory(prefix="designrl-resume-") as workdir,

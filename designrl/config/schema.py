@@ -126,6 +126,14 @@ class Output(StrEnum):
     json = "json"
 
 
+class Exploration(StrEnum):
+    """How training chooses a design to try: Boltzmann over the heads' mean Q, or Thompson
+    sampling (one random head per episode, followed greedily; needs ``dqn.heads`` >= 2)."""
+
+    boltzmann = "boltzmann"
+    thompson = "thompson"
+
+
 class SelectMode(StrEnum):
     """``select``: the paper's sampling tree, or every valid design by its estimate."""
 
@@ -508,6 +516,8 @@ class DQNConfig:
         huber_delta: Huber loss threshold (metres).
         grad_clip: maximum gradient norm.
         double_q: double-DQN target (online argmax, target value).
+        exploration: ``boltzmann`` (softmax of Q / temperature) or ``thompson`` (one random
+            head per episode, greedy; the temperatures are then unused).
         temperature_start, temperature_end: Boltzmann exploration temperature.
         temperature_decay_fraction: fraction of training over which it falls linearly.
     """
@@ -525,6 +535,7 @@ class DQNConfig:
     huber_delta: float = bounded(1.0, gt=0, le=1000)
     grad_clip: float = bounded(10.0, gt=0, le=10**6)
     double_q: bool = True
+    exploration: Exploration = Exploration.boltzmann
     temperature_start: float = bounded(10.0, gt=0, le=10**6)
     temperature_end: float = bounded(2.0, gt=0, le=10**6)
     temperature_decay_fraction: float = bounded(0.8, ge=0, le=1)
@@ -563,6 +574,9 @@ class TrainConfig:
         calibration_terrains: after training, every valid design is simulated on this many
             fresh courses of the training distribution to calibrate the estimates'
             uncertainty (``designrl.rl.uncertainty``; 0: no calibration, no uncertainty).
+        mirror: each finished episode also enters replay on its left/right mirrored course
+            (the same design and reward: mirroring leaves a design of a mirror-invariant
+            space, such as ``symmetric``, and its distance as they are).
         snapshots: episode counts at which the network alone is also saved, as
             ``snapshot_<episodes>.pt`` beside the checkpoint (a learning curve evaluates
             them: ``designrl bench curve``).
@@ -585,6 +599,7 @@ class TrainConfig:
     eval_interval: int = bounded(500, ge=1)
     eval_terrains: int = bounded(4, ge=0, le=1000)
     calibration_terrains: int = bounded(8, ge=0, le=1000)
+    mirror: bool = False
     snapshots: list[int] = bounded_list(list, ge=1)
     checkpoint_dir: str = "checkpoints"
     course_pool: int = bounded(0, ge=0)
@@ -836,6 +851,11 @@ def cross_field_problems(config: AppConfig) -> list[str]:
         problems.append(
             f"train.learning_starts={train.learning_starts}: must be at most train.episodes="
             f"{train.episodes} (the run would never learn)"
+        )
+    if dqn.exploration is Exploration.thompson and dqn.heads < 2:
+        problems.append(
+            f"dqn.exploration=thompson: needs dqn.heads >= 2 (it is {dqn.heads}): Thompson "
+            "sampling draws one head per episode"
         )
     if dqn.batch_size > replay.capacity:
         problems.append(

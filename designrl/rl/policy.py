@@ -61,13 +61,17 @@ def roll_out_each(
     grids: np.ndarray,
     temperature: float | None = None,
     rng: np.random.Generator | None = None,
+    heads: np.ndarray | None = None,
 ) -> Rollout:
     """One design per terrain grid (``grids``: courses x H x W), all in one batch: the
-    learner chooses the next designs of every idle actor with one forward pass per slot."""
+    learner chooses the next designs of every idle actor with one forward pass per slot.
+
+    With ``heads`` (one head index per grid) each design follows its head greedily:
+    Thompson sampling over the ensemble."""
     if grids.ndim != 3 or len(grids) < 1:
         raise ValueError(f"grids of shape {grids.shape}: expected (courses, H, W)")
     features = network.terrain_features(torch.as_tensor(grids, dtype=torch.float32))
-    return _fill_slots(network, space, features, temperature, rng)
+    return _fill_slots(network, space, features, temperature, rng, heads)
 
 
 def _fill_slots(
@@ -76,16 +80,23 @@ def _fill_slots(
     features: torch.Tensor,
     temperature: float | None,
     rng: np.random.Generator | None,
+    heads: np.ndarray | None = None,
 ) -> Rollout:
     if temperature is not None and rng is None:
         raise ValueError("sampling with a temperature needs an rng")
     designs = features.shape[0]
+    if heads is not None and (heads.shape != (designs,) or heads.max() >= network.heads):
+        raise ValueError(f"heads {heads}: one index below {network.heads} per design")
     actions = np.zeros((designs, space.n_slots), dtype=np.int64)
     terminal = np.zeros(designs)
     for slot in range(space.n_slots):
-        states = np.stack([space.encode(row[:slot].tolist()) for row in actions])
-        q = network.q_from_features(features, torch.as_tensor(states)).numpy().astype(np.float64)
-        if temperature is None:
+        states = torch.as_tensor(np.stack([space.encode(row[:slot].tolist()) for row in actions]))
+        if heads is not None:
+            every = network.heads_from_features(features, states).numpy()
+            q = every[np.arange(designs), heads].astype(np.float64)
+        else:
+            q = network.q_from_features(features, states).numpy().astype(np.float64)
+        if temperature is None or heads is not None:
             choice = q.argmax(axis=1)
         else:
             assert rng is not None

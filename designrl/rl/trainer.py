@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 from designrl.config.schema import (
     DQNConfig,
+    Exploration,
     ObservationConfig,
     ReplayConfig,
     TerrainConfig,
@@ -92,6 +93,16 @@ def make_network(dqn: DQNConfig, observation: ObservationConfig, space: DesignSp
     )
 
 
+def check_mirror(train: TrainConfig, space: DesignSpace) -> None:
+    """``train.mirror`` only for a space whose designs mirroring leaves as they are."""
+    if train.mirror and not space.mirror_invariant():
+        raise UsageError(
+            f"train.mirror=true: design space {space.name!r} is not mirror-invariant (its "
+            "left and right sides are chosen apart), so a mirrored course would need a "
+            "mirrored design"
+        )
+
+
 @dataclass
 class TrainSummary:
     """What a finished run reports."""
@@ -148,6 +159,7 @@ class Trainer:
         self.train = train
         self.dqn = dqn
         self.space = space
+        check_mirror(train, space)
         self.pool = pool
         self.seed = seed
         self.trials = trials
@@ -250,14 +262,19 @@ class Trainer:
         )
 
     def _choose(self, episodes: list[Episode]) -> None:
-        """Designs for prepared courses by Boltzmann exploration at this step's temperature,
-        in one batch; each valid one goes out to the worker holding its course, with the
-        next course to prepare."""
+        """Designs for prepared courses by Boltzmann exploration at this step's temperature
+        (or Thompson sampling over the heads), in one batch; each valid one goes out to the
+        worker holding its course, with the next course to prepare."""
         if not episodes:
             return
         grids = np.stack([e.grid for e in episodes if e.grid is not None])
-        temperature = self.temperature.value(self.completed)
-        rollout = roll_out_each(self.learner.online, self.space, grids, temperature, self.rng)
+        network = self.learner.online
+        if self.dqn.exploration is Exploration.thompson:
+            heads = self.rng.integers(0, network.heads, size=len(grids))
+            rollout = roll_out_each(network, self.space, grids, None, self.rng, heads)
+        else:
+            temperature = self.temperature.value(self.completed)
+            rollout = roll_out_each(network, self.space, grids, temperature, self.rng)
         for episode, row in zip(episodes, rollout.actions, strict=True):
             actions = tuple(int(a) for a in row)
             self.schedule.choose(episode.episode_id, actions)
@@ -307,6 +324,11 @@ class Trainer:
                     episode_id,
                 )
             )
+        if self.train.mirror:
+            # The same decisions on the left/right mirrored course: a mirror-invariant
+            # design travels as far there (the grid's columns run along y).
+            mirrored = np.ascontiguousarray(episode.grid[:, ::-1])
+            transitions += [t._replace(terrain=mirrored) for t in transitions]
         self.replay.add(transitions)
         if self.on_first_episode is not None:
             self.on_first_episode()

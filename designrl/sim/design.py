@@ -122,6 +122,15 @@ class DesignSpace:
                 )
         return None
 
+    def mirror_invariant(self) -> bool:
+        """Whether mirroring left and right leaves every design as it is: each slot mounts
+        its modules on both sides alike (the paper's symmetric space)."""
+
+        def mirrored(mount: str) -> str:
+            return mount.replace("left", "\0").replace("right", "left").replace("\0", "right")
+
+        return all(set(map(mirrored, slot.mounts)) == set(slot.mounts) for slot in self.slots)
+
     def is_valid(self, design: Design) -> bool:
         return self.why_invalid(design) is None
 

@@ -202,3 +202,45 @@ def test_courses_are_generated_by_the_workers_once_each_and_never_by_the_learner
     trainer.run()
     assert trainer.completed == 12
     assert pool._worker.courses_generated == 12
+
+
+def test_mirror_augmentation_adds_each_episode_on_its_mirrored_course(tmp_path: Path) -> None:
+    config = load_config([*TINY, "train.episodes=8", "train.eval_terrains=0", "train.mirror=true"])
+    pool = LocalPool(config)
+    try:
+        trainer = make_trainer(config, make_design_space(config), pool, tmp_path / "c.pt")
+        trainer.run()
+    finally:
+        pool.close()
+    space = make_design_space(config)
+    replay = trainer.replay
+    assert replay.count == 8 * space.n_slots * 2
+    # Each episode's two grids are mirror images: the same heights, columns reversed.
+    slots = sorted(set(replay.terrain_slot[: replay.count].tolist()))
+    grids = [replay.terrain_grids[s] for s in slots]
+    pairs = [(a, b) for a in grids for b in grids if np.array_equal(a[:, ::-1], b)]
+    assert len(pairs) >= 8
+    asymmetric = load_config(["design_space=asymmetric", "train.mirror=true"])
+    with pytest.raises(UsageError, match=r"train\.mirror=true: design space .asymmetric."):
+        make_trainer(
+            asymmetric, make_design_space(asymmetric), LocalPool(asymmetric), tmp_path / "a.pt"
+        )
+
+
+def test_thompson_exploration_trains_an_ensemble(tmp_path: Path) -> None:
+    config = load_config(
+        [
+            *TINY,
+            "train.episodes=12",
+            "train.eval_terrains=0",
+            "dqn.heads=3",
+            "dqn.exploration=thompson",
+        ]
+    )
+    pool = LocalPool(config)
+    try:
+        trainer = make_trainer(config, make_design_space(config), pool, tmp_path / "c.pt")
+        summary = trainer.run()
+    finally:
+        pool.close()
+    assert summary.episodes == 12 and trainer.learner.online.heads == 3

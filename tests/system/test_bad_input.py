@@ -41,6 +41,13 @@ CASES = [
     ("unknown key", ["train", "dqn.lrr=1"], "Key 'lrr' not in 'DQNConfig'"),
     ("wrong type", ["train", "train.episodes=many"], "'many' of type 'str' could not be"),
     ("episodes zero", ["train", "train.episodes=0"], "train.episodes=0: must be at least 1"),
+    (
+        "mirror asymmetric",
+        ["train", "design_space=asymmetric", "train.mirror=true"],
+        "train.mirror=true: design space 'asymmetric' is not mirror-invariant",
+    ),
+    ("thompson one head", ["train", "dqn.exploration=thompson"], "needs dqn.heads >= 2"),
+    ("heads zero", ["train", "dqn.heads=0"], "dqn.heads=0: must be"),
     ("actors zero", ["train", "ray.num_actors=0"], "ray.num_actors=0: must be at least 1"),
     ("failure policy", ["train", "sim.on_failure=ignore"], "allowed: score, retry"),
     ("logger", ["train", "logger.name=wandb"], "logger.name='wandb': allowed: mlflow, none"),

@@ -171,3 +171,36 @@ def test_an_ensemble_learns_a_reward_with_every_head() -> None:
         heads = learner.online.heads_from_features(learner.online.terrain_features(terrain), state)
     taken = heads[torch.arange(4), :, torch.as_tensor(batch.action)]
     assert float((taken - 4.0).abs().max()) < 0.5
+
+
+def test_thompson_rollouts_follow_their_head_greedily() -> None:
+    from designrl.config.loading import load_config
+    from designrl.rl.policy import roll_out_each
+    from designrl.sim.factory import make_design_space
+
+    space = make_design_space(load_config([]))
+    torch.manual_seed(0)
+    network = QNetwork((50, 20), space.state_size, space.n_modules, (4,), 3, (16,), heads=4)
+    grids = np.random.default_rng(0).uniform(0, 0.1, (4, 50, 20)).astype(np.float32)
+    heads = np.array([0, 1, 2, 3])
+    rollout = roll_out_each(network, space, grids, None, np.random.default_rng(0), heads)
+    features = network.terrain_features(torch.as_tensor(grids))
+    for row, head in enumerate(heads):
+        chosen: list[int] = []
+        for _slot in range(space.n_slots):
+            state = torch.as_tensor(space.encode(chosen)[None])
+            with torch.no_grad():
+                q = network.heads_from_features(features[row : row + 1], state)[0, head]
+            chosen.append(int(q.argmax()))
+        assert list(rollout.actions[row]) == chosen
+    with pytest.raises(ValueError, match="heads"):
+        roll_out_each(network, space, grids, None, None, np.array([0, 1, 2, 4]))
+
+
+def test_thompson_needs_an_ensemble() -> None:
+    from designrl.config.loading import load_config
+    from designrl.errors import UsageError
+
+    assert load_config(["dqn.exploration=thompson", "dqn.heads=3"]).dqn.heads == 3
+    with pytest.raises(UsageError, match=r"dqn\.exploration=thompson: needs dqn\.heads >= 2"):
+        load_config(["dqn.exploration=thompson"])
