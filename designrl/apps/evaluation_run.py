@@ -158,7 +158,8 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
             paths.update(_record_selected(config, space, evaluation, report, folder))
         if training_run and config.logger.name is LoggerName.mlflow:
             history = training_history(config.logger, training_run, HISTORY_KEYS)
-            if history:
+            # A run id from another store (the reference network's) has no history here.
+            if any(history.values()):
                 curves = folder / "learning_curves.png"
                 plot_learning_curves(history, curves)
                 paths["learning_curves"] = curves
