@@ -59,9 +59,14 @@ soak:                            # designrl bench soak
 curve:                           # designrl bench curve: quality against training episodes
   seeds: [0, 1, 2]
   episodes: [500, 1000, 2000, 3000]
-  variants:
+  variants:                      # add one: +curve.variants.<name>=['key=value',...]
     default: []
     authors: [replay=uniform, dqn.double_q=false, dqn.batch_size=250]
+    ensemble: [dqn.heads=5]
+    thompson: [dqn.heads=5, dqn.exploration=thompson]
+    mirror: [train.mirror=true]
+    replay_ratio_4: [dqn.updates_per_episode=4]
+  run: [default, authors]        # the variants compared
   output_dir: curves
 
 sweep:

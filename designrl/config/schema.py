@@ -726,8 +726,9 @@ class CurveConfig:
     Attributes:
         seeds: training seeds of every variant (a learning result is over several).
         episodes: the budgets; each run trains to the largest and snapshots the others.
-        variants: name to overrides of each training configuration compared (applied
-            after the command's own overrides).
+        variants: name to overrides of a training configuration (applied after the
+            command's own overrides); add one with ``+curve.variants.<name>=[...]``.
+        run: the variants to train and compare, by name.
         output_dir: where the runs' checkpoints, the table and the plot go.
     """
 
@@ -737,8 +738,13 @@ class CurveConfig:
         default_factory=lambda: {
             "default": [],
             "authors": ["replay=uniform", "dqn.double_q=false", "dqn.batch_size=250"],
+            "ensemble": ["dqn.heads=5"],
+            "thompson": ["dqn.heads=5", "dqn.exploration=thompson"],
+            "mirror": ["train.mirror=true"],
+            "replay_ratio_4": ["dqn.updates_per_episode=4"],
         }
     )
+    run: list[str] = field(default_factory=lambda: ["default", "authors"])
     output_dir: str = "curves"
 
 
@@ -851,6 +857,12 @@ def cross_field_problems(config: AppConfig) -> list[str]:
         problems.append(
             f"train.learning_starts={train.learning_starts}: must be at most train.episodes="
             f"{train.episodes} (the run would never learn)"
+        )
+    unknown = [v for v in config.curve.run if v not in config.curve.variants]
+    if unknown:
+        problems.append(
+            f"curve.run={config.curve.run}: no variant {unknown[0]!r} "
+            f"(variants: {', '.join(config.curve.variants)})"
         )
     if dqn.exploration is Exploration.thompson and dqn.heads < 2:
         problems.append(

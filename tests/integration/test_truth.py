@@ -216,13 +216,14 @@ def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_trut
         "train.calibration_terrains=0",
         "curve.seeds=[3]",
         "curve.episodes=[20,40]",
-        "curve.variants={plain:[],uniform:[replay=uniform]}",
+        "curve.run=[default,uniform]",
+        "+curve.variants.uniform=['replay=uniform']",
         f"curve.output_dir={tmp_path / 'curves'}",
         "ray.num_actors=2",
     ]
     config = load_config(overrides)
     figures = bench_curve(config, overrides)
-    assert figures["budgets"] == [20, 40] and set(figures["curve"]) == {"plain", "uniform"}
+    assert figures["budgets"] == [20, 40] and set(figures["curve"]) == {"default", "uniform"}
     for by_budget in figures["curve"].values():
         for entry in by_budget.values():
             assert 0 <= entry["regret_top1"]["mean"] <= 1
@@ -240,7 +241,7 @@ def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_trut
     # The snapshot at 20 episodes differs from the one at 40: they are the network then.
     from designrl.rl.checkpoint import load_checkpoint
 
-    folder = tmp_path / "curves" / "plain" / "seed3"
+    folder = tmp_path / "curves" / "default" / "seed3"
     early, late = (load_checkpoint(p) for p in sorted(folder.rglob("snapshot_*.pt")))
     assert (early["episodes"], late["episodes"]) == (20, 40)
     assert any(not (early["network"][k] == late["network"][k]).all() for k in early["network"])

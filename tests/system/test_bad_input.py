@@ -111,6 +111,7 @@ CASES = [
         "terrain.seed=-1: must be between 0 and",
     ),
     ("unknown bench", ["bench", "speed"], "unknown benchmark 'speed' (allowed:"),
+    ("curve variant", ["bench", "curve", "curve.run=[fast]"], "no variant 'fast' (variants:"),
     ("soak minutes", ["bench", "soak", "soak.minutes=0"], "soak.minutes=0.0: must be"),
     ("unknown command", ["fly"], "unknown command 'fly' (allowed:"),
     ("not an override", ["simulate", "lwl"], "argument 'lwl' is not a key=value override"),

@@ -53,7 +53,8 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
     floors: list[dict[str, dict[str, float]]] = []
     runs: list[dict[str, Any]] = []
     calibrations: dict[str, list[dict[str, Any]]] = {}
-    for variant, variant_overrides in curve.variants.items():
+    for variant in curve.run:
+        variant_overrides = curve.variants[variant]
         points[variant] = {b: [] for b in budgets}
         calibrations[variant] = []
         for seed in curve.seeds:
@@ -108,7 +109,7 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
     figures = {
         "budgets": budgets,
         "seeds": list(curve.seeds),
-        "variants": {v: list(o) for v, o in curve.variants.items()},
+        "variants": {v: list(curve.variants[v]) for v in curve.run},
         "curve": table,
         "noise_floor": floor,
         "noise_floor_by_class": floors[0] if floors else None,
