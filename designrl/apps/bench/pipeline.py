@@ -332,10 +332,15 @@ def _start_up() -> dict[str, Any]:
     if result.returncode != 0:
         raise RuntimeError(f"the start-up run failed: {result.stderr.strip()[-500:]}")
     stages = parse_stage_lines(result.stdout)
-    first = next((seconds for seconds, line in stages if line.startswith("first episode")), None)
-    if first is None:
+    at = next((i for i, (_, line) in enumerate(stages) if line.startswith("first episode")), None)
+    if at is None:
         raise RuntimeError(f"the start-up run printed no first-episode line: {stages}")
-    return {"first_episode_s": first, "target_s": FIRST_EPISODE_TARGET_S, "stages_s": stages}
+    # Start-up ends at the first episode; later lines (the calibration) are not part of it.
+    return {
+        "first_episode_s": stages[at][0],
+        "target_s": FIRST_EPISODE_TARGET_S,
+        "stages_s": stages[: at + 1],
+    }
 
 
 def bench_pipeline(config: AppConfig, evals_per_actor: int = 60) -> dict[str, Any]:
