@@ -360,13 +360,7 @@ class Trainer:
         path = self.snapshot_path(self.completed)
         save_checkpoint(
             {
-                "config": json.dumps(self.recorded_config),
-                "design_space": {
-                    "name": self.space.name,
-                    "modules": list(self.space.modules),
-                    "slots": [s.name for s in self.space.slots],
-                },
-                "observation": dataclasses.asdict(self.train.terrain.observation),
+                **self._identity(),
                 "network": self.learner.online.state_dict(),
                 "episodes": self.completed,
                 "run_id": self.tracker.run_id or "",
@@ -437,8 +431,9 @@ class Trainer:
         return self._busy_seconds / (elapsed * self.pool.num_workers)
 
     # -- checkpoints ---------------------------------------------------------------------
-    def state_dict(self) -> dict[str, Any]:
-        replay = self.replay.state_dict()
+    def _identity(self) -> dict[str, Any]:
+        """What every file this trainer writes says of the network: the recorded config,
+        the design space and the observation grid (checked when it is read back)."""
         return {
             "config": json.dumps(self.recorded_config),
             "design_space": {
@@ -447,6 +442,12 @@ class Trainer:
                 "slots": [s.name for s in self.space.slots],
             },
             "observation": dataclasses.asdict(self.train.terrain.observation),
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        replay = self.replay.state_dict()
+        return {
+            **self._identity(),
             "learner": self.learner.state_dict(),
             "replay": replay,
             "counters": {

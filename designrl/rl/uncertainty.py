@@ -48,11 +48,12 @@ def terminal_estimates(
     actions = [space.to_actions(d) for d in designs]
     states = torch.as_tensor(np.stack([space.encode(a[:-1]) for a in actions]))
     features = network.terrain_features(torch.as_tensor(grid[None], dtype=torch.float32))
-    heads = network.heads_from_features(features.expand(len(designs), -1), states).numpy()
-    last = np.array([a[-1] for a in actions])
-    q = heads[np.arange(len(designs)), :, last]  # (designs, heads)
-    mean = q.mean(axis=1)
-    spread = q.std(axis=1) if network.heads > 1 else np.zeros(len(designs))
+    heads = network.heads_from_features(features.expand(len(designs), -1), states)
+    last = torch.as_tensor([a[-1] for a in actions])
+    q = heads[torch.arange(len(designs)), :, last]  # (designs, heads)
+    # The mean as the network's own Q-value takes it (QNetwork.q_from_features).
+    mean = (q[:, 0] if network.heads == 1 else q.mean(dim=1)).numpy()
+    spread = q.numpy().std(axis=1) if network.heads > 1 else np.zeros(len(designs))
     return {d: (float(mean[i]), float(spread[i])) for i, d in enumerate(designs)}
 
 

@@ -11,22 +11,18 @@ import torch
 
 from designrl.rl.network import QNetwork
 from designrl.rl.policy import choose_design, roll_out
+from designrl.rl.uncertainty import terminal_estimates
 from designrl.sim.design import Design, DesignSpace
 
 
-@torch.no_grad()
 def terminal_q(network: QNetwork, space: DesignSpace, grid: np.ndarray) -> dict[Design, float]:
     """Every complete design's terminal Q-value, its estimated performance on the terrain.
 
     The last decision's Q(s_{N-1}, a) is the network's estimate of the reward of the design
-    that decision completes (paper, Section 3.3). One batch, one convolution pass.
+    that decision completes (paper, Section 3.3): the heads' mean of
+    ``designrl.rl.uncertainty.terminal_estimates``, one batch, one convolution pass.
     """
-    designs = space.all_designs()
-    actions = [space.to_actions(d) for d in designs]
-    states = torch.as_tensor(np.stack([space.encode(a[:-1]) for a in actions]))
-    features = network.terrain_features(torch.as_tensor(grid[None], dtype=torch.float32))
-    q = network.q_from_features(features.expand(len(designs), -1), states).numpy()
-    return {d: float(q[i, a[-1]]) for i, (d, a) in enumerate(zip(designs, actions, strict=True))}
+    return {d: mean for d, (mean, _) in terminal_estimates(network, space, grid).items()}
 
 
 def greedy_design(network: QNetwork, space: DesignSpace, grid: np.ndarray) -> Design:

@@ -150,16 +150,20 @@ def test_select_verify_simulates_the_most_hopeful_designs_and_ranks_them_first(
     cwd, run_id = finished_run
     calibrated = _client(cwd).get_run(run_id).data.metrics
     assert {"calibration/scale", "calibration/floor", "calibration/within_1std"} <= set(calibrated)
-    result = run_designrl(
-        cwd,
-        "select",
-        f"checkpoint={run_id}",
-        "terrain=high",
-        "verify=3",
-        "output=json",
-        "evaluation.truth_trials=2",
-        "sim.control_steps=40",
-    )
+
+    def select_verified() -> subprocess.CompletedProcess[str]:
+        return run_designrl(
+            cwd,
+            "select",
+            f"checkpoint={run_id}",
+            "terrain=high",
+            "verify=3",
+            "output=json",
+            "evaluation.truth_trials=2",
+            "sim.control_steps=40",
+        )
+
+    result = select_verified()
     assert result.returncode == 0, result.stderr[-3000:]
     answer = json.loads(result.stdout)
     designs = answer["designs"]
@@ -176,16 +180,7 @@ def test_select_verify_simulates_the_most_hopeful_designs_and_ranks_them_first(
     assert all("simulated" not in d for d in rest)
     assert answer["verify"]["k"] == 3 and answer["verify"]["simulated"] == 3
     # Asked again, the cache answers: nothing simulated, the same numbers.
-    again = run_designrl(
-        cwd,
-        "select",
-        f"checkpoint={run_id}",
-        "terrain=high",
-        "verify=3",
-        "output=json",
-        "evaluation.truth_trials=2",
-        "sim.control_steps=40",
-    )
+    again = select_verified()
     repeat = json.loads(again.stdout)
     assert repeat["verify"]["cached"] == 3 and repeat["designs"] == designs
 

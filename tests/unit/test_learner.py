@@ -11,7 +11,7 @@ from designrl.rl.policy import boltzmann_probabilities
 from designrl.rl.replay import ReplaySample
 
 
-def _network(config: DQNConfig) -> QNetwork:
+def _network(config: DQNConfig, heads: int = 1) -> QNetwork:
     torch.manual_seed(0)
     return QNetwork(
         (50, 20),
@@ -21,6 +21,7 @@ def _network(config: DQNConfig) -> QNetwork:
         config.kernel_size,
         config.hidden_sizes,
         config.height_scale,
+        heads,
     )
 
 
@@ -123,11 +124,7 @@ def test_an_ensemble_network_answers_the_mean_of_its_heads() -> None:
 
 def test_each_head_gets_its_own_double_dqn_target() -> None:
     config = DQNConfig(lr=1e-9, target_update_interval=1000)
-    torch.manual_seed(0)
-    network = QNetwork(
-        (50, 20), 12, 3, config.conv_channels, config.kernel_size, config.hidden_sizes, heads=3
-    )
-    learner = DQNLearner(network, config)
+    learner = DQNLearner(_network(config, heads=3), config)
     assert learner.target.heads == 3
     with torch.no_grad():
         for p in learner.target.parameters():
@@ -158,11 +155,7 @@ def test_each_head_gets_its_own_double_dqn_target() -> None:
 
 def test_an_ensemble_learns_a_reward_with_every_head() -> None:
     config = DQNConfig(lr=3e-3, target_update_interval=5)
-    torch.manual_seed(0)
-    network = QNetwork(
-        (50, 20), 12, 3, config.conv_channels, config.kernel_size, config.hidden_sizes, heads=4
-    )
-    learner = DQNLearner(network, config)
+    learner = DQNLearner(_network(config, heads=4), config)
     batch = _batch([True, True, True, True], [4.0, 4.0, 4.0, 4.0])
     for _ in range(200):
         learner.update(batch)

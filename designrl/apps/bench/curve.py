@@ -50,7 +50,8 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
     # Every evaluation shares one store: the first simulates, the rest read.
     cache = str(config.evaluation.store_path().resolve())
     points: dict[str, dict[int, list[dict[str, dict[str, float]]]]] = {}
-    floors: list[dict[str, dict[str, float]]] = []
+    # The truth is the same for every evaluation, so is its floor: taken from the first.
+    floor_by_class: dict[str, dict[str, float]] | None = None
     runs: list[dict[str, Any]] = []
     calibrations: dict[str, list[dict[str, Any]]] = {}
     for variant in curve.run:
@@ -99,10 +100,14 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
                     calibrations[variant].append(
                         {c: dataclasses.asdict(k) for c, k in report.calibration.items()}
                     )
-                if not floors and NOISE_FLOOR in next(iter(report.classes.values())):
-                    floors.append(_class_means(report, NOISE_FLOOR))
+                if floor_by_class is None and NOISE_FLOOR in next(iter(report.classes.values())):
+                    floor_by_class = _class_means(report, NOISE_FLOOR)
     table = _table(points)
-    floor = {m: float(np.mean(list(floors[0][m].values()))) for m in MEASURES} if floors else None
+    floor = (
+        {m: float(np.mean(list(floor_by_class[m].values()))) for m in MEASURES}
+        if floor_by_class
+        else None
+    )
     plot = folder / "quality_curves.png"
     plot_quality_curves(table, floor, plot)
     _log(config, table, floor, plot)
@@ -112,7 +117,7 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
         "variants": {v: list(curve.variants[v]) for v in curve.run},
         "curve": table,
         "noise_floor": floor,
-        "noise_floor_by_class": floors[0] if floors else None,
+        "noise_floor_by_class": floor_by_class,
         "runs": runs,
         # Per variant, per seed: the final network's calibration on the held-out courses.
         "calibration": calibrations,

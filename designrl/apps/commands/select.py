@@ -92,18 +92,20 @@ def _rows(
         )
     else:
         ranked, invalid = rank_by_estimate(selector.network, space, grid), 0
-    spread = {str(d): s for d, (_, s) in terminal_estimates(selector.network, space, grid).items()}
+    both = {str(d): pair for d, pair in terminal_estimates(selector.network, space, grid).items()}
     rows = [
-        Row(str(r.design), r.estimate, selector.std(spread[str(r.design)]), r.count) for r in ranked
+        Row(str(r.design), r.estimate, selector.std(both[str(r.design)][1]), r.count)
+        for r in ranked
     ]
     if not config.verify:
         return rows[: config.k], invalid, None
     # Every valid design can be verified, sampled or not: its estimate is its terminal Q.
     by_name = {row.design: row for row in rows}
-    for ranked_design in rank_by_estimate(selector.network, space, grid):
-        name = str(ranked_design.design)
+    for design in space.valid_designs():
+        name = str(design)
         if name not in by_name:
-            by_name[name] = Row(name, ranked_design.estimate, selector.std(spread[name]), 0)
+            mean, spread = both[name]
+            by_name[name] = Row(name, mean, selector.std(spread), 0)
     candidates = [Candidate(r.design, r.estimate, r.std) for r in by_name.values()]
     counts = JobCounts()
     started = time.perf_counter()
