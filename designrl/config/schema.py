@@ -739,9 +739,10 @@ class CurveConfig:
             "default": [],
             "authors": ["replay=uniform", "dqn.double_q=false", "dqn.batch_size=250"],
             "ensemble": ["dqn.heads=5"],
+            # The levers, each on top of the ensemble (the ablation compares with it).
             "thompson": ["dqn.heads=5", "dqn.exploration=thompson"],
-            "mirror": ["train.mirror=true"],
-            "replay_ratio_4": ["dqn.updates_per_episode=4"],
+            "mirror": ["dqn.heads=5", "train.mirror=true"],
+            "replay_ratio_4": ["dqn.heads=5", "dqn.updates_per_episode=4"],
         }
     )
     run: list[str] = field(default_factory=lambda: ["default", "authors"])

@@ -13,6 +13,7 @@ import pytest
 from designrl.apps.evaluation_run import class_presets
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
+from designrl.errors import UsageError
 from designrl.evaluate.comparison import BASELINES, NOISE_FLOOR, Evaluation
 from designrl.evaluate.report import json_summary
 from designrl.rl.episodes import LocalPool
@@ -245,3 +246,13 @@ def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_trut
     early, late = (load_checkpoint(p) for p in sorted(folder.rglob("snapshot_*.pt")))
     assert (early["episodes"], late["episodes"]) == (20, 40)
     assert any(not (early["network"][k] == late["network"][k]).all() for k in early["network"])
+    # Run again, it trains nothing: every finished run is reused and the figures repeat.
+    again = bench_curve(config, overrides)
+    assert all(run["reused"] for run in again["runs"])
+    assert [r["run_id"] for r in again["runs"]] == [r["run_id"] for r in figures["runs"]]
+    assert again["curve"] == figures["curve"]
+    # A variant redefined under the same name is refused, not mixed with the old runs.
+    changed = [*overrides[:-3], "+curve.variants.uniform=['replay=uniform','dqn.lr=0.01']"]
+    changed += overrides[-2:]
+    with pytest.raises(UsageError, match=r"another configuration \(differs in dqn.lr\)"):
+        bench_curve(load_config(changed), changed)

@@ -6,12 +6,18 @@ the network at the others (``train.snapshots``). Every snapshot is then evaluate
 ``designrl evaluate`` on the same held-out courses against the same ground truth, so after
 the first evaluation every one is answered from the simulation cache. The figure for a
 budget is the mean and the spread over seeds of the mean over classes.
+
+A curve is hours of training, so it is built to be stopped and started again: a (variant,
+seed) whose run in ``curve.output_dir`` finished with this configuration is evaluated, not
+trained again; one that was stopped part-way is resumed from its last checkpoint; a folder
+holding a run of another configuration is refused in one line rather than mixed in.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,12 +29,96 @@ from designrl.apps.evaluation_run import evaluate
 from designrl.apps.training_run import train
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig, LoggerName
+from designrl.errors import UsageError
 from designrl.evaluate.comparison import NOISE_FLOOR, EvaluationReport
 from designrl.evaluate.plots import plot_quality_curves
+from designrl.rl.checkpoint import load_checkpoint
+from designrl.rl.trainer import CHECKPOINT_NAME
 from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import MlflowTracker
 
 MEASURES = ("regret_top1", "overlap_top5")
+# The parts of a config that decide what a training run learns (not where it logs or how
+# it is evaluated): two runs that agree on these are the same experiment.
+TRAINING_SECTIONS = (
+    "design_space",
+    "robot",
+    "terrain",
+    "sim",
+    "controller",
+    "dqn",
+    "replay",
+    "train",
+    "seed",
+    "trials",
+)
+RUN_RECORD = "curve_run.json"
+
+
+def training_identity(config: dict[str, Any]) -> dict[str, Any]:
+    """``TRAINING_SECTIONS`` of a recorded (JSON) config, without the checkpoint folder,
+    so a curve folder that was moved still matches its runs."""
+    identity = {k: config.get(k) for k in TRAINING_SECTIONS}
+    identity["train"] = {
+        k: v for k, v in (identity["train"] or {}).items() if k != "checkpoint_dir"
+    }
+    return identity
+
+
+def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
+    """Dotted keys where two nested configs differ."""
+    keys = sorted(set(a) | set(b))
+    found: list[str] = []
+    for key in keys:
+        x, y = a.get(key), b.get(key)
+        if isinstance(x, dict) and isinstance(y, dict):
+            found += _differences(x, y, f"{prefix}{key}.")
+        elif x != y:
+            found.append(f"{prefix}{key}")
+    return found
+
+
+@dataclasses.dataclass(frozen=True)
+class PriorRun:
+    """What a (variant, seed) folder already holds: the checkpoint of its run and whether
+    that run finished (trained every episode and, if asked for, calibrated)."""
+
+    checkpoint: Path
+    finished: bool
+    run_id: str | None
+
+
+def prior_run(folder: Path, run_config: AppConfig) -> PriorRun | None:
+    """The most advanced run in ``folder`` (a resumed run goes on in a new subfolder), or
+    ``None`` for an empty folder; ``UsageError`` if a run there has another configuration."""
+    expected = training_identity(json.loads(json.dumps(dataclasses.asdict(run_config))))
+    best: tuple[int, PriorRun] | None = None
+    for path in sorted(folder.glob(f"*/{CHECKPOINT_NAME}")):
+        payload = load_checkpoint(path)
+        found = training_identity(json.loads(str(payload.get("config", "{}"))))
+        differ = _differences(found, expected)
+        if differ:
+            raise UsageError(
+                f"{path}: a run of another configuration (differs in {', '.join(differ[:4])});"
+                " remove it or choose another curve.output_dir"
+            )
+        completed = int(payload["counters"]["completed"])
+        finished = completed >= run_config.train.episodes and (
+            run_config.train.calibration_terrains == 0 or "uncertainty" in payload
+        )
+        run = PriorRun(path, finished, payload.get("run_id"))
+        if best is None or (finished, completed) > (best[1].finished, best[0]):
+            best = (completed, run)
+    return None if best is None else best[1]
+
+
+def snapshot_path(folder: Path, budget: int) -> Path:
+    """A snapshot of the run in ``folder`` at ``budget`` episodes: in the subfolder of the
+    part of the run (first, or resumed) that passed that budget."""
+    found = sorted(folder.glob(f"*/snapshot_{budget:06d}.pt"))
+    if not found:
+        raise UsageError(f"{folder}: no snapshot at {budget} episodes; train.snapshots lacks it")
+    return found[-1]
 
 
 def _class_means(report: EvaluationReport, ranker: str) -> dict[str, dict[str, float]]:
@@ -69,25 +159,35 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
                     f"train.checkpoint_dir={folder / variant / f'seed{seed}'}",
                 ]
             )
-            started = time.perf_counter()
-            summary = train(run_config)
-            train_s = time.perf_counter() - started
-            runs.append(
-                {
-                    "variant": variant,
-                    "seed": seed,
+            seed_folder = folder / variant / f"seed{seed}"
+            prior = prior_run(seed_folder, run_config)
+            if prior is not None and prior.finished:
+                checkpoint, record = prior.checkpoint, _read_record(prior.checkpoint)
+                print(f"bench curve: {variant} seed {seed}: reusing {checkpoint}", file=sys.stderr)
+            else:
+                if prior is not None:
+                    print(
+                        f"bench curve: {variant} seed {seed}: resuming {prior.checkpoint}",
+                        file=sys.stderr,
+                    )
+                    run_config = dataclasses.replace(run_config, resume=str(prior.checkpoint))
+                started = time.perf_counter()
+                summary = train(run_config)
+                checkpoint = summary.checkpoint
+                record = {
                     "run_id": summary.run_id,
-                    "train_s": round(train_s, 1),
+                    "train_s": round(time.perf_counter() - started, 1),
                     "evals_per_s": round(summary.evals_per_s, 3),
+                    "resumed": prior is not None,
                 }
-            )
+                with atomic_write(checkpoint.parent / RUN_RECORD) as temporary:
+                    temporary.write_text(json.dumps(record, indent=2) + "\n")
+            runs.append({"variant": variant, "seed": seed, **record})
             for budget in budgets:
                 # The last budget is the finished run: its checkpoint holds the same network
                 # and, once calibrated, the uncertainty model the snapshot was taken before.
                 snapshot = (
-                    summary.checkpoint
-                    if budget == budgets[-1]
-                    else summary.checkpoint.parent / f"snapshot_{budget:06d}.pt"
+                    checkpoint if budget == budgets[-1] else snapshot_path(seed_folder, budget)
                 )
                 evaluation_config = dataclasses.replace(
                     config,
@@ -126,6 +226,17 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
     with atomic_write(folder / "curve.json") as temporary:
         temporary.write_text(json.dumps(figures, indent=2) + "\n")
     return figures
+
+
+def _read_record(checkpoint: Path) -> dict[str, Any]:
+    """The training figures a finished run wrote beside its checkpoint (``None`` where a
+    run predates the record)."""
+    path = checkpoint.parent / RUN_RECORD
+    record: dict[str, Any] = {"run_id": None, "train_s": None, "evals_per_s": None}
+    if path.is_file():
+        record |= json.loads(path.read_text())
+    record["reused"] = True
+    return record
 
 
 def _log(
