@@ -254,3 +254,61 @@ def test_a_killed_actor_mid_run_is_restarted_and_its_episode_run_again(tmp_path:
     assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 360
     for key in STEP_KEYS:
         assert _steps(client, run_id, key) == list(range(5, 121, 5)), key
+
+
+def test_a_killed_bench_curve_resumes_its_run_and_keeps_every_snapshot(tmp_path: Path) -> None:
+    """Hours of curve training are not lost to one kill: the second ``bench curve`` resumes
+    the stopped run from its checkpoint instead of training it again."""
+    import json
+
+    from designrl.rl.checkpoint import load_checkpoint
+
+    overrides = [
+        "experiment=quick",
+        "logger=none",
+        "evaluation=small",
+        "evaluation.classes=[high]",
+        "evaluation.train_terrains=0",
+        "train.calibration_terrains=0",
+        "train.checkpoint_interval=20",
+        "curve.seeds=[3]",
+        "curve.episodes=[60,120]",
+        "curve.run=[default]",
+        "ray.num_actors=2",
+    ]
+    command = [sys.executable, "-m", "designrl", "bench", "curve", *overrides]
+    folder = tmp_path / "curves" / "default" / "seed3"
+    first = subprocess.Popen(
+        command,
+        cwd=tmp_path,
+        env=clean_env(),
+        text=True,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        deadline = time.monotonic() + 300
+        saved = 0
+        while saved < 40 and time.monotonic() < deadline and first.poll() is None:
+            time.sleep(0.5)
+            for path in folder.glob("*/checkpoint.pt"):
+                with contextlib.suppress(Exception):  # a file being renamed into place
+                    saved = int(load_checkpoint(path)["counters"]["completed"])
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.communicate()
+    assert 40 <= saved < 120, "the run was not caught part-way"
+    second = subprocess.run(
+        command, cwd=tmp_path, env=clean_env(), text=True, capture_output=True, timeout=900
+    )
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert "default seed 3: resuming" in second.stderr
+    figures = json.loads((tmp_path / "curves" / "curve.json").read_text())
+    assert [(r["variant"], r["resumed"]) for r in figures["runs"]] == [("default", True)]
+    (run,) = folder.glob("*/checkpoint.pt")  # logger=none: the run goes on in its folder
+    assert int(load_checkpoint(run)["counters"]["completed"]) == 120
+    assert sorted(p.name for p in folder.rglob("snapshot_*.pt")) == [
+        "snapshot_000060.pt",
+        "snapshot_000120.pt",
+    ]

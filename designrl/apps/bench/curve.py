@@ -56,13 +56,29 @@ RUN_RECORD = "curve_run.json"
 
 
 def training_identity(config: dict[str, Any]) -> dict[str, Any]:
-    """``TRAINING_SECTIONS`` of a recorded (JSON) config, without the checkpoint folder,
-    so a curve folder that was moved still matches its runs."""
-    identity = {k: config.get(k) for k in TRAINING_SECTIONS}
-    identity["train"] = {
-        k: v for k, v in (identity["train"] or {}).items() if k != "checkpoint_dir"
-    }
+    """``TRAINING_SECTIONS`` of a recorded (JSON) config, without the checkpoint folder, so
+    a curve folder that was moved still matches its runs. A setting the record lacks (added
+    to the schema after the run) counts at its default: that default keeps the old behaviour."""
+    identity = _merged(_recorded(AppConfig()), config)
+    identity = {k: identity.get(k) for k in TRAINING_SECTIONS}
+    identity["train"] = {k: v for k, v in identity["train"].items() if k != "checkpoint_dir"}
     return identity
+
+
+def _recorded(config: AppConfig) -> dict[str, Any]:
+    """A config as the trainer records it (``dataclasses.asdict``, through JSON)."""
+    return dict(json.loads(json.dumps(dataclasses.asdict(config))))
+
+
+def _merged(defaults: dict[str, Any], found: dict[str, Any]) -> dict[str, Any]:
+    """``found`` over ``defaults``, nested dicts merged key by key."""
+    merged = dict(defaults)
+    for key, value in found.items():
+        base = merged.get(key)
+        merged[key] = (
+            _merged(base, value) if isinstance(base, dict) and isinstance(value, dict) else value
+        )
+    return merged
 
 
 def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
@@ -91,7 +107,7 @@ class PriorRun:
 def prior_run(folder: Path, run_config: AppConfig) -> PriorRun | None:
     """The most advanced run in ``folder`` (a resumed run goes on in a new subfolder), or
     ``None`` for an empty folder; ``UsageError`` if a run there has another configuration."""
-    expected = training_identity(json.loads(json.dumps(dataclasses.asdict(run_config))))
+    expected = training_identity(_recorded(run_config))
     best: tuple[int, PriorRun] | None = None
     for path in sorted(folder.glob(f"*/{CHECKPOINT_NAME}")):
         payload = load_checkpoint(path)

@@ -1,0 +1,38 @@
+"""When ``bench curve`` may reuse a run: the identity of a training configuration."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from designrl.apps.bench.curve import _differences, training_identity
+from designrl.config.loading import load_config
+
+pytestmark = pytest.mark.unit
+
+
+def _record(*overrides: str) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(load_config(list(overrides)))))
+
+
+def test_the_checkpoint_folder_and_the_evaluation_do_not_make_another_experiment() -> None:
+    a = _record("train.checkpoint_dir=/a", "evaluation.truth_trials=3", "logger=none")
+    b = _record("train.checkpoint_dir=/b")
+    assert _differences(training_identity(a), training_identity(b)) == []
+
+
+def test_a_training_setting_does_and_is_named() -> None:
+    a, b = _record("dqn.heads=5", "seed=1"), _record("seed=2")
+    assert _differences(training_identity(a), training_identity(b)) == ["dqn.heads", "seed"]
+
+
+def test_a_setting_added_after_the_run_counts_at_its_default() -> None:
+    current = _record()
+    old = json.loads(json.dumps(current))
+    del old["dqn"]["heads"], old["train"]["mirror"]  # a record from before these existed
+    assert _differences(training_identity(old), training_identity(current)) == []
+    assert _differences(training_identity(old), training_identity(_record("dqn.heads=3"))) == [
+        "dqn.heads"
+    ]
