@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from typing import Any
 
 import pytest
 
@@ -13,8 +14,8 @@ from designrl.config.loading import load_config
 pytestmark = pytest.mark.unit
 
 
-def _record(*overrides: str) -> dict:
-    return json.loads(json.dumps(dataclasses.asdict(load_config(list(overrides)))))
+def _record(*overrides: str) -> dict[str, Any]:
+    return dict(json.loads(json.dumps(dataclasses.asdict(load_config(list(overrides))))))
 
 
 def test_the_checkpoint_folder_and_the_evaluation_do_not_make_another_experiment() -> None:
