@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import io
 import json
+import re
 import string
+import tempfile
 import traceback
 import typing
 import zipfile
@@ -635,7 +638,47 @@ def text_grids(draw: st.DrawFn) -> bytes:
     return newline.join(separator.join(row) for row in grid).encode()
 
 
-SUFFIXES = [".npy", ".png", ".csv", ".txt"]
+@functools.cache
+def measured_file(suffix: str) -> bytes:
+    """A small valid point cloud or GeoTIFF of a 2 x 1 m patch with a step, written by the
+    library that reads the format: the seed the mutations below start from."""
+    from tests.scans import write_geotiff, write_las, write_pcd, write_ply
+
+    rng = np.random.default_rng(0)
+    points = rng.random((600, 3)) * [2.0, 1.0, 0.0]
+    points[:, 2] = np.where(points[:, 0] > 1.2, 0.05, 0.0) + rng.normal(0, 0.002, 600)
+    writers = {".ply": write_ply, ".pcd": write_pcd, ".las": write_las, ".laz": write_las}
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / f"seed{suffix}"
+        if suffix in writers:
+            writers[suffix](points, path)
+        else:
+            write_geotiff(np.where(np.arange(40) > 24, 0.05, 0.0)[None, :] * np.ones((20, 1)), path)
+        return path.read_bytes()
+
+
+@st.composite
+def mutated(draw: st.DrawFn, data: bytes) -> bytes:
+    """``data`` as it is, cut short, with a run of bytes overwritten, or with one number of
+    its text header changed (a PLY or PCD header that claims another count or type)."""
+    kind = draw(st.sampled_from(["same", "cut", "overwrite", "header"]))
+    if kind == "cut":
+        return data[: draw(st.integers(0, len(data)))]
+    if kind == "overwrite":
+        start = draw(st.integers(0, len(data)))
+        patch = draw(st.binary(min_size=1, max_size=16))
+        return data[:start] + patch + data[start + len(patch) :]
+    if kind == "header":
+        numbers = [m for m in re.finditer(rb"\b\d+\b", data[:400])]
+        if numbers:
+            number = draw(st.sampled_from(numbers))
+            value = draw(st.sampled_from([b"0", b"1", b"3", b"99999999", b"-1", b"4294967296"]))
+            return data[: number.start()] + value + data[number.end() :]
+    return data
+
+
+MEASURED_SUFFIXES = [".ply", ".pcd", ".las", ".laz", ".tif"]
+SUFFIXES = [".npy", ".png", ".csv", ".txt", *MEASURED_SUFFIXES]
 
 
 @st.composite
@@ -644,6 +687,7 @@ def terrain_files(draw: st.DrawFn) -> tuple[str, bytes]:
     another format's contents under any suffix sometimes."""
     suffix = draw(st.sampled_from([*SUFFIXES, ".NPY", ".Png", ".CSV"]))
     own = {".npy": npy_files(), ".png": png_files(), ".csv": text_grids(), ".txt": text_grids()}
+    own |= {s: mutated(measured_file(s)) for s in MEASURED_SUFFIXES}
     if draw(st.integers(0, 4)) == 0:
         data = draw(st.one_of(st.binary(max_size=300), *own.values()))
     else:

@@ -176,6 +176,21 @@ class LoggerName(StrEnum):
     none = "none"
 
 
+class CloudStatistic(StrEnum):
+    """A point cloud's cell height: its highest point, or a percentile of its points."""
+
+    max = "max"
+    percentile = "percentile"
+
+
+class CloudAlign(StrEnum):
+    """Levelling a point cloud before gridding: none, a fitted ground plane, or ``up``."""
+
+    none = "none"
+    plane = "plane"
+    up = "up"
+
+
 class Direction(StrEnum):
     """Whether a sweep's metric is better high or low."""
 
@@ -354,6 +369,34 @@ class ObservationConfig:
 
 
 @dataclass
+class CloudConfig:
+    """How a point cloud (``terrain.file`` of ``.ply``, ``.pcd``, ``.las``, ``.laz``) is
+    gridded at ``terrain.file_cell_size``.
+
+    Attributes:
+        statistic: a cell's height: ``max`` of its points or their ``percentile``.
+        percentile: the percentile (0-100) for ``statistic=percentile``.
+        align: level the cloud first: ``plane`` fits the ground plane, ``up`` rotates the
+            given up vector onto +z, ``none`` takes z as up.
+        up: the cloud's up vector for ``align=up``.
+        crop: ``[x0, x1, y0, y1]`` (m, after levelling) to keep, or null for all points.
+        min_points: fewer points than this is refused.
+    """
+
+    # The median: on a scan of a known course (4 mm noise) the reference network's
+    # estimates moved by at most 4 % from the known map's with it, 6 % with the 90th
+    # percentile or the max (noise lifts the max-pooled observation).
+    statistic: CloudStatistic = CloudStatistic.percentile
+    percentile: float = bounded(50.0, ge=0, le=100)
+    align: CloudAlign = CloudAlign.plane
+    up: list[float] = bounded_list(lambda: [0.0, 0.0, 1.0], length=3, ge=-1e6, le=1e6)
+    crop: list[float] | None = field(
+        default=None, metadata={BOUNDS: Bounds(length=4, ge=-1e7, le=1e7)}
+    )
+    min_points: int = bounded(100, ge=3, le=1_000_000_000)
+
+
+@dataclass
 class TerrainConfig:
     """A terrain preset (a distribution of block courses) or a height-map file.
 
@@ -364,9 +407,17 @@ class TerrainConfig:
     Attributes:
         name: preset label.
         seed: seed of the course; the same seed gives the same height map.
-        file: ``.npy``, grayscale ``.png`` or text (``.txt``/``.csv``) height grid.
-        file_cell_size: metres per file cell.
+        file: a height grid (``.npy``, grayscale ``.png``, text ``.txt``/``.csv``), an
+            elevation model (GeoTIFF ``.tif``/``.tiff``) or a point cloud (``.ply``,
+            ``.pcd``, ``.las``, ``.laz``). Elevation models and clouds are shifted so the
+            ground under the start is 0.
+        file_cell_size: metres per file cell (a point cloud is gridded at it; a GeoTIFF
+            with a metric pixel size uses its own).
         file_height_scale: metres per unit (``.png``: metres at pixel value 255).
+        file_max_holes: a cloud's cells without a point, or an elevation model's no-data
+            cells: each takes the height of the nearest known cell, and a map with more
+            than this fraction of them is refused.
+        cloud: how a point cloud is gridded.
         length, width, x_start: course extent in metres (x from ``x_start``, y centred).
         cell_size: resolution of generated height maps.
         max_block_height: range of the course's tallest block height.
@@ -382,6 +433,7 @@ class TerrainConfig:
     file: str | None = None
     file_cell_size: float = bounded(0.05, gt=0, le=10)
     file_height_scale: float = bounded(1.0, gt=0, le=1000)
+    file_max_holes: float = bounded(0.5, ge=0, le=1)
     length: float = bounded(16.0, gt=0, le=1000)
     width: float = bounded(4.0, gt=0, le=1000)
     x_start: float = bounded(-1.0, ge=-1000, le=1000)
@@ -400,6 +452,7 @@ class TerrainConfig:
     )
     start_clearance: float = bounded(0.6, ge=0, le=100)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
+    cloud: CloudConfig = field(default_factory=CloudConfig)
 
 
 @dataclass
@@ -900,6 +953,13 @@ def cross_field_problems(config: AppConfig) -> list[str]:
                     f"{terrain.width} m course would hold about {blocks:.0f} blocks, over the "
                     f"limit of {MAX_COURSE_BLOCKS}"
                 )
+        crop = terrain.cloud.crop
+        if crop is not None and len(crop) == 4 and not (crop[0] < crop[1] and crop[2] < crop[3]):
+            problems.append(
+                f"{name}.cloud.crop={crop}: expected [x0, x1, y0, y1] with x0 < x1 and y0 < y1"
+            )
+        if terrain.cloud.align is CloudAlign.up and not any(terrain.cloud.up):
+            problems.append(f"{name}.cloud.up={terrain.cloud.up}: the up vector must not be 0")
     low, high = explore.height_range
     if not low <= explore.height <= high:
         problems.append(f"explore.height={explore.height}: must lie in {explore.height_range}")

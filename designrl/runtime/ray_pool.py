@@ -13,6 +13,7 @@ nothing of robots: what a request and a result are is the worker's business.
 from __future__ import annotations
 
 import os
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -46,6 +47,8 @@ class RayRuntime:
 
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost")
+# How long asking an actor where it runs waits for it to come back from a restart.
+RESTART_WAIT_S = 60.0
 
 
 def _stay_on_loopback() -> None:
@@ -216,8 +219,22 @@ class RayActorPool(Generic[Request, Result]):
         self._dispatch()
         return results
 
-    def workers(self) -> list[str]:
-        return list(ray.get([actor.where.remote() for actor in self._actors]))
+    def workers(self, timeout_s: float = RESTART_WAIT_S) -> list[str]:
+        """``node:pid`` of every actor, in actor order. An actor being restarted (Ray's
+        memory monitor killed its process, say) is asked again until it is back, for up to
+        ``timeout_s``: a run is not ended by asking where its actors live."""
+        deadline = time.monotonic() + timeout_s
+        places: list[str] = []
+        for actor in self._actors:
+            while True:
+                try:
+                    places.append(str(ray.get(actor.where.remote())))
+                    break
+                except (RayActorError, ActorUnavailableError):
+                    if time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.5)
+        return places
 
     def placements(self) -> list[tuple[str, int]]:
         """(Ray node id, process id) of every actor, in actor order."""

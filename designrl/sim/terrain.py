@@ -13,17 +13,26 @@ import io
 import math
 import os
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO, Final
 
 import numpy as np
+from scipy import ndimage
 
 from designrl.config.schema import ObservationConfig, TerrainConfig
 from designrl.errors import UsageError, first_line
 from designrl.runtime.files import describe_size, open_regular_file
+from designrl.sim.elevation import GEOTIFF_SUFFIXES, read_geotiff
+from designrl.sim.point_cloud import CLOUD_SUFFIXES, grid_points, read_points
 
-FILE_SUFFIXES = (".npy", ".png", ".txt", ".csv")
+# Grids made for this tool are taken as they are; elevation models and point clouds are
+# measurements in a frame of their own, so they are shifted to 0 under the start.
+GRID_SUFFIXES = (".npy", ".png", ".txt", ".csv")
+FILE_SUFFIXES = GRID_SUFFIXES + GEOTIFF_SUFFIXES + CLOUD_SUFFIXES
+# The ground under the start is the median height within this radius (m) of it.
+START_RADIUS: Final = 0.25
 MAX_FILE_CELLS = 4096 * 4096
 # A 4096 x 4096 float64 .npy is 128 MiB and the same grid as CSV about 150 MiB: 256 MiB
 # holds the largest map MAX_FILE_CELLS allows and refuses /dev/zero or a stray dump unread.
@@ -302,53 +311,123 @@ def _read_grid(handle: BinaryIO, path: Path, size: int, max_cells: int) -> np.nd
     return _read_text(handle, path, suffix, max_cells)
 
 
-def load_height_map(config: TerrainConfig, max_cells: int = MAX_FILE_CELLS) -> HeightMap:
+def load_height_map(
+    config: TerrainConfig,
+    max_cells: int = MAX_FILE_CELLS,
+    report: Callable[[str], None] | None = None,
+) -> HeightMap:
     """A height map from ``config.file``; rejects anything that is not a finite 2-D grid,
-    grids over ``max_cells`` (``.npy`` and ``.png`` by their headers, text by its rows and
-    columns, before decoding), and, from ``os.stat`` before reading, anything that is not a
-    regular file (a directory, FIFO, device or a symlink to one) or is over
-    ``MAX_FILE_BYTES``."""
+    grids over ``max_cells`` (``.npy``, ``.png`` and GeoTIFF by their headers, text by its
+    rows and columns, clouds by their extent, before decoding or gridding), and, from
+    ``os.stat`` before reading, anything that is not a regular file (a directory, FIFO,
+    device or a symlink to one) or is over ``MAX_FILE_BYTES``. ``report`` hears what was
+    done to a measured map (gridding, holes filled, the shift to the start)."""
     assert config.file is not None
     path = Path(config.file).expanduser()
-    if path.suffix.lower() not in FILE_SUFFIXES:
+    suffix = path.suffix.lower()
+    if suffix not in FILE_SUFFIXES:
         raise UsageError(
             f"terrain file {path}: unknown format {path.suffix!r} "
             f"(allowed: {', '.join(FILE_SUFFIXES)})"
         )
     if config.file_cell_size <= 0:
         raise UsageError(f"terrain.file_cell_size={config.file_cell_size}: must be positive")
+    cell = config.file_cell_size
+    notes: list[str] = []
+    holes: np.ndarray | None = None
     with open_regular_file(path, "terrain file", "height-map file", MAX_FILE_BYTES) as handle:
-        size = os.fstat(handle.fileno()).st_size
-        grid = _read_grid(handle, path, size, max_cells) * config.file_height_scale
-    if grid.ndim != 2 or min(grid.shape) < 2:
+        if suffix in CLOUD_SUFFIXES:
+            gridded = grid_points(read_points(handle, path), cell, config.cloud, path, max_cells)
+            notes.append(gridded.describe(cell))
+            heights = gridded.heights
+            holes = np.isnan(heights)
+        elif suffix in GEOTIFF_SUFFIXES:
+            model = read_geotiff(handle, path, max_cells)
+            if model.cell_size is not None:
+                cell = model.cell_size
+            notes.append(
+                f"{model.grid.shape[1]} x {model.grid.shape[0]} elevation cells of {cell:g} m"
+                + (" (from the file)" if model.cell_size is not None else "")
+            )
+            _check_shape(model.grid, path)
+            heights, holes = np.flipud(model.grid).T, np.flipud(model.holes).T
+        else:
+            size = os.fstat(handle.fileno()).st_size
+            grid = _read_grid(handle, path, size, max_cells)
+            _check_shape(grid, path)
+            heights = np.flipud(grid).T
+    _check_shape(heights, path)
+    if heights.size > max_cells:
         raise UsageError(
-            f"terrain file {path}: shape {grid.shape} is not a 2-D grid of at least 2 x 2 cells"
+            f"terrain file {path}: {heights.size} cells is over the limit of {max_cells}"
         )
-    if grid.size > max_cells:
-        raise UsageError(f"terrain file {path}: {grid.size} cells is over the limit of {max_cells}")
-    if not np.all(np.isfinite(grid)):
+    if holes is not None:
+        heights = _fill_holes(heights, holes, config.file_max_holes, path, notes)
+    heights = heights * config.file_height_scale
+    if not np.all(np.isfinite(heights)):
         raise UsageError(f"terrain file {path}: contains non-finite heights (NaN or inf)")
-    if np.abs(grid).max() > MAX_ABS_HEIGHT:
+    origin = (config.x_start, -heights.shape[1] * cell / 2)
+    if holes is not None:
+        ground = _ground_under_start(heights, cell, origin)
+        heights = heights - ground
+        notes.append(f"shifted by {-ground:+.3f} m so the ground under the start is 0")
+    if np.abs(heights).max() > MAX_ABS_HEIGHT:
         raise UsageError(
-            f"terrain file {path}: heights up to {np.abs(grid).max():.3g} m; allowed |h| <= "
+            f"terrain file {path}: heights up to {np.abs(heights).max():.3g} m; allowed |h| <= "
             f"{MAX_ABS_HEIGHT} m (check terrain.file_height_scale)"
         )
-    heights = np.flipud(grid).T.astype(np.float32)
-    cell = config.file_cell_size
-    origin = (config.x_start, -heights.shape[1] * cell / 2)
-    height_map = HeightMap(np.ascontiguousarray(heights), cell, origin)
+    height_map = HeightMap(np.ascontiguousarray(heights, dtype=np.float32), cell, origin)
     x0, x1 = height_map.x_range
     if not x0 < 0 < x1:
         raise UsageError(
             f"terrain file {path}: course spans x in [{x0:.2f}, {x1:.2f}] m, which does not "
             f"contain the start x=0 (terrain.x_start={config.x_start})"
         )
+    if report is not None and notes:
+        report(f"terrain file {path}: {'; '.join(notes)}")
     return height_map
 
 
-def make_height_map(config: TerrainConfig) -> HeightMap:
-    """The terrain a config names: its file when set, else a generated course."""
-    return load_height_map(config) if config.file else generate_height_map(config)
+def _check_shape(grid: np.ndarray, path: Path) -> None:
+    if grid.ndim != 2 or min(grid.shape) < 2:
+        raise UsageError(
+            f"terrain file {path}: shape {grid.shape} is not a 2-D grid of at least 2 x 2 cells"
+        )
+
+
+def _fill_holes(
+    heights: np.ndarray, holes: np.ndarray, allowed: float, path: Path, notes: list[str]
+) -> np.ndarray:
+    """Each hole takes the height of the nearest known cell; refused over ``allowed``."""
+    fraction = float(holes.mean())
+    if fraction > allowed:
+        raise UsageError(
+            f"terrain file {path}: {100 * fraction:.0f} % of the cells have no height "
+            f"(allowed: terrain.file_max_holes={allowed}); use larger cells or a crop"
+        )
+    notes.append(f"{100 * fraction:.1f} % of the cells had no height (filled from the nearest)")
+    if fraction == 0:
+        return heights
+    nearest = ndimage.distance_transform_edt(holes, return_distances=False, return_indices=True)
+    return np.asarray(heights[nearest[0], nearest[1]])
+
+
+def _ground_under_start(heights: np.ndarray, cell: float, origin: tuple[float, float]) -> float:
+    """The median height of the cells within ``START_RADIUS`` of the start (0, 0)."""
+    x = origin[0] + (np.arange(heights.shape[0]) + 0.5) * cell
+    y = origin[1] + (np.arange(heights.shape[1]) + 0.5) * cell
+    near = x[:, None] ** 2 + y[None, :] ** 2 <= max(START_RADIUS, cell) ** 2
+    if not near.any():  # the start lies off the map: refused by the caller's x check
+        return 0.0
+    return float(np.median(heights[near]))
+
+
+def make_height_map(
+    config: TerrainConfig, report: Callable[[str], None] | None = None
+) -> HeightMap:
+    """The terrain a config names: its file when set (``report``: see ``load_height_map``),
+    else a generated course."""
+    return load_height_map(config, report=report) if config.file else generate_height_map(config)
 
 
 def height_map_to_boxes(height_map: HeightMap) -> tuple[list[Box], float]:

@@ -80,6 +80,22 @@ def test_an_evaluation_lost_with_a_killed_actor_is_run_again(runtime) -> None:  
         pool.close()
 
 
+def test_asking_where_the_actors_run_waits_for_one_being_restarted(runtime) -> None:  # type: ignore[no-untyped-def]
+    """A run asks after its first episode; an actor killed just before (as Ray's memory
+    monitor does) once ended a curve run with ActorUnavailableError."""
+    from designrl.runtime.ray_pool import RayActorPool
+
+    config = load_config(QUICK)
+    pool = RayActorPool(functools.partial(RolloutWorker, SimulatorSettings.of(config)), 2, 2)
+    try:
+        pids = [pid for _, pid in pool.placements()]
+        os.kill(pids[0], signal.SIGKILL)
+        again = [pid for _, pid in pool.placements()]
+        assert again[0] != pids[0] and again[1] == pids[1]
+    finally:
+        pool.close()
+
+
 def test_a_request_for_one_actor_runs_there_and_its_prepared_course_comes_back(runtime) -> None:  # type: ignore[no-untyped-def]
     from designrl.rl.episodes import CoursePreparation, EpisodeKind
     from designrl.runtime.ray_pool import RayActorPool

@@ -22,7 +22,32 @@ CASES = [
     ("invalid design", ["simulate", "design=nln"], "design 'nln' is invalid"),
     ("unknown preset", ["rank", "terrain=bumpy"], "unknown terrain preset 'bumpy' (allowed:"),
     ("missing file", ["rank", "terrain.file=missing.npy"], "missing.npy: no such file"),
-    ("unknown format", ["rank", "terrain.file=map.tif"], "unknown format '.tif'"),
+    ("unknown format", ["rank", "terrain.file=map.dem"], "unknown format '.dem'"),
+    ("not a geotiff", ["rank", "terrain.file=map.tif"], "not a readable GeoTIFF"),
+    ("geographic dem", ["rank", "terrain.file=degrees.tif"], "a geographic CRS (pixel size in"),
+    ("dem in feet", ["rank", "terrain.file=feet.tif"], "horizontal unit Foot (EPSG 9002)"),
+    ("three-band tif", ["rank", "terrain.file=rgb.tif"], "an elevation model has one band"),
+    ("dem all no-data", ["rank", "terrain.file=nodata.tif"], "100 % of the cells have no"),
+    ("few points", ["rank", "terrain.file=few.ply"], "10 points; at least terrain.cloud."),
+    ("nan point", ["rank", "terrain.file=nan.ply"], "1 points with non-finite coordinates"),
+    (
+        "kilometre cloud",
+        ["rank", "terrain.file=wide.pcd", "terrain.file_cell_size=0.01"],
+        "over the limit of 16,777,216 (use larger cells",
+    ),
+    ("not a cloud", ["rank", "terrain.file=fake.las"], "not a readable LAS/LAZ point cloud"),
+    ("ply without z", ["rank", "terrain.file=flat.ply"], "the PLY cloud has no z field"),
+    (
+        "sparse cloud",
+        ["rank", "terrain.file=sparse.ply", "terrain.cloud.align=none"],
+        "% of the cells have no height (allowed: terrain.file_max_holes=0.5)",
+    ),
+    ("no ground plane", ["rank", "terrain.file=sparse.ply"], "too few points to fit a ground"),
+    (
+        "bad crop",
+        ["rank", "terrain.file=few.ply", "terrain.cloud.crop=[1,0,0,1]"],
+        "terrain.cloud.crop=[1.0, 0.0, 0.0, 1.0]: expected [x0, x1, y0, y1] with x0 < x1",
+    ),
     ("empty npy", ["rank", "terrain.file=empty.npy"], "empty.npy"),
     ("empty text", ["rank", "terrain.file=empty.csv"], "empty.csv"),
     ("non-finite npy", ["rank", "terrain.file=nan.npy"], "non-finite heights"),
@@ -136,7 +161,9 @@ def _files(folder: Path) -> None:
         np.savez(archive, heights=np.zeros((10, 10)))
     (folder / "nothing.npy").write_bytes(b"")
     (folder / "fake.png").write_bytes(b"this is not a PNG")
+    (folder / "map.dem").write_bytes(b"elevation")
     (folder / "map.tif").write_bytes(b"II*\x00")
+    _clouds_and_models(folder)
     (folder / "words.csv").write_text("low,high\nmid,flat\n")
     (folder / "truncated.pt").write_bytes(b"PK\x03\x04 truncated zip")
     import pickle
@@ -156,6 +183,31 @@ def _files(folder: Path) -> None:
     (folder / "x.npy").mkdir()
     (folder / "z.csv").symlink_to("/dev/zero")
     os.mkfifo(folder / "f.csv")
+
+
+def _clouds_and_models(folder: Path) -> None:
+    """Bad point clouds and elevation models, written by the libraries that read them."""
+    from tests.scans import write_geotiff, write_pcd, write_ply
+
+    rng = np.random.default_rng(0)
+    write_ply(rng.random((10, 3)), folder / "few.ply")
+    cloud = rng.random((500, 3))
+    cloud[7, 2] = np.nan
+    write_ply(cloud, folder / "nan.ply")
+    write_pcd(rng.random((500, 3)) * [2000.0, 1000.0, 1.0], folder / "wide.pcd")
+    (folder / "fake.las").write_bytes(b"LASF but nothing after")
+    from plyfile import PlyData, PlyElement
+
+    flat = np.zeros(200, dtype=[("x", "f4"), ("y", "f4")])
+    PlyData([PlyElement.describe(flat, "vertex")]).write(str(folder / "flat.ply"))
+    write_ply(rng.random((400, 3)) * [16.0, 4.0, 0.05] - [1.0, 2.0, 0.0], folder / "sparse.ply")
+    grid = np.zeros((80, 320))
+    write_geotiff(grid, folder / "degrees.tif", pixel=1e-5, model=2)
+    write_geotiff(grid, folder / "feet.tif", units=9002)
+    write_geotiff(np.full((80, 320), -9999.0), folder / "nodata.tif", nodata=-9999)
+    import tifffile
+
+    tifffile.imwrite(folder / "rgb.tif", np.zeros((80, 320, 3), dtype=np.uint8))
 
 
 @pytest.fixture(scope="module")

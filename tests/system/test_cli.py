@@ -300,3 +300,38 @@ def test_simulate_records_a_gif_of_the_rollout(tmp_path: Path) -> None:
     assert np.abs(first.astype(int) - last.astype(int)).mean() > 1  # the view moves
     bad = run(["simulate", "render=avi"], tmp_path)
     assert bad.returncode == 2 and "render='avi': allowed: gif, mp4" in bad.stderr
+
+
+def test_select_takes_a_scan_and_answers_as_for_the_map_it_was_made_from(tmp_path: Path) -> None:
+    """A tilted, noisy PLY scan of a known course and the course's own grid get the same
+    best design from the reference network, and estimates within 5 % (the scan's few
+    millimetres of error move the max-pooled observation a little)."""
+    from designrl.config.loading import load_config
+    from designrl.sim.terrain import generate_height_map
+    from tests.scans import scan_of, write_ply
+
+    known = generate_height_map(load_config(["terrain=high", "terrain.seed=5"]).terrain)
+    np.save(tmp_path / "course.npy", np.flipud(known.heights.T))  # rows = y, top row largest
+    write_ply(scan_of(known, seed=2), tmp_path / "scan.ply")
+    answers = {}
+    for name in ("course.npy", "scan.ply"):
+        result = run(
+            [
+                "select",
+                f"terrain.file={name}",
+                "terrain.file_cell_size=0.05",
+                "mode=exhaustive",
+                "k=12",
+                "output=json",
+            ],
+            tmp_path,
+        )
+        assert result.returncode == 0, result.stderr
+        answers[name] = {d["design"]: d["estimate"] for d in json.loads(result.stdout)["designs"]}
+        if name == "scan.ply":
+            assert "points gridded to 320 x 80 cells at 0.05 m, levelled by 4.0 deg" in (
+                result.stderr
+            )
+    grid, scan = answers["course.npy"], answers["scan.ply"]
+    assert max(grid, key=grid.__getitem__) == max(scan, key=scan.__getitem__)
+    assert max(abs(grid[d] - scan[d]) / grid[d] for d in grid) < 0.05, (grid, scan)

@@ -138,7 +138,7 @@ def _write(path: Path, content: bytes | str) -> Path:
     ("name", "make", "fragment"),
     [
         ("missing.npy", None, "no such file"),
-        ("terrain.tif", "x", "unknown format"),
+        ("terrain.dem", "x", "unknown format"),
         ("nan.npy", lambda p: np.save(p, np.full((4, 4), np.nan)), "non-finite"),
         ("inf.txt", "0 0\ninf 0\n", "non-finite"),
         ("row.npy", lambda p: np.save(p, np.zeros(10)), "is not a 2-D grid"),

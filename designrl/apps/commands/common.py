@@ -1,12 +1,14 @@
-"""What several commands share: checks of trials and output paths."""
+"""What several commands share: checks of trials and output paths, the terrain."""
 
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
-from designrl.config.schema import AppConfig
+from designrl.config.schema import AppConfig, TerrainConfig
 from designrl.errors import UsageError
+from designrl.sim.terrain import HeightMap, make_height_map
 
 MAX_TRIALS = 1000
 
@@ -31,3 +33,9 @@ def check_writable(path_text: str, key: str, suffix: str) -> None:
         raise UsageError(
             f"{key}={path_text!r}: cannot write there ({folder} is not a writable folder)"
         )
+
+
+def load_terrain(config: TerrainConfig) -> HeightMap:
+    """The command's terrain; what was done to a scan or an elevation model to make it a
+    course (gridding, holes filled, the shift to the start) goes to stderr, one line."""
+    return make_height_map(config, report=lambda line: print(f"designrl: {line}", file=sys.stderr))

@@ -7,7 +7,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from designrl.apps.commands.common import check_writable, checked_trials
+from designrl.apps.commands.common import check_writable, checked_trials, load_terrain
 from designrl.apps.output import format_ranking, ranking_json, terrain_summary
 from designrl.config.loading import load_config
 from designrl.config.schema import Output
@@ -15,7 +15,6 @@ from designrl.evaluate.plots import save_ranking_plot
 from designrl.evaluate.pooled_ranking import rank_on_pool
 from designrl.rl.rollouts import make_rollout_pool
 from designrl.sim.factory import make_design_space
-from designrl.sim.terrain import make_height_map
 
 
 def run(overrides: Sequence[str]) -> int:
@@ -24,7 +23,7 @@ def run(overrides: Sequence[str]) -> int:
     if config.plot:
         check_writable(config.plot, "plot", ".png")
     space = make_design_space(config)
-    height_map = make_height_map(config.terrain)
+    height_map = load_terrain(config.terrain)
     designs = [str(d) for d in space.valid_designs()]
     pool, _ = make_rollout_pool(config, min(len(designs), config.ray.num_actors or 0) or None)
     try:

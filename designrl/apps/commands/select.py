@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from designrl.apps.commands.common import load_terrain
 from designrl.apps.output import terrain_summary
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig, Output, SelectMode
@@ -27,7 +28,7 @@ from designrl.select.verify import Candidate, Verified, verify
 from designrl.sim.cache import close_store, open_store, simulator_key
 from designrl.sim.factory import make_design_space
 from designrl.sim.simulator import SimulationResult
-from designrl.sim.terrain import HeightMap, make_height_map, observation_grid
+from designrl.sim.terrain import HeightMap, observation_grid
 
 MAX_SAMPLES = 100_000
 # Verification runs in this process up to this many trials; beyond, on the actor pool
@@ -167,7 +168,7 @@ def run(overrides: Sequence[str]) -> int:
         )
     selector = load_selector(config.checkpoint or str(reference_checkpoint()), config.logger)
     check_compatible(selector, space, config.terrain.observation)
-    height_map = make_height_map(config.terrain)
+    height_map = load_terrain(config.terrain)
     rows, invalid, cost = _rows(config, selector, height_map)
     sampled = config.mode is SelectMode.sample
     summary = terrain_summary(config.terrain, height_map)

@@ -6,13 +6,12 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from designrl.apps.commands.common import check_writable, checked_trials
+from designrl.apps.commands.common import check_writable, checked_trials, load_terrain
 from designrl.apps.output import terrain_summary
 from designrl.config.loading import load_config
 from designrl.config.schema import Output
 from designrl.sim.factory import make_design_space, make_simulator
 from designrl.sim.render import record_rollout
-from designrl.sim.terrain import make_height_map
 
 
 def run(overrides: Sequence[str]) -> int:
@@ -25,7 +24,7 @@ def run(overrides: Sequence[str]) -> int:
         default = f"{design}_{config.terrain.name}_seed{config.terrain.seed}.{config.render}"
         recording = Path(config.render_file or default)
         check_writable(str(recording), "render_file", f".{config.render}")
-    height_map = make_height_map(config.terrain)
+    height_map = load_terrain(config.terrain)
     with make_simulator(config, space) as simulator:
         if recording is not None:
             record_rollout(simulator, design, height_map, config.seed, recording)
