@@ -852,7 +852,11 @@ class AppConfig:
         output: ``table`` for people, ``json`` for programs.
         seed: the run seed: trial perturbations, training courses, network initialisation.
         trials: trials per design (``null``: ``sim.trials``).
-        plot: ``rank`` also writes a PNG of the ranking and the height map here.
+        plot: ``rank`` (and ``select`` with a route) also writes a PNG of the ranking and
+            the height map here.
+        route: ``select`` and ``rank``: a route file (YAML or GeoJSON: waypoints, or a
+            start and a heading, in metres from the lower-left corner of the
+            ``terrain.file`` map), cut into courses and answered per segment and whole.
         experiment_name: set by the ``experiment`` preset; recorded with every run.
         resume: ``train``: a checkpoint path or an MLflow run id to continue.
         checkpoint: ``select``: a checkpoint path or the MLflow run id of a training run.
@@ -896,6 +900,7 @@ class AppConfig:
     seed: int = bounded(0, ge=0, le=MAX_SEED)
     trials: int | None = bounded(None, ge=1, le=1000)
     plot: str | None = None
+    route: str | None = None
     gui: Gui = Gui.browser
 
     def trials_per_design(self) -> int:
@@ -960,6 +965,8 @@ def cross_field_problems(config: AppConfig) -> list[str]:
             )
         if terrain.cloud.align is CloudAlign.up and not any(terrain.cloud.up):
             problems.append(f"{name}.cloud.up={terrain.cloud.up}: the up vector must not be 0")
+    if config.route is not None and not config.terrain.file:
+        problems.append(f"route={config.route!r}: needs terrain.file, the map the route crosses")
     low, high = explore.height_range
     if not low <= explore.height <= high:
         problems.append(f"explore.height={explore.height}: must lie in {explore.height_range}")

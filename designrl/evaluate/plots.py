@@ -13,8 +13,11 @@ from designrl.runtime.files import atomic_write
 from designrl.sim.simulator import SimulationResult
 from designrl.sim.terrain import HeightMap
 
-if TYPE_CHECKING:  # only its type: plotting a ranking needs no torch
+if TYPE_CHECKING:  # only their types: plotting a ranking needs no torch
     from designrl.evaluate.comparison import Table1Row
+    from designrl.select.route_ranking import RouteDesign
+    from designrl.sim.route import Route, Segment
+    from designrl.sim.terrain import FileMap
 
 
 def _pyplot() -> Any:
@@ -75,6 +78,59 @@ def save_ranking_plot(
     bottom.bar(names, means, yerr=errors, capsize=4, color=colours)
     bottom.set_ylabel("distance in 150 steps (m), mean and min-max")
     bottom.set_xlabel("design (front, middle, back): green wheels only, brown legs only")
+    save_figure(figure, path)
+
+
+def save_route_plot(
+    path: Path,
+    file_map: FileMap,
+    route: Route,
+    segments: Sequence[Segment],
+    ranking: Sequence[RouteDesign],
+    value: str,
+) -> None:
+    """The map from above with the route and each segment's course window numbered; below,
+    the designs for the whole route: the worst segment as the bar, the mean as a dot."""
+    plt = _pyplot()
+    width, height = file_map.size_m
+    figure, (top, bottom) = plt.subplots(
+        2,
+        1,
+        figsize=(10, 4 + 8 * min(1.0, height / width)),
+        gridspec_kw={"height_ratios": [1.2, 1]},
+    )
+    image = top.imshow(
+        file_map.heights.T, origin="lower", extent=(0, width, 0, height), cmap="terrain"
+    )
+    figure.colorbar(image, ax=top, label="height (m)", fraction=0.025, pad=0.02)
+    top.plot(*route.waypoints.T, color="red", linewidth=1.5, label="route")
+    for segment in segments:
+        course = segment.height_map
+        (u0, u1), (v0, v1) = course.x_range, course.y_range
+        a = np.radians(segment.heading_deg)
+        d, n = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+        corners = [
+            np.array(segment.start) + u * d + v * n
+            for u, v in ((u0, v0), (u1, v0), (u1, v1), (u0, v1), (u0, v0))
+        ]
+        top.plot(*np.array(corners).T, color="black", linewidth=0.8)
+        top.annotate(
+            str(segment.index),
+            segment.start,
+            color="black",
+            fontsize=9,
+            xytext=(3, 3),
+            textcoords="offset points",
+        )
+    top.set_xlabel("x (m, east)")
+    top.set_ylabel("y (m, north)")
+    top.set_title(f"route {route.source.name}: {len(segments)} course windows")
+    names = [r.design for r in ranking]
+    bottom.bar(names, [r.worst for r in ranking], color="tab:blue", label="worst segment")
+    bottom.plot(names, [r.mean for r in ranking], "o", color="black", label="mean over segments")
+    bottom.set_ylabel(f"{value}: distance in 150 steps (m)")
+    bottom.set_xlabel("design, best for the route first")
+    bottom.legend()
     save_figure(figure, path)
 
 

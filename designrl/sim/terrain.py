@@ -311,17 +311,29 @@ def _read_grid(handle: BinaryIO, path: Path, size: int, max_cells: int) -> np.nd
     return _read_text(handle, path, suffix, max_cells)
 
 
-def load_height_map(
-    config: TerrainConfig,
-    max_cells: int = MAX_FILE_CELLS,
-    report: Callable[[str], None] | None = None,
-) -> HeightMap:
-    """A height map from ``config.file``; rejects anything that is not a finite 2-D grid,
+@dataclass(frozen=True, eq=False)
+class FileMap:
+    """A terrain file read as a whole map, before it is made a course: ``heights[i, j]``
+    with ``i`` along x (east, the file's columns) and ``j`` along y (north), both from the
+    map's lower-left corner, holes filled and ``file_height_scale`` applied."""
+
+    heights: np.ndarray
+    cell_size: float
+    measured: bool  # an elevation model or a point cloud: heights in a frame of their own
+    notes: tuple[str, ...]  # what was done to make it a grid
+    path: Path
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        return self.heights.shape[0] * self.cell_size, self.heights.shape[1] * self.cell_size
+
+
+def read_file_map(config: TerrainConfig, max_cells: int = MAX_FILE_CELLS) -> FileMap:
+    """Read ``config.file`` as a whole map; rejects anything that is not a finite 2-D grid,
     grids over ``max_cells`` (``.npy``, ``.png`` and GeoTIFF by their headers, text by its
     rows and columns, clouds by their extent, before decoding or gridding), and, from
     ``os.stat`` before reading, anything that is not a regular file (a directory, FIFO,
-    device or a symlink to one) or is over ``MAX_FILE_BYTES``. ``report`` hears what was
-    done to a measured map (gridding, holes filled, the shift to the start)."""
+    device or a symlink to one) or is over ``MAX_FILE_BYTES``."""
     assert config.file is not None
     path = Path(config.file).expanduser()
     suffix = path.suffix.lower()
@@ -366,11 +378,21 @@ def load_height_map(
     heights = heights * config.file_height_scale
     if not np.all(np.isfinite(heights)):
         raise UsageError(f"terrain file {path}: contains non-finite heights (NaN or inf)")
+    return FileMap(heights, cell, holes is not None, tuple(notes), path)
+
+
+def course_from(
+    file_map: FileMap, heights: np.ndarray, config: TerrainConfig, notes: list[str]
+) -> HeightMap:
+    """A course of ``heights`` (cut from ``file_map``, or all of it) with the file's cell:
+    x from ``config.x_start``, y centred, a measured map shifted to 0 under the start."""
+    cell = file_map.cell_size
     origin = (config.x_start, -heights.shape[1] * cell / 2)
-    if holes is not None:
-        ground = _ground_under_start(heights, cell, origin)
+    if file_map.measured:
+        ground = ground_under_start(heights, cell, origin)
         heights = heights - ground
         notes.append(f"shifted by {-ground:+.3f} m so the ground under the start is 0")
+    path = file_map.path
     if np.abs(heights).max() > MAX_ABS_HEIGHT:
         raise UsageError(
             f"terrain file {path}: heights up to {np.abs(heights).max():.3g} m; allowed |h| <= "
@@ -383,8 +405,22 @@ def load_height_map(
             f"terrain file {path}: course spans x in [{x0:.2f}, {x1:.2f}] m, which does not "
             f"contain the start x=0 (terrain.x_start={config.x_start})"
         )
+    return height_map
+
+
+def load_height_map(
+    config: TerrainConfig,
+    max_cells: int = MAX_FILE_CELLS,
+    report: Callable[[str], None] | None = None,
+) -> HeightMap:
+    """The course of ``config.file`` (see ``read_file_map`` for what is refused): the whole
+    map from ``x_start``. ``report`` hears what was done to a measured map (gridding,
+    holes filled, the shift to the start)."""
+    file_map = read_file_map(config, max_cells)
+    notes = list(file_map.notes)
+    height_map = course_from(file_map, file_map.heights, config, notes)
     if report is not None and notes:
-        report(f"terrain file {path}: {'; '.join(notes)}")
+        report(f"terrain file {file_map.path}: {'; '.join(notes)}")
     return height_map
 
 
@@ -412,7 +448,7 @@ def _fill_holes(
     return np.asarray(heights[nearest[0], nearest[1]])
 
 
-def _ground_under_start(heights: np.ndarray, cell: float, origin: tuple[float, float]) -> float:
+def ground_under_start(heights: np.ndarray, cell: float, origin: tuple[float, float]) -> float:
     """The median height of the cells within ``START_RADIUS`` of the start (0, 0)."""
     x = origin[0] + (np.arange(heights.shape[0]) + 0.5) * cell
     y = origin[1] + (np.arange(heights.shape[1]) + 0.5) * cell

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from designrl.apps.commands.common import check_writable, checked_trials, load_terrain
+from designrl.apps.commands.route import rank_route_by_simulation
 from designrl.apps.output import format_ranking, ranking_json, terrain_summary
 from designrl.config.loading import load_config
 from designrl.config.schema import Output
@@ -19,6 +20,8 @@ from designrl.sim.factory import make_design_space
 
 def run(overrides: Sequence[str]) -> int:
     config = load_config(overrides)
+    if config.route:
+        return rank_route_by_simulation(config)
     trials = checked_trials(config)
     if config.plot:
         check_writable(config.plot, "plot", ".png")

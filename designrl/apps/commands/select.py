@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from designrl.apps.commands.common import load_terrain
+from designrl.apps.commands.route import select_route
 from designrl.apps.output import terrain_summary
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig, Output, SelectMode
@@ -168,6 +169,8 @@ def run(overrides: Sequence[str]) -> int:
         )
     selector = load_selector(config.checkpoint or str(reference_checkpoint()), config.logger)
     check_compatible(selector, space, config.terrain.observation)
+    if config.route:
+        return select_route(config, selector)
     height_map = load_terrain(config.terrain)
     rows, invalid, cost = _rows(config, selector, height_map)
     sampled = config.mode is SelectMode.sample
