@@ -43,6 +43,22 @@ CASES = [
         "% of the cells have no height (allowed: terrain.file_max_holes=0.5)",
     ),
     ("no ground plane", ["rank", "terrain.file=sparse.ply"], "too few points to fit a ground"),
+    ("route without map", ["select", "route=route.yaml"], "route='route.yaml': needs terrain.file"),
+    (
+        "route format",
+        ["select", "terrain.file=few.ply", "route=route.txt"],
+        "unknown format '.txt'",
+    ),
+    (
+        "route off the map",
+        ["rank", "terrain.file=site.npy", "terrain.file_cell_size=0.05", "route=far.yaml"],
+        "segment 1 from (2.0, 40.0) m: 100 % of its 16 x 4 m window is beyond the",
+    ),
+    (
+        "route and verify",
+        ["select", "terrain.file=site.npy", "route=far.yaml", "verify=2"],
+        "verify=2: not available with a route",
+    ),
     (
         "bad crop",
         ["rank", "terrain.file=few.ply", "terrain.cloud.crop=[1,0,0,1]"],
@@ -162,6 +178,9 @@ def _files(folder: Path) -> None:
     (folder / "nothing.npy").write_bytes(b"")
     (folder / "fake.png").write_bytes(b"this is not a PNG")
     (folder / "map.dem").write_bytes(b"elevation")
+    (folder / "route.txt").write_text("waypoints: [[0, 0], [10, 0]]\n")
+    (folder / "far.yaml").write_text("waypoints: [[2, 40], [20, 40]]\n")
+    np.save(folder / "site.npy", np.zeros((100, 400), dtype=np.float32))
     (folder / "map.tif").write_bytes(b"II*\x00")
     _clouds_and_models(folder)
     (folder / "words.csv").write_text("low,high\nmid,flat\n")

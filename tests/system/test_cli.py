@@ -335,3 +335,71 @@ def test_select_takes_a_scan_and_answers_as_for_the_map_it_was_made_from(tmp_pat
     grid, scan = answers["course.npy"], answers["scan.ply"]
     assert max(grid, key=grid.__getitem__) == max(scan, key=scan.__getitem__)
     assert max(abs(grid[d] - scan[d]) / grid[d] for d in grid) < 0.05, (grid, scan)
+
+
+def _site(folder: Path) -> None:
+    """A 42 x 12 m elevation model at 312 m above sea level: low, mid and high block
+    courses side by side along x on a gentle slope, and a route across it."""
+    from designrl.config.loading import load_config
+    from designrl.sim.terrain import generate_height_map
+    from tests.scans import write_geotiff
+
+    parts = [
+        generate_height_map(
+            load_config(
+                [f"terrain={c}", "terrain.seed=1", "terrain.length=14", "terrain.width=12"]
+            ).terrain
+        ).heights
+        for c in ("low", "mid", "high")
+    ]
+    heights = np.concatenate(parts, axis=0) + 312.0
+    heights += 0.01 * np.arange(heights.shape[0])[:, None] * 0.05  # a 1 % slope east
+    write_geotiff(np.flipud(heights.T), folder / "site.tif", pixel=0.05)
+    (folder / "route.yaml").write_text("waypoints: [[1.5, 6], [20, 6], [38, 8]]\n")
+
+
+def test_select_along_a_route_across_an_elevation_model(tmp_path: Path) -> None:
+    _site(tmp_path)
+    result = run(
+        ["select", "terrain.file=site.tif", "route=route.yaml", "output=json", "plot=route.png"],
+        tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    answer = json.loads(result.stdout)
+    route = answer["route"]
+    assert route["rule"] == "min" and route["length_m"] == pytest.approx(36.61, abs=0.01)
+    assert [s["index"] for s in route["segments"]] == [1, 2, 3]
+    assert all(s["length_m"] == pytest.approx(15.0) for s in route["segments"])
+    # The whole route's ranking is by each design's worst segment, of the segments' answers.
+    for entry in route["designs"]:
+        assert entry["worst"] == pytest.approx(min(entry["segments"]), abs=1e-4)
+        for segment, value in zip(route["segments"], entry["segments"], strict=True):
+            listed = {d["design"]: d["estimate"] for d in segment["designs"]}
+            if entry["design"] in listed:
+                assert listed[entry["design"]] == pytest.approx(value, abs=1e-4)
+    worst = [e["worst"] for e in route["designs"]]
+    assert worst == sorted(worst, reverse=True)
+    assert "3 segments across the 42.0 x 12.0 m map" in result.stderr
+    assert (tmp_path / "route.png").stat().st_size > 20_000
+
+
+def test_rank_simulates_every_design_on_every_segment_of_a_route(tmp_path: Path) -> None:
+    _site(tmp_path)
+    (tmp_path / "short.yaml").write_text("start: [1.5, 6]\nheading_deg: 0\nlength: 20\n")
+    result = run(
+        [
+            "rank",
+            "terrain.file=site.tif",
+            "route=short.yaml",
+            "trials=1",
+            "sim.control_steps=20",
+            "output=json",
+            "k=12",
+        ],
+        tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    route = json.loads(result.stdout)["route"]
+    assert len(route["segments"]) == 2 and len(route["designs"]) == 12
+    for segment in route["segments"]:
+        assert {"design", "mean"} <= set(segment["designs"][0])
