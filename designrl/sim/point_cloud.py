@@ -1,11 +1,11 @@
 """Point clouds (a depth camera's or a lidar's scan) to a height grid.
 
-Read (``.ply`` by plyfile, ``.pcd`` by pypcd4, ``.las``/``.laz`` by laspy with the lazrs
-codec: all pure readers of the file's bytes, no network, no pickle), optionally levelled
-(a ground plane fitted to the lowest points, or a given up vector, rotated onto +z),
-cropped, then gridded:
-each cell takes the ``max`` or a percentile of the heights of its points. A cell with no
-point is NaN: ``designrl.sim.terrain`` fills it and reports how many there were.
+Read (``.ply`` by plyfile, ``.pcd`` by pypcd4, ``.las`` by laspy, ``.laz`` by laspy with
+the lazrs codec in a child process, ``designrl.sim.laz``: all read the file's bytes as data,
+no network, no pickle), optionally levelled (a ground plane fitted to the lowest points, or
+a given up vector, rotated onto +z), cropped, then gridded: each cell takes the ``max`` or a
+percentile of the heights of its points. A cell with no point is NaN:
+``designrl.sim.terrain`` fills it and reports how many there were.
 
 The grid comes back in the course convention of ``designrl.sim.terrain``: ``heights[i, j]``
 with ``i`` along x and ``j`` along y, from the cloud's lowest x and y.
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ import numpy as np
 
 from designrl.config.schema import CloudAlign, CloudConfig, CloudStatistic
 from designrl.errors import UsageError, first_line
+from designrl.sim.laz import read_laz_points
 
 CLOUD_SUFFIXES: Final = (".ply", ".pcd", ".las", ".laz")
 # 20 million points is 480 MB as float64 coordinates: beyond that a scan is cropped first.
@@ -32,6 +34,9 @@ MAX_POINTS: Final = 20_000_000
 # LAZ and compressed PCD shrink points by a few times, never by more than this.
 MAX_COMPRESSION: Final = 64
 MAX_PCD_HEADER: Final = 65536
+LAS_HEADER_BYTES: Final = 375  # the LAS 1.4 header, the largest
+VLR_HEADER_BYTES: Final = 54
+EVLR_HEADER_BYTES: Final = 60
 # The ground-plane fit looks at the lowest points of each GROUND_CELL x GROUND_CELL metre
 # patch (what stands on the ground is above them): measured on generated courses scanned
 # with a 4 deg tilt, with blocks on up to 70 % of the ground, it recovers the tilt within
@@ -109,6 +114,7 @@ def _read_points(handle: BinaryIO, path: Path) -> np.ndarray:
         return _xyz(columns, path, "PCD")
     import laspy
 
+    _check_las_header(handle, path)
     try:
         with laspy.open(handle, closefd=False) as reader:
             header = reader.header
@@ -126,6 +132,8 @@ def _read_points(handle: BinaryIO, path: Path) -> np.ndarray:
                     f"terrain file {path}: the header claims {count:,} points, more than the "
                     "file holds"
                 )
+            if header.are_points_compressed:
+                return read_laz_points(handle, path)
             points = reader.read()
         return np.column_stack([np.asarray(points[c], dtype=np.float64) for c in "xyz"])
     except UsageError:
@@ -136,6 +144,33 @@ def _read_points(handle: BinaryIO, path: Path) -> np.ndarray:
 
 def _file_size(handle: BinaryIO) -> int:
     return os.fstat(handle.fileno()).st_size
+
+
+def _check_las_header(handle: BinaryIO, path: Path) -> None:
+    """Refuse a LAS/LAZ header whose record counts the file cannot hold, before laspy
+    reads them (a hostile count of variable-length records had it allocate tens of GB);
+    the handle is left at the start. Offsets from the ASPRS LAS 1.0-1.4 header."""
+    header = handle.read(LAS_HEADER_BYTES)
+    handle.seek(0)
+    size = _file_size(handle)
+    if len(header) < 104 or header[:4] != b"LASF":
+        raise UsageError(
+            f"terrain file {path}: not a readable LAS/LAZ point cloud (no LASF header)"
+        )
+    header_size, point_offset, vlrs = struct.unpack_from("<HII", header, 94)
+    evlrs, evlr_start = 0, size
+    if header[24:26] >= bytes([1, 4]) and len(header) >= 247:
+        evlr_start, evlrs = struct.unpack_from("<QI", header, 235)
+    room = point_offset - header_size  # the variable-length records sit in between
+    if (
+        not header_size <= point_offset <= size
+        or vlrs * VLR_HEADER_BYTES > room
+        or (evlrs and (evlr_start > size or evlrs * EVLR_HEADER_BYTES > size - evlr_start))
+    ):
+        raise UsageError(
+            f"terrain file {path}: the LAS header claims {vlrs:,} records and point data at "
+            f"byte {point_offset:,}, more than the {size:,}-byte file holds"
+        )
 
 
 def _check_pcd_header(handle: BinaryIO, path: Path) -> None:

@@ -152,3 +152,52 @@ def test_too_many_holes_are_refused_not_filled(tmp_path: Path) -> None:
         _load(TerrainConfig(), path)
     _, notes = _load(dataclasses.replace(TerrainConfig(), file_max_holes=0.7), path)
     assert "60.0 % of the cells had no height" in notes[0]
+
+
+def test_headers_claiming_more_than_the_file_holds_are_refused_before_reading(
+    tmp_path: Path,
+) -> None:
+    """Found by fuzzing: a LAS header's count of variable-length records (4 billion) had
+    laspy allocate until the machine ran out of memory; a PCD ``SIZE`` of 10^8 bytes had
+    pypcd4 allocate 60 GB. Both are checked against the file's size first."""
+    import struct
+
+    points = np.random.default_rng(0).random((600, 3))
+    las = bytearray(write_las(points, tmp_path / "a.las").read_bytes())
+    struct.pack_into("<I", las, 100, 4_127_711_002)
+    (tmp_path / "bomb.las").write_bytes(las)
+    with pytest.raises(UsageError, match=r"claims 4,127,711,002 records .* more than the"):
+        _load(TerrainConfig(), tmp_path / "bomb.las")
+    pcd = (
+        write_pcd(points, tmp_path / "a.pcd")
+        .read_bytes()
+        .replace(b"SIZE 4 4 4", b"SIZE 4 99999999 4")
+    )
+    (tmp_path / "bomb.pcd").write_bytes(pcd)
+    with pytest.raises(UsageError, match=r"SIZE \[4, 99999999, 4\] / COUNT \[1, 1, 1\]"):
+        _load(TerrainConfig(), tmp_path / "bomb.pcd")
+    points_claim = (
+        write_pcd(points, tmp_path / "b.pcd")
+        .read_bytes()
+        .replace(b"POINTS 600", b"POINTS 99999999")
+    )
+    (tmp_path / "claim.pcd").write_bytes(points_claim)
+    with pytest.raises(UsageError, match=r"claims 99,999,999 points, more than the file holds"):
+        _load(TerrainConfig(), tmp_path / "claim.pcd")
+
+
+def test_a_laz_whose_decoder_aborts_is_refused_and_this_process_lives() -> None:
+    """Found by fuzzing: these last bytes of a LAZ chunk table make lazrs ask for 51 GB and
+    abort the process that runs it. It runs in a child, so here it is one refusal."""
+    import tempfile
+
+    from tests.fuzz_strategies import measured_file
+
+    data = measured_file(".laz")
+    assert len(data) == 3023  # the seed file the crash was found from
+    hostile = data[:3016] + b"\xc0\x86\xe1E\xf9>$\xdf\x93%\xdd\x90\x03"
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "abort.laz"
+        path.write_bytes(hostile)
+        with pytest.raises(UsageError, match=r"not a readable LAZ point cloud \(the decoder died"):
+            _load(TerrainConfig(), path)
