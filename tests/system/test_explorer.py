@@ -9,6 +9,7 @@ import base64
 import io
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -369,10 +370,36 @@ def test_an_uploaded_height_map_is_read_ranked_and_driven(app: Explorer) -> None
             break
 
 
+def test_an_uploaded_scan_is_gridded_and_says_how(app: Explorer, tmp_path: Path) -> None:
+    """A tilted PLY scan of a known 8 x 2 m course: gridded at the form's cell size,
+    levelled, and the page told what was done."""
+    from designrl.config.loading import load_config
+    from designrl.sim.terrain import generate_height_map
+    from tests.scans import scan_of, write_ply
+
+    known = generate_height_map(
+        load_config(
+            ["terrain=high", "terrain.seed=4", "terrain.length=8", "terrain.width=2"]
+        ).terrain
+    )
+    data = write_ply(scan_of(known, points_per_cell=2, seed=3), tmp_path / "scan.ply").read_bytes()
+    code, view = _upload(app, "scan.ply", data, cell_size="0.05")
+    assert code == 200, view
+    terrain = view["terrain"]
+    assert terrain["cells"] == [160, 40] and terrain["cell_size_m"] == 0.05
+    # The 4 deg tilt, within 0.1 deg from the 16 ground patches of so small a scan.
+    assert re.search(r"levelled by (3\.9|4\.0|4\.1) deg", terrain["notes"]), terrain["notes"]
+    assert "upload" not in terrain["notes"]
+    assert terrain["max_height_m"] == pytest.approx(known.max_height, abs=0.01)
+    assert view["designs"]
+
+
 @pytest.mark.parametrize(
     ("name", "data", "params", "status", "text"),
     [
-        ("map.tif", b"II*\x00", {}, 400, "unknown format '.tif'"),
+        ("map.dem", b"II*\x00", {}, 400, "unknown format '.dem'"),
+        ("map.tif", b"II*\x00", {}, 400, "'map.tif': not a readable GeoTIFF"),
+        ("scan.ply", b"ply\nformat nonsense\n", {}, 400, "'scan.ply': not a readable PLY"),
         ("fake.png", b"this is not a PNG", {}, 400, "'fake.png': not a readable PNG"),
         ("words.csv", b"low,high\nmid,flat\n", {}, 400, "'words.csv': not a numeric grid"),
         ("inf.csv", b"0,0,0\n0,inf,0\n0,0,0\n", {}, 400, "non-finite heights"),
@@ -393,6 +420,8 @@ def test_an_uploaded_height_map_is_read_ranked_and_driven(app: Explorer) -> None
     ],
     ids=[
         "format",
+        "not-geotiff",
+        "not-ply",
         "not-png",
         "words",
         "inf",

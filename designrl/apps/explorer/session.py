@@ -236,8 +236,11 @@ class ExplorerSession:
                 file_height_scale=height_scale,
             )
             started = time.perf_counter()
+            notes: list[str] = []
             try:
-                height_map = load_height_map(terrain_config, max_cells=MAX_UPLOAD_CELLS)
+                height_map = load_height_map(
+                    terrain_config, max_cells=MAX_UPLOAD_CELLS, report=notes.append
+                )
             except UsageError as error:
                 # The message names the temporary copy; the user knows the file by its name.
                 raise UsageError(str(error).replace(str(path), repr(name))) from None
@@ -246,8 +249,9 @@ class ExplorerSession:
             UploadedMap(
                 file=name,
                 cells=height_map.shape,
-                cell_size_m=cell_size,
+                cell_size_m=height_map.cell_size,
                 max_height_m=round(height_map.max_height, 4),
+                notes=" ".join(notes).replace(f"terrain file {path}: ", ""),
             ),
             (time.perf_counter() - started) * 1000,
         )

@@ -239,14 +239,16 @@ class UploadedMap:
     Attributes:
         file: the name it was uploaded under.
         cells: its grid's shape, cells along x then y.
-        cell_size_m: metres per cell.
+        cell_size_m: metres per cell (a GeoTIFF's own, or the form's).
         max_height_m: its tallest point (m).
+        notes: what was done to a scan or an elevation model to make it a course.
     """
 
     file: str
     cells: tuple[int, int]
     cell_size_m: float
     max_height_m: float
+    notes: str = ""
 
     @property
     def label(self) -> str:
@@ -260,6 +262,7 @@ class UploadedMap:
             "cells": list(self.cells),
             "cell_size_m": self.cell_size_m,
             "max_height_m": self.max_height_m,
+            "notes": self.notes,
             # No sliders made it, so there is nothing to compare with the training courses.
             "outside_training": [],
         }

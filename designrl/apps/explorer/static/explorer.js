@@ -124,6 +124,7 @@ function describeTerrain(view) {
     `${(view.course_m[0][1] - view.course_m[0][0]).toFixed(0)} x ` +
     `${(view.course_m[1][1] - view.course_m[1][0]).toFixed(0)} m`;
   $("legend-max").textContent = `${(view.height_scale_m * 100).toFixed(0)} cm`;
+  if (t.notes) $("terrain-label").textContent += ` (${t.notes})`;
   const outside = t.outside_training || [];
   $("outside").hidden = outside.length === 0;
   $("outside").textContent = outside.length
@@ -404,7 +405,8 @@ async function start() {
   $("height-scale").value = info.upload.height_scale;
   $("upload-hint").textContent =
     `${info.upload.formats.join(", ")}, up to ${info.upload.max_mb} MB; rows are y, columns x ` +
-    "(x = driving direction); .png: height scale = metres at pixel value 255.";
+    "(x = driving direction); .png: height scale = metres at pixel value 255; point clouds " +
+    "are gridded at the cell size, GeoTIFFs keep their own.";
   $("upload").addEventListener("change", (event) => {
     if (event.target.files.length) upload(event.target.files[0]);
   });
