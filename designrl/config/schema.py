@@ -417,6 +417,10 @@ class TerrainConfig:
         file_max_holes: a cloud's cells without a point, or an elevation model's no-data
             cells: each takes the height of the nearest known cell, and a map with more
             than this fraction of them is refused.
+        file_merge_tolerance: the simulator's collision boxes for a file's map merge
+            neighbouring cells whose heights lie within this (m) of each other, each box
+            at the middle of its cells' range (0: exact; a dense measured map then needs a
+            box per cell).
         cloud: how a point cloud is gridded.
         length, width, x_start: course extent in metres (x from ``x_start``, y centred).
         cell_size: resolution of generated height maps.
@@ -434,6 +438,7 @@ class TerrainConfig:
     file_cell_size: float = bounded(0.05, gt=0, le=10)
     file_height_scale: float = bounded(1.0, gt=0, le=1000)
     file_max_holes: float = bounded(0.5, ge=0, le=1)
+    file_merge_tolerance: float = bounded(0.0, ge=0, le=0.1)
     length: float = bounded(16.0, gt=0, le=1000)
     width: float = bounded(4.0, gt=0, le=1000)
     x_start: float = bounded(-1.0, ge=-1000, le=1000)

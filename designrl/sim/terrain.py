@@ -48,6 +48,9 @@ class HeightMap:
     heights: np.ndarray
     cell_size: float
     origin: tuple[float, float]
+    # Collision boxes may merge cells within this many metres of each other (a measured
+    # map's; a generated course is exact, 0). See ``height_map_to_boxes``.
+    merge_tolerance: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -69,6 +72,8 @@ class HeightMap:
         """Content hash: equal keys mean the simulator can keep the terrain it has built."""
         digest = hashlib.sha1(self.heights.tobytes())
         digest.update(np.array([self.cell_size, *self.origin, *self.shape]).tobytes())
+        if self.merge_tolerance:  # an exact map's key is what it always was
+            digest.update(np.array([self.merge_tolerance]).tobytes())
         return digest.hexdigest()
 
     def height_at(self, x: float, y: float) -> float:
@@ -398,7 +403,12 @@ def course_from(
             f"terrain file {path}: heights up to {np.abs(heights).max():.3g} m; allowed |h| <= "
             f"{MAX_ABS_HEIGHT} m (check terrain.file_height_scale)"
         )
-    height_map = HeightMap(np.ascontiguousarray(heights, dtype=np.float32), cell, origin)
+    height_map = HeightMap(
+        np.ascontiguousarray(heights, dtype=np.float32),
+        cell,
+        origin,
+        merge_tolerance=config.file_merge_tolerance,
+    )
     x0, x1 = height_map.x_range
     if not x0 < 0 < x1:
         raise UsageError(
@@ -467,15 +477,20 @@ def make_height_map(
 
 
 def height_map_to_boxes(height_map: HeightMap) -> tuple[list[Box], float]:
-    """Exact box decomposition: greedy maximal rectangles of equal height above the floor.
+    """Box decomposition: greedy maximal rectangles of heights within the map's
+    ``merge_tolerance`` of the rectangle's first cell, each box as high as the middle of its
+    cells' range, so every cell lies within the tolerance of its box's top (0: exact, equal
+    heights only).
 
     Returns the boxes and the floor level (the lowest height, at most 0); the floor itself
-    is one slab the simulator adds separately.
+    is one slab the simulator adds separately, and cells within the tolerance of it are left
+    to it.
     """
     heights = height_map.heights
+    tolerance = height_map.merge_tolerance
     floor = min(float(heights.min()), 0.0)
     nx, ny = heights.shape
-    used = heights <= floor
+    used = heights <= floor + tolerance
     boxes: list[Box] = []
     cell = height_map.cell_size
     ox, oy = height_map.origin
@@ -487,16 +502,21 @@ def height_map_to_boxes(height_map: HeightMap) -> tuple[list[Box], float]:
             if used[i, j]:
                 continue
             value = heights[i, j]
+            low, high = value - tolerance, value + tolerance
             j_end = j
-            while j_end + 1 < ny and not used[i, j_end + 1] and heights[i, j_end + 1] == value:
+            while (
+                j_end + 1 < ny and not used[i, j_end + 1] and low <= heights[i, j_end + 1] <= high
+            ):
                 j_end += 1
             i_end = i
             while i_end + 1 < nx:
-                span = slice(j, j_end + 1)
-                if used[i_end + 1, span].any() or np.any(heights[i_end + 1, span] != value):
+                span = heights[i_end + 1, j : j_end + 1]
+                if used[i_end + 1, j : j_end + 1].any() or np.any((span < low) | (span > high)):
                     break
                 i_end += 1
             used[i : i_end + 1, j : j_end + 1] = True
+            block = heights[i : i_end + 1, j : j_end + 1]
+            top = float(value) if tolerance == 0 else float(block.min() + block.max()) / 2
             boxes.append(
                 Box(
                     x=ox + (i + i_end + 1) * cell / 2,
@@ -504,7 +524,7 @@ def height_map_to_boxes(height_map: HeightMap) -> tuple[list[Box], float]:
                     size_x=(i_end - i + 1) * cell,
                     size_y=(j_end - j + 1) * cell,
                     z0=floor,
-                    z1=float(value),
+                    z1=top,
                 )
             )
     return boxes, floor

@@ -72,6 +72,31 @@ def test_boxes_reproduce_the_height_map_exactly() -> None:
     assert len(boxes) < (height_map.heights > 0).sum() / 10
 
 
+def _raster(height_map: HeightMap) -> tuple[np.ndarray, int]:
+    boxes, floor = height_map_to_boxes(height_map)
+    raster = np.full_like(height_map.heights, floor)
+    cell, (ox, oy) = height_map.cell_size, height_map.origin
+    for box in boxes:
+        i0 = round((box.x - box.size_x / 2 - ox) / cell)
+        j0 = round((box.y - box.size_y / 2 - oy) / cell)
+        i1, j1 = i0 + round(box.size_x / cell), j0 + round(box.size_y / cell)
+        raster[i0:i1, j0:j1] = box.z1
+    return raster, len(boxes)
+
+
+def test_a_merge_tolerance_keeps_every_cell_within_it_with_fewer_boxes() -> None:
+    rng = np.random.default_rng(0)
+    heights = (np.cumsum(rng.normal(0, 0.002, (160, 40)), axis=0) + 0.05).astype(np.float32)
+    exact = HeightMap(heights, 0.05, (-1.0, -1.0))
+    merged = replace(exact, merge_tolerance=0.005)
+    exact_raster, exact_boxes = _raster(exact)
+    raster, boxes = _raster(merged)
+    assert np.array_equal(exact_raster, heights)
+    assert np.abs(raster - heights).max() <= 0.005 + 1e-6
+    assert boxes < exact_boxes / 4
+    assert merged.key() != exact.key()  # the simulator builds the merged geometry anew
+
+
 def test_observation_grid_is_fixed_size_and_keeps_thin_tall_blocks() -> None:
     heights = np.zeros((320, 80), dtype=np.float32)
     heights[100, 40] = 0.15  # one 5 cm cell
