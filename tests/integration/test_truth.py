@@ -238,7 +238,8 @@ def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_trut
             "snapshot_000040.pt",
         ]
     assert (tmp_path / "curves" / "quality_curves.png").stat().st_size > 10_000
-    assert (tmp_path / "curves" / "curve.json").is_file()
+    written = json.loads((tmp_path / "curves" / "curve.json").read_text())
+    assert written["complete"] and written["curve"] == figures["curve"]
     # The snapshot at 20 episodes differs from the one at 40: they are the network then.
     from designrl.rl.checkpoint import load_checkpoint
 

@@ -218,30 +218,53 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
                     )
                 if floor_by_class is None and NOISE_FLOOR in next(iter(report.classes.values())):
                     floor_by_class = _class_means(report, NOISE_FLOOR)
-    table = _table(points)
+            _write(
+                folder,
+                _figures(config, points, floor_by_class, runs, calibrations, complete=False),
+            )
+    figures = _figures(config, points, floor_by_class, runs, calibrations, complete=True)
+    plot = folder / "quality_curves.png"
+    plot_quality_curves(figures["curve"], figures["noise_floor"], plot)
+    _log(config, figures["curve"], figures["noise_floor"], plot)
+    figures["plot"] = str(plot)
+    _write(folder, figures)
+    return figures
+
+
+def _figures(
+    config: AppConfig,
+    points: dict[str, dict[int, list[dict[str, dict[str, float]]]]],
+    floor_by_class: dict[str, dict[str, float]] | None,
+    runs: list[dict[str, Any]],
+    calibrations: dict[str, list[dict[str, Any]]],
+    complete: bool,
+) -> dict[str, Any]:
+    """The curve so far: every variant with at least one evaluated seed."""
+    done = {v: by_budget for v, by_budget in points.items() if all(by_budget.values())}
     floor = (
         {m: float(np.mean(list(floor_by_class[m].values()))) for m in MEASURES}
         if floor_by_class
         else None
     )
-    plot = folder / "quality_curves.png"
-    plot_quality_curves(table, floor, plot)
-    _log(config, table, floor, plot)
-    figures = {
-        "budgets": budgets,
-        "seeds": list(curve.seeds),
-        "variants": {v: list(curve.variants[v]) for v in curve.run},
-        "curve": table,
+    return {
+        # False while the bench runs: a stopped curve still shows the seeds it finished.
+        "complete": complete,
+        "budgets": sorted(set(config.curve.episodes)),
+        "seeds": list(config.curve.seeds),
+        "variants": {v: list(config.curve.variants[v]) for v in config.curve.run},
+        "curve": _table(done),
         "noise_floor": floor,
         "noise_floor_by_class": floor_by_class,
         "runs": runs,
         # Per variant, per seed: the final network's calibration on the held-out courses.
         "calibration": calibrations,
-        "plot": str(plot),
+        "plot": None,
     }
+
+
+def _write(folder: Path, figures: dict[str, Any]) -> None:
     with atomic_write(folder / "curve.json") as temporary:
         temporary.write_text(json.dumps(figures, indent=2) + "\n")
-    return figures
 
 
 def _read_record(checkpoint: Path) -> dict[str, Any]:
