@@ -968,7 +968,7 @@ def cross_field_problems(config: AppConfig) -> list[str]:
             problems.append(
                 f"{name}.cloud.crop={crop}: expected [x0, x1, y0, y1] with x0 < x1 and y0 < y1"
             )
-        if terrain.cloud.align is CloudAlign.up and not any(terrain.cloud.up):
+        if terrain.cloud.align is CloudAlign.up and math.hypot(*terrain.cloud.up) < 1e-9:
             problems.append(f"{name}.cloud.up={terrain.cloud.up}: the up vector must not be 0")
     if config.route is not None and not config.terrain.file:
         problems.append(f"route={config.route!r}: needs terrain.file, the map the route crosses")

@@ -27,6 +27,8 @@ GEOTIFF_SUFFIXES: Final = (".tif", ".tiff")
 GDAL_NODATA_TAG: Final = 42113
 METRE: Final = 9001  # EPSG unit code of the metre (GeoTIFF linear and vertical units)
 GEOGRAPHIC: Final = 2  # GTModelTypeGeoKey of a latitude/longitude model
+# Pixel sizes read from a file, as terrain.file_cell_size allows them from the config.
+PIXEL_RANGE_M: Final = (0.001, 10.0)
 
 
 @dataclass(frozen=True)
@@ -89,7 +91,13 @@ def read_geotiff(handle: BinaryIO, path: Path, max_cells: int) -> ElevationModel
             f"terrain file {path}: not a readable GeoTIFF ({type(error).__name__}: "
             f"{first_line(error)})"
         ) from None
-    cell_size = _metric_pixel_size(keys, path)
+    try:
+        cell_size = _metric_pixel_size(keys, path)
+    except (TypeError, ValueError, IndexError) as error:  # keys of the wrong kind or length
+        raise UsageError(
+            f"terrain file {path}: unreadable GeoTIFF keys ({type(error).__name__}: "
+            f"{first_line(error)})"
+        ) from None
     holes = ~np.isfinite(grid)
     if nodata_tag is not None:
         try:
@@ -119,10 +127,17 @@ def _metric_pixel_size(keys: dict[str, Any], path: Path) -> float | None:
                 )
     scale = keys.get("ModelPixelScale")
     if scale is None:
+        if keys.get("ModelTransformation") is not None:
+            raise UsageError(
+                f"terrain file {path}: georeferenced by a transformation matrix; only a pixel "
+                "scale (ModelPixelScale) is read"
+            )
         return None
     sx, sy = float(scale[0]), float(scale[1])
-    if not (math.isfinite(sx) and sx > 0 and math.isclose(sx, sy, rel_tol=1e-6)):
+    low, high = PIXEL_RANGE_M
+    if not (low <= sx <= high and math.isclose(sx, sy, rel_tol=1e-6)):
         raise UsageError(
-            f"terrain file {path}: pixels of {sx:g} x {sy:g} m; only square pixels are read"
+            f"terrain file {path}: pixels of {sx:g} x {sy:g} m; square pixels of "
+            f"{low:g} to {high:g} m are read"
         )
     return sx

@@ -38,7 +38,8 @@ def read_laz_points(handle: BinaryIO, path: Path) -> np.ndarray:
         out = Path(folder) / "xyz.npy"
         try:
             child = subprocess.run(
-                [sys.executable, "-m", "designrl.sim.laz", str(fd), str(out)],
+                # -P: the child's path does not start with the working directory.
+                [sys.executable, "-P", "-m", "designrl.sim.laz", str(fd), str(out)],
                 pass_fds=(fd,),
                 capture_output=True,
                 text=True,
@@ -54,11 +55,18 @@ def read_laz_points(handle: BinaryIO, path: Path) -> np.ndarray:
             if said:
                 why = said[-1][len(ERROR_PREFIX) :]
             elif child.returncode < 0:
-                why = f"the decoder died of {signal.Signals(-child.returncode).name}"
+                why = f"the decoder died of {_signal_name(-child.returncode)}"
             else:
                 why = f"the decoder failed (exit code {child.returncode})"
             raise UsageError(f"terrain file {path}: not a readable LAZ point cloud ({why})")
         return np.asarray(np.load(out, allow_pickle=False), dtype=np.float64)
+
+
+def _signal_name(number: int) -> str:
+    try:
+        return signal.Signals(number).name
+    except ValueError:  # a real-time signal has no name
+        return f"signal {number}"
 
 
 def _decode(fd: int, out: Path) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import struct
 import warnings
 from dataclasses import dataclass
@@ -94,14 +95,16 @@ def _read_points(handle: BinaryIO, path: Path) -> np.ndarray:
     if suffix == ".ply":
         from plyfile import PlyData
 
+        _check_ply_header(handle, path)
         try:
             data = PlyData.read(handle)
             vertex = data["vertex"]
             names = {p.name for p in vertex.properties}
-            columns = {c: vertex[c] for c in "xyz" if c in names}
+            return _xyz({c: vertex[c] for c in "xyz" if c in names}, path, "PLY")
+        except UsageError:
+            raise
         except Exception as error:  # plyfile on a hostile file: named by type
             raise _refuse(path, "PLY", error) from None
-        return _xyz(columns, path, "PLY")
     if suffix == ".pcd":
         from pypcd4.pypcd4 import PointCloud
 
@@ -144,6 +147,22 @@ def _read_points(handle: BinaryIO, path: Path) -> np.ndarray:
 
 def _file_size(handle: BinaryIO) -> int:
     return os.fstat(handle.fileno()).st_size
+
+
+def _check_ply_header(handle: BinaryIO, path: Path) -> None:
+    """Refuse a PLY header whose element counts the file cannot hold (every row takes at
+    least a byte), before plyfile allocates a row for each (a claim of 10^9 vertices in a
+    150-byte file); the handle is left at the start."""
+    header = handle.read(MAX_PCD_HEADER)
+    handle.seek(0)
+    size = _file_size(handle)
+    for match in re.finditer(rb"^element\s+(\S+)\s+(\d+)", header, flags=re.MULTILINE):
+        name, count = match.group(1).decode("ascii", "replace"), int(match.group(2))
+        if count > size or (name == "vertex" and count > MAX_POINTS):
+            raise UsageError(
+                f"terrain file {path}: the PLY header claims {count:,} {name} rows, more than "
+                f"the {size:,}-byte file holds (or over {MAX_POINTS:,} points)"
+            )
 
 
 def _check_las_header(handle: BinaryIO, path: Path) -> None:
@@ -217,6 +236,15 @@ def _check_pcd_header(handle: BinaryIO, path: Path) -> None:
         raise UsageError(
             f"terrain file {path}: the header claims {points[0]:,} points, more than the file holds"
         )
+    if data == "binary_compressed":
+        # pypcd4 decompresses to the size the file states: it must be what POINTS says.
+        stated = header[end : end + 8]
+        compressed, uncompressed = struct.unpack("<II", stated) if len(stated) == 8 else (-1, -1)
+        if uncompressed != points[0] * row or not 0 <= compressed <= _file_size(handle) - end - 8:
+            raise UsageError(
+                f"terrain file {path}: the compressed PCD states {uncompressed:,} bytes of "
+                f"points where POINTS {points[0]:,} makes {points[0] * row:,}"
+            )
 
 
 def _rotation_onto_z(up: np.ndarray) -> np.ndarray:
@@ -284,7 +312,10 @@ def _check_extent(
 ) -> tuple[np.ndarray, tuple[int, int]]:
     """The cloud's lowest x, y and its grid size; refused over ``max_cells``."""
     low = points[:, :2].min(axis=0)
-    span = points[:, :2].max(axis=0) - low
+    with np.errstate(over="ignore", invalid="ignore"):  # told below, in one line
+        span = points[:, :2].max(axis=0) - low
+    if not np.all(np.isfinite(span)):
+        raise UsageError(f"terrain file {path}: coordinates too large to grid")
     # A sliver under SLIVER of a cell past the last whole cell (the far edge of a scan, or
     # coordinates quantised by the file format) is folded into it, not given a row of its own.
     nx, ny = (max(1, math.ceil(s / cell_size - SLIVER)) for s in span)
@@ -311,7 +342,8 @@ def grid_points(
     if not np.all(np.isfinite(points)):
         bad = int((~np.isfinite(points)).any(axis=1).sum())
         raise UsageError(f"terrain file {path}: {bad} points with non-finite coordinates")
-    _check_extent(points, cell_size, path, max_cells)  # before levelling: no work for it
+    if config.crop is None:  # before levelling: no work for a cloud that cannot fit
+        _check_extent(points, cell_size, path, max_cells)
     points, tilt = level(points, config, path)
     if config.crop is not None:
         x0, x1, y0, y1 = config.crop

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import reprlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -33,7 +34,7 @@ import yaml
 from designrl.config.schema import TerrainConfig
 from designrl.errors import UsageError, first_line
 from designrl.runtime.files import open_regular_file
-from designrl.sim.terrain import FileMap, HeightMap, course_from
+from designrl.sim.terrain import MAX_FILE_CELLS, FileMap, HeightMap, course_from
 
 ROUTE_SUFFIXES: Final = (".yaml", ".yml", ".geojson", ".json")
 MAX_ROUTE_BYTES: Final = 1 << 20
@@ -71,20 +72,35 @@ def _refuse(path: Path, why: str) -> UsageError:
     return UsageError(f"route {path}: {why}")
 
 
+_SHOWN = reprlib.Repr()
+_SHOWN.maxstring = _SHOWN.maxother = 40
+_SHOWN.maxlist = _SHOWN.maxdict = 4
+_SHOWN.maxlevel = 2
+
+
+def _shown(value: Any) -> str:
+    """A value from the file, short: a YAML alias tree must not become a huge message."""
+    return _SHOWN.repr(value)
+
+
 def _point(value: Any, path: Path, what: str) -> list[float]:
-    if (
-        not isinstance(value, list | tuple)
-        or len(value) not in (2, 3)
-        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-        or not all(math.isfinite(v) for v in value)
-    ):
-        raise _refuse(path, f"{what} {value!r} is not a point [x, y] of finite metres")
+    try:
+        ok = (
+            isinstance(value, list | tuple)
+            and len(value) in (2, 3)
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            and all(math.isfinite(float(v)) for v in value)
+        )
+    except OverflowError:  # an integer of hundreds of digits
+        ok = False
+    if not ok:
+        raise _refuse(path, f"{what} {_shown(value)} is not a point [x, y] of finite metres")
     return [float(value[0]), float(value[1])]
 
 
 def _number(value: Any, path: Path, key: str, low: float, high: float) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not low <= value <= high:
-        raise _refuse(path, f"{key}={value!r}: expected a number in [{low:g}, {high:g}]")
+        raise _refuse(path, f"{key}={_shown(value)}: expected a number in [{low:g}, {high:g}]")
     return float(value)
 
 
@@ -109,7 +125,9 @@ def _from_geojson(data: Any, path: Path) -> dict[str, Any]:
         return {"waypoints": geometry.get("coordinates")}
     if kind == "Point" and isinstance(properties, dict):
         return {"start": geometry.get("coordinates"), **properties}
-    raise _refuse(path, f"GeoJSON {kind!r}: expected a LineString, or a Point with heading_deg")
+    raise _refuse(
+        path, f"GeoJSON {_shown(kind)}: expected a LineString, or a Point with heading_deg"
+    )
 
 
 def _geometry(data: Any) -> dict[str, Any]:
@@ -185,6 +203,11 @@ def route_segments(file_map: FileMap, route: Route, config: TerrainConfig) -> li
     total = float(cumulative[-1])
     nu = max(2, round(config.length / cell))
     nv = max(2, round(config.width / cell))
+    if nu * nv > MAX_FILE_CELLS:
+        raise UsageError(
+            f"terrain.length={config.length:g} x terrain.width={config.width:g} m at the map's "
+            f"{cell:g} m cells is {nu * nv:,} cells a course, over the limit of {MAX_FILE_CELLS:,}"
+        )
     u = config.x_start + (np.arange(nu) + 0.5) * cell
     v = -nv * cell / 2 + (np.arange(nv) + 0.5) * cell
     nx, ny = file_map.heights.shape

@@ -446,7 +446,7 @@ def _fill_holes(
 ) -> np.ndarray:
     """Each hole takes the height of the nearest known cell; refused over ``allowed``."""
     fraction = float(holes.mean())
-    if fraction > allowed:
+    if fraction > allowed or holes.all():
         raise UsageError(
             f"terrain file {path}: {100 * fraction:.0f} % of the cells have no height "
             f"(allowed: terrain.file_max_holes={allowed}); use larger cells or a crop"

@@ -70,6 +70,14 @@ def test_a_route_is_waypoints_a_start_and_heading_or_geojson(tmp_path: Path) -> 
         ("r.yaml", "!!python/object/apply:os.system ['touch PWNED']", "not readable"),
         ("r.geojson", '{"type": "Polygon", "coordinates": []}', "GeoJSON 'Polygon': expected"),
         ("r.geojson", "{", "not readable (JSONDecodeError"),
+        ("r.yaml", "waypoints: [[0, 0], [1" + "0" * 400 + ", 0]]", "is not a point [x, y]"),
+        (
+            "r.yaml",  # an alias tree: its repr would be megabytes; the message stays short
+            "a: &a [x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a]\n"
+            "c: &c [*b, *b, *b, *b, *b, *b, *b, *b]\nd: &d [*c, *c, *c, *c, *c, *c, *c, *c]\n"
+            "start: [0, 0]\nheading_deg: *d",
+            "heading_deg=[[[...]",
+        ),
     ],
 )
 def test_a_bad_route_file_is_refused_in_one_line(
@@ -78,6 +86,7 @@ def test_a_bad_route_file_is_refused_in_one_line(
     with pytest.raises(UsageError) as refused:
         load_route(_write(tmp_path, name, text), 15)
     assert expected in str(refused.value) and "\n" not in str(refused.value)
+    assert len(str(refused.value)) < 400
     assert not (tmp_path / "PWNED").exists()
 
 

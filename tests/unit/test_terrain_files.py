@@ -201,3 +201,38 @@ def test_a_laz_whose_decoder_aborts_is_refused_and_this_process_lives() -> None:
         path.write_bytes(hostile)
         with pytest.raises(UsageError, match=r"not a readable LAZ point cloud \(the decoder died"):
             _load(TerrainConfig(), path)
+
+
+def test_more_claims_and_extremes_are_refused_in_one_line(tmp_path: Path) -> None:
+    """From a review: a PLY header's vertex count, a map of nothing but no-data even when
+    every hole is allowed, coordinates whose span overflows, a GeoTIFF pixel of 1 nm."""
+    ply = b"ply\nformat ascii 1.0\nelement vertex 10000000\nproperty float x\n"
+    ply += b"property float y\nproperty float z\nend_header\n0 0 0\n"
+    (tmp_path / "claim.ply").write_bytes(ply)
+    with pytest.raises(UsageError, match=r"claims 10,000,000 vertex rows, more than the"):
+        _load(TerrainConfig(), tmp_path / "claim.ply")
+    empty = write_geotiff(np.full((40, 200), -9999.0), tmp_path / "none.tif", nodata=-9999)
+    with pytest.raises(UsageError, match=r"100 % of the cells have no height"):
+        _load(dataclasses.replace(TerrainConfig(), file_max_holes=1.0), empty)
+    points = np.random.default_rng(0).random((500, 3))
+    points[0, 0], points[1, 0] = 1.7e308, -1.7e308
+    with pytest.raises(UsageError, match=r"coordinates too large to grid"):
+        _load(TerrainConfig(), write_ply(points, tmp_path / "far.ply"), align=CloudAlign.none)
+    tiny = write_geotiff(np.zeros((40, 200)), tmp_path / "tiny.tif", pixel=1e-9)
+    with pytest.raises(UsageError, match=r"square pixels of 0.001 to 10 m are read"):
+        _load(TerrainConfig(), tiny)
+
+
+def test_a_crop_works_on_a_scan_with_a_far_outlier(
+    known: tuple[TerrainConfig, HeightMap], tmp_path: Path
+) -> None:
+    """A stray return 50 km away would make the whole scan too big to grid; cropped, the
+    scan is what is gridded."""
+    config, height_map = known
+    points = scan_of(height_map, seed=1)
+    points = np.vstack([points, [[50_000.0, 0.0, 1.3]]])
+    path = write_ply(points, tmp_path / "stray.ply")
+    with pytest.raises(UsageError, match=r"use larger cells or terrain.cloud.crop"):
+        _load(config, path, align=CloudAlign.none)
+    found, _ = _load(config, path, align=CloudAlign.none, crop=[-5.0, 20.0, -5.0, 5.0])
+    assert found.shape[0] >= 300
