@@ -357,6 +357,7 @@ def read_file_map(config: TerrainConfig, max_cells: int = MAX_FILE_CELLS) -> Fil
             gridded = grid_points(read_points(handle, path), cell, config.cloud, path, max_cells)
             notes.append(gridded.describe(cell))
             heights = gridded.heights
+            _check_shape(heights, path)
             holes = np.isnan(heights)
         elif suffix in GEOTIFF_SUFFIXES:
             model = read_geotiff(handle, path, max_cells)
@@ -373,7 +374,6 @@ def read_file_map(config: TerrainConfig, max_cells: int = MAX_FILE_CELLS) -> Fil
             grid = _read_grid(handle, path, size, max_cells)
             _check_shape(grid, path)
             heights = np.flipud(grid).T
-    _check_shape(heights, path)
     if heights.size > max_cells:
         raise UsageError(
             f"terrain file {path}: {heights.size} cells is over the limit of {max_cells}"
