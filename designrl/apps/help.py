@@ -99,11 +99,12 @@ COMMANDS: dict[str, CommandSpec] = {
     ),
     "bench": CommandSpec(
         "bench",
-        "A benchmark, printed as JSON: sim, pipeline, learning, select, soak, explore.",
+        "A benchmark, printed as JSON: sim, pipeline, learning, select, soak, explore, replay, "
+        "truth, curve, real.",
         ("seed", "trials", "samples", "checkpoint"),
         ("ray", "train", "dqn", "soak", "explore", *SIMULATOR_SECTIONS),
         ("designrl bench sim", "designrl bench soak soak.minutes=2"),
-        "<sim|pipeline|learning|select|soak|explore> [key=value ...]",
+        "<sim|pipeline|learning|select|soak|explore|replay|truth|curve|real> [key=value ...]",
     ),
     "urdf": CommandSpec(
         "urdf",
@@ -127,13 +128,17 @@ COMMANDS: dict[str, CommandSpec] = {
 }
 
 BENCHMARK_HELP: dict[str, str] = {
-    "sim": "seconds per 150-step trial and the simulator's overhead over bare PyBullet",
+    "sim": "seconds per 150-step trial and the simulator's overhead over bare PyBullet; "
+    "with terrain.file, a dense map's collision representations against the exact boxes",
     "pipeline": "training against the simulator's limit, scaling, utilization, start-up, capacity",
     "learning": "train on 4 fixed courses, compare terminal Q-values with exhaustive simulation",
     "select": "selection latency against exhaustive simulation of the same terrain",
     "soak": "train while a random actor is SIGKILLed every minute; episodes lost, memory",
     "explore": "slider release to ranking on screen in headless Chromium, live-view frame rate",
     "replay": "sample and priority-update latency and memory at 10^6 transitions, vs TorchRL's",
+    "truth": "the simulator against itself per trial count: how many trials a ground truth needs",
+    "curve": "selection quality against training episodes per variant and seed, one plot",
+    "real": "the selector on real elevation patches beside generated courses, with noise floors",
 }
 
 

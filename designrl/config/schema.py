@@ -727,6 +727,9 @@ class EvaluationConfig:
         hand_rule_height: the hand rule picks wheels below this tallest block (m), legs above.
         output_dir: where the markdown, CSV, JSON and plots go (one folder per evaluation).
         gifs: render a GIF of the selected design on each Table 1 course.
+        real_reliefs: ``designrl bench real``: the real elevation patches are scaled to each
+            of these reliefs (m, between the 1st and 99th height percentile).
+        real_patches: ``designrl bench real``: how many of the patches to use.
     """
 
     classes: list[str] = field(default_factory=lambda: ["low", "mid", "high"])
@@ -740,6 +743,8 @@ class EvaluationConfig:
     hand_rule_height: float = bounded(0.06, ge=0, le=2)
     output_dir: str = "evaluation"
     gifs: bool = True
+    real_reliefs: list[float] = bounded_list(lambda: [0.15, 0.5], ge=0.01, le=2)
+    real_patches: int = bounded(6, ge=1, le=6)
 
     def store_path(self) -> Path:
         """Where the simulation cache lives."""

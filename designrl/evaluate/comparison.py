@@ -257,6 +257,20 @@ class EvaluationReport:
 
 
 @dataclass(frozen=True)
+class EvaluationCourse:
+    """A course every design is simulated on: its class, its index within the class (0: the
+    class's Table 1 course, left out of the held-out measures), the terrain it was made
+    from (its seed seeds the trials) and its map; ``ship_map`` sends the map to the actors
+    (a course they cannot generate from ``terrain``, such as a measured patch)."""
+
+    terrain_class: str
+    index: int
+    terrain: TerrainConfig
+    height_map: HeightMap
+    ship_map: bool = False
+
+
+@dataclass(frozen=True)
 class CourseResult:
     """Everything measured on one test course."""
 
@@ -392,37 +406,45 @@ class Evaluation:
         sampled = tuple(EstimatedDesign(str(r.design), r.estimate, r.count) for r in ranked)
         return estimates, stds, sampled, invalid
 
-    def _jobs(
-        self, terrain: TerrainConfig, height_map: HeightMap, seed_set: int
-    ) -> list[SimulationJob]:
-        seed = truth_seed(self.seed, terrain.seed, seed_set)
-        return [SimulationJob(terrain, height_map, d, seed) for d in self.valid]
+    def _jobs(self, course: EvaluationCourse, seed_set: int) -> list[SimulationJob]:
+        seed = truth_seed(self.seed, course.terrain.seed, seed_set)
+        return [
+            SimulationJob(course.terrain, course.height_map, d, seed, ship_map=course.ship_map)
+            for d in self.valid
+        ]
+
+    def test_courses(self) -> list[EvaluationCourse]:
+        """The generated test courses: ``terrains_per_class`` held out per class, after
+        each class's Table 1 course (index 0)."""
+        courses = []
+        for terrain_class in self.settings.classes:
+            for index in range(self.settings.terrains_per_class + 1):
+                terrain = self.course(terrain_class, test_seed(self.seed, terrain_class, index))
+                courses.append(
+                    EvaluationCourse(terrain_class, index, terrain, generate_height_map(terrain))
+                )
+        return courses
 
     def run(
         self,
         progress: Callable[[int], None] | None = None,
         on_total: Callable[[int], None] | None = None,
+        courses: Sequence[EvaluationCourse] | None = None,
     ) -> EvaluationReport:
-        """Simulate every valid design on every test and training course (from the store
-        where it holds them), then measure the selector and the baselines against the
-        simulations."""
+        """Simulate every valid design on every test course (``test_courses`` unless given)
+        and training course (from the store where it holds them), then measure the
+        selector and the baselines against the simulations."""
         cfg = self.settings
-        courses: list[tuple[str, int, TerrainConfig, HeightMap]] = []
-        for terrain_class in cfg.classes:
-            for index in range(cfg.terrains_per_class + 1):  # index 0 is the Table 1 course
-                terrain = self.course(terrain_class, test_seed(self.seed, terrain_class, index))
-                courses.append((terrain_class, index, terrain, generate_height_map(terrain)))
+        courses = list(courses) if courses is not None else self.test_courses()
         training = []
         for i in range(cfg.train_terrains):
             terrain = replace(self.training_terrain, seed=course_seed(self.seed, i))
-            training.append((terrain, generate_height_map(terrain)))
-        truth = [job for _, _, t, m in courses for job in self._jobs(t, m, 0)]
+            training.append(EvaluationCourse("training", i, terrain, generate_height_map(terrain)))
+        truth = [job for course in courses for job in self._jobs(course, 0)]
         replica = (
-            [job for _, _, t, m in courses for job in self._jobs(t, m, 1)]
-            if cfg.noise_floor
-            else []
+            [job for course in courses for job in self._jobs(course, 1)] if cfg.noise_floor else []
         )
-        train_jobs = [job for t, m in training for job in self._jobs(t, m, 0)]
+        train_jobs = [job for course in training for job in self._jobs(course, 0)]
         jobs = truth + replica + train_jobs
         if on_total:
             on_total(len(jobs))
@@ -443,8 +465,8 @@ class Evaluation:
         )
         n = len(self.valid)
         results = []
-        for c, (terrain_class, index, terrain, height_map) in enumerate(courses):
-            estimates, stds, sampled, invalid = self._select(height_map, terrain)
+        for c, course in enumerate(courses):
+            estimates, stds, sampled, invalid = self._select(course.height_map, course.terrain)
             sims = dict(zip(self.valid, simulated[c * n : (c + 1) * n], strict=True))
             twin = None
             if replica:
@@ -452,10 +474,10 @@ class Evaluation:
                 twin = dict(zip(self.valid, simulated[at : at + n], strict=True))
             results.append(
                 CourseResult(
-                    terrain_class,
-                    index,
-                    terrain.seed,
-                    height_map.max_height,
+                    course.terrain_class,
+                    course.index,
+                    course.terrain.seed,
+                    course.height_map.max_height,
                     estimates,
                     sampled,
                     invalid,

@@ -40,7 +40,7 @@ def draw_height_map(figure: Any, axis: Any, height_map: HeightMap, title: str) -
         origin="lower",
         extent=(x0, x1, y0, y1),
         cmap="terrain",
-        vmin=0.0,
+        vmin=min(0.0, float(height_map.heights.min())),  # a measured map dips below the start
         vmax=max(0.15, height_map.max_height),
     )
     axis.plot([0], [0], marker="o", color="red")
@@ -58,6 +58,15 @@ def save_figure(figure: Any, path: Path, dpi: int = 110) -> None:
             figure.savefig(temporary, dpi=dpi)
     finally:
         plt.close(figure)
+
+
+def save_patch_plot(maps: Sequence[tuple[str, HeightMap]], path: Path) -> None:
+    """Height maps one above the other, each with its title (the real-terrain patches)."""
+    plt = _pyplot()
+    figure, axes = plt.subplots(len(maps), 1, figsize=(9, 2.3 * len(maps)), squeeze=False)
+    for axis, (title, height_map) in zip(axes[:, 0], maps, strict=True):
+        draw_height_map(figure, axis, height_map, title)
+    save_figure(figure, path)
 
 
 def save_ranking_plot(

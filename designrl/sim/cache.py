@@ -33,7 +33,7 @@ from designrl.errors import UsageError, first_line
 from designrl.sim.factory import SimulatorSections, SimulatorSettings
 from designrl.sim.simulator import SimulationResult, TrialResult
 
-SIMULATION_REVISION = 1
+SIMULATION_REVISION = 2
 BUSY_TIMEOUT_MS = 60_000
 
 _SCHEMA = """

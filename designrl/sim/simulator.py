@@ -29,7 +29,7 @@ from designrl.config.validation import field_problems
 from designrl.sim.control import BodyState, Controller, JointCommands
 from designrl.sim.design import Design, DesignSpace
 from designrl.sim.robot import RobotDescription, describe_robot
-from designrl.sim.terrain import HeightMap, height_map_to_boxes
+from designrl.sim.terrain import Box, HeightMap, height_map_to_boxes
 
 FAIL_NON_FINITE = "non_finite"
 FAIL_FLIPPED = "flipped"
@@ -40,8 +40,29 @@ FALL_DEPTH = 0.5
 SPAWN_CLEARANCE = 0.03
 # on_step(body, step, distance travelled so far)
 StepCallback = Callable[[int, int, float], None]
-# Children per compound terrain body: PyBullet silently drops shapes past 16 in one array.
-BOXES_PER_BODY = 16
+
+
+def boxes_urdf(boxes: list[Box]) -> str:
+    """A URDF of one massless link whose collision geometry is the given boxes.
+
+    One element per line: PyBullet's XML parser fails on a long single-line file. Numbers
+    are written with ``repr`` so they read back as the same doubles.
+    """
+    lines = [
+        '<robot name="terrain">',
+        '<link name="terrain">',
+        '<inertial><mass value="0"/>'
+        '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>',
+    ]
+    for b in boxes:
+        centre = f"{float(b.x)!r} {float(b.y)!r} {float((b.z0 + b.z1) / 2)!r}"
+        size = f"{float(b.size_x)!r} {float(b.size_y)!r} {float(b.z1 - b.z0)!r}"
+        lines.append(
+            f'<collision><origin xyz="{centre}"/><geometry><box size="{size}"/></geometry>'
+            "</collision>"
+        )
+    lines += ["</link>", "</robot>", ""]
+    return "\n".join(lines)
 
 
 def check_sim_config(sim: SimConfig) -> None:
@@ -202,17 +223,22 @@ class Simulator:
         return body
 
     def _build_boxes(self, height_map: HeightMap) -> None:
-        # One static body holding every block as a child of a compound shape: hundreds of
-        # separate static bodies would each cost a multibody update per physics step.
+        # Every block is a child of one compound shape on one static body. A URDF link takes
+        # any number of collision boxes, where createCollisionShapeArray silently drops all
+        # past 16 in one array; each extra static body costs a multibody update per physics
+        # step, which made a dense measured map (a box per cell, 1400 bodies) 5x slower.
         boxes, _ = height_map_to_boxes(height_map)
-        for start in range(0, len(boxes), BOXES_PER_BODY):
-            chunk = boxes[start : start + BOXES_PER_BODY]
-            shape = self.client.createCollisionShapeArray(
-                [pybullet.GEOM_BOX] * len(chunk),
-                halfExtents=[(b.size_x / 2, b.size_y / 2, (b.z1 - b.z0) / 2) for b in chunk],
-                collisionFramePositions=[(b.x, b.y, (b.z0 + b.z1) / 2) for b in chunk],
-            )
-            self._terrain_bodies.append(self.client.createMultiBody(0, shape, -1, (0, 0, 0)))
+        if not boxes:
+            return
+        path = self._cache / "terrain.urdf"
+        path.write_text(boxes_urdf(boxes))
+        # PyBullet caches a file's content by its name: the next terrain, written to the
+        # same path, would load as this one. (The robots' URDFs keep the cache.)
+        self.client.setPhysicsEngineParameter(enableFileCaching=0)
+        try:
+            self._terrain_bodies.append(self.client.loadURDF(str(path), useFixedBase=True))
+        finally:
+            self.client.setPhysicsEngineParameter(enableFileCaching=1)
 
     def _build_heightfield(self, height_map: HeightMap) -> None:
         heights = height_map.heights

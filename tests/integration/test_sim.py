@@ -173,3 +173,31 @@ def test_bad_failure_policies_are_refused() -> None:
 def test_bad_trial_counts_are_refused(short_simulator: Simulator) -> None:
     with pytest.raises(ValueError, match="trials=0"):
         short_simulator.simulate(short_simulator.space.parse("lll"), _flat(), 0, 0)
+
+
+def test_a_dense_map_is_one_terrain_body_whose_surface_is_every_cell(
+    short_simulator: Simulator,
+) -> None:
+    # A measured map has a box per cell: far past the 16 shapes one PyBullet shape array
+    # holds. All of them sit on one body, and rays find every cell's own height.
+    rng = np.random.default_rng(3)
+    heights = rng.uniform(0.0, 0.04, size=(120, 40)).astype(np.float32)
+    dense = HeightMap(heights, 0.05, (-1.0, -1.0))
+    short_simulator.set_terrain(dense)
+    _floor, *terrain = short_simulator.terrain_bodies
+    assert len(terrain) == 1
+    assert short_simulator.client.getNumJoints(terrain[0]) == 0
+    ii, jj = np.meshgrid(np.arange(120), np.arange(40), indexing="ij")
+    xs = -1.0 + (ii.ravel() + 0.5) * 0.05
+    ys = -1.0 + (jj.ravel() + 0.5) * 0.05
+    hits = short_simulator.client.rayTestBatch(
+        [(x, y, 1.0) for x, y in zip(xs, ys, strict=True)],
+        [(x, y, -1.0) for x, y in zip(xs, ys, strict=True)],
+    )
+    found = np.array([h[3][2] for h in hits])
+    assert all(h[0] == terrain[0] for h in hits)
+    assert np.max(np.abs(found - heights.ravel())) < 1e-4
+    # A second map written to the same file is built as itself, not as the first.
+    short_simulator.set_terrain(HeightMap(heights[::-1].copy(), 0.05, (-1.0, -1.0)))
+    again = short_simulator.client.rayTestBatch([(xs[0], ys[0], 1.0)], [(xs[0], ys[0], -1.0)])
+    assert abs(again[0][3][2] - heights[-1, 0]) < 1e-4

@@ -394,6 +394,44 @@ def test_an_uploaded_scan_is_gridded_and_says_how(app: Explorer, tmp_path: Path)
     assert view["designs"]
 
 
+def test_a_route_over_an_uploaded_site_is_cut_into_segments_and_ranked(app: Explorer) -> None:
+    """A 30 x 8 m site at 10 cm cells, flat in its west half and with a 12 cm wall across
+    its east half; a 27 m route across it: two course windows, the second over the wall."""
+    site = np.zeros((80, 300), np.float32)  # rows are y (top row = north), columns x
+    site[:, 200:204] = 0.12
+    code, view = _upload(app, "site.npy", _npy(site), cell_size="0.1")
+    assert code == 200, view
+    route = b"waypoints: [[1.0, 4.0], [15.0, 4.0], [28.0, 5.0]]\n"
+    code, answer = call(app, "api/route?name=route.yaml", raw=route)
+    assert code == 200, answer
+    assert answer["route"] == "route.yaml" and answer["map_file"] == "site.npy"
+    assert answer["rule"] == "min" and answer["length_m"] == pytest.approx(27.04, abs=0.01)
+    first, second = answer["segments"]
+    # Each window runs along the chord of its 15 m of route: nearly east for the first.
+    assert first["start_m"] == [1.0, 4.0] and 0 <= first["heading_deg"] < 1
+    assert second["heading_deg"] > 0 and second["length_m"] == pytest.approx(15.0)
+    designs = answer["designs"]
+    assert {d["design"] for d in designs} == {d["design"] for d in app_designs(app)}
+    worst = [d["worst"] for d in designs]
+    assert worst == sorted(worst, reverse=True)
+    assert all(d["worst"] == min(d["per_segment"]) and len(d["per_segment"]) == 2 for d in designs)
+    picture = Image.open(io.BytesIO(base64.b64decode(answer["image"].split(",", 1)[1])))
+    assert picture.width > 600 and picture.height > 400
+    # A bad route is refused in one line under its own name; the app goes on.
+    code, refused = call(app, "api/route?name=route.kml", raw=route)
+    assert code == 400 and "unknown format '.kml'" in refused["error"]
+    code, refused = call(app, "api/route?name=bad.yaml", raw=b"waypoints: [[1, 2]]\n")
+    assert code == 400 and "'bad.yaml'" in refused["error"], refused
+    assert "waypoints" in refused["error"] and "\n" not in refused["error"]
+    code, refused = call(app, "api/route?name=far.yaml", raw=b"start: [500, 500]\nheading_deg: 0\n")
+    assert code == 400 and "beyond" in refused["error"], refused
+
+
+def app_designs(app: Explorer) -> list[dict[str, Any]]:
+    _, info = call(app, "api/info")
+    return list(info["designs"])
+
+
 @pytest.mark.parametrize(
     ("name", "data", "params", "status", "text"),
     [

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from designrl.apps.bench.browser import drag_slider, open_page, stats, wait_for_live
@@ -136,6 +137,23 @@ def test_moving_the_height_slider_changes_map_ranking_and_live_view(tmp_path: Pa
         page.locator("#upload").set_input_files(str(bad))
         page.wait_for_function("document.querySelector('#message').textContent !== ''")
         assert "'not-a-map.png': not a readable PNG" in page.locator("#message").inner_text()
+
+        # A site and a route over it: the route panel shows the map and the route's ranking.
+        site = tmp_path / "site.npy"
+        np.save(site, np.zeros((80, 300), np.float32))  # 30 x 8 m at the form's cell size
+        page.locator("#cell-size").fill("0.1")
+        page.locator("#upload").set_input_files(str(site))
+        page.wait_for_function("!document.querySelector('#route-upload').disabled")
+        route = tmp_path / "route.yaml"
+        route.write_text("waypoints: [[1, 4], [28, 4]]\n")
+        page.locator("#route-upload").set_input_files(str(route))
+        page.wait_for_function("!document.querySelector('#route-panel').hidden", timeout=30_000)
+        caption = page.locator("#route-caption").inner_text()
+        assert caption.startswith("route.yaml over site.npy: 27.0 m, 2 segments"), caption
+        rows = page.locator("#route-designs tbody tr")
+        assert rows.count() == 12  # every valid design of the default space
+        assert page.locator("#route-image").evaluate("img => img.naturalWidth") > 600
+        _screenshot(page, tmp_path, "explorer-route.png")
 
         # A few more releases for the latency report.
         for index in range(10):

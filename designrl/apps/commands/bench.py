@@ -10,6 +10,7 @@ from designrl.apps.bench.curve import bench_curve
 from designrl.apps.bench.explorer import bench_explore
 from designrl.apps.bench.learning import bench_learning
 from designrl.apps.bench.pipeline import bench_pipeline
+from designrl.apps.bench.real_terrain import bench_real
 from designrl.apps.bench.replay import bench_replay
 from designrl.apps.bench.selection import bench_select
 from designrl.apps.bench.simulator import bench_sim
@@ -29,6 +30,7 @@ BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
     "explore": bench_explore,
     "replay": bench_replay,
     "truth": bench_truth,
+    "real": bench_real,
 }
 
 

@@ -9,6 +9,9 @@ app keeps running):
   designs; a released slider (``release: true``) also starts the top design in the live view.
 - ``POST /api/upload?name=&cell_size=&height_scale=`` (the file as the body): the same for an
   uploaded height map.
+- ``POST /api/route?name=`` (a YAML or GeoJSON route file as the body): the last uploaded map
+  cut into course windows along the route, the network's best design on each segment and
+  for the whole route, and the map with the route drawn.
 - ``POST /api/simulate`` ``{design}``: drive another design on the current terrain.
 - ``POST /api/check``: simulate every valid design on the current terrain (3 trials each,
   as ``designrl rank``), results streamed as they come, to check the network's ranking.
@@ -267,6 +270,15 @@ def create_app(
         return _json(await run_in_threadpool(work))
 
     @_api
+    async def route(request: Request) -> Response:
+        _same_origin_only(request)
+        name = request.query_params.get("name", "")
+        if not name:
+            raise UsageError("name: missing (the route file's name, for its format)")
+        data = await _read_body(request, upload_limit)
+        return _json(await run_in_threadpool(session.route, name, data))
+
+    @_api
     async def simulate(request: Request) -> Response:
         _same_origin_only(request)
         number = arrival()
@@ -356,6 +368,7 @@ def create_app(
             Route("/api/info", info),
             Route("/api/select", select, methods=["POST"]),
             Route("/api/upload", upload, methods=["POST"]),
+            Route("/api/route", route, methods=["POST"]),
             Route("/api/simulate", simulate, methods=["POST"]),
             Route("/api/check", check, methods=["POST"]),
             Route("/api/stop", stop, methods=["POST"]),

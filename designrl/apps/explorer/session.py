@@ -35,6 +35,9 @@ from designrl.apps.explorer.views import (
     MountSketch,
     NetworkInfo,
     RankedDesign,
+    RouteAnswer,
+    RouteDesignView,
+    RouteSegmentView,
     SelectionTiming,
     SelectionView,
     Slider,
@@ -44,13 +47,23 @@ from designrl.apps.explorer.views import (
     UploadSettings,
     pair,
 )
-from designrl.config.schema import AppConfig
+from designrl.config.schema import AppConfig, TerrainConfig
 from designrl.errors import UsageError
+from designrl.evaluate.plots import save_route_plot
 from designrl.rl.uncertainty import terminal_estimates
+from designrl.select.route_ranking import ROUTE_RULE, rank_route
 from designrl.select.sampling import sampling_tree
 from designrl.select.selector import TrainedSelector, check_compatible, selector_from_checkpoint
 from designrl.sim.design import Design, DesignSpace
-from designrl.sim.terrain import FILE_SUFFIXES, HeightMap, generate_height_map, load_height_map
+from designrl.sim.route import ROUTE_SUFFIXES, load_route, route_segments
+from designrl.sim.terrain import (
+    FILE_SUFFIXES,
+    FileMap,
+    HeightMap,
+    course_from,
+    generate_height_map,
+    read_file_map,
+)
 from designrl.sim.terrain import observation_grid as make_observation_grid
 
 TERRAIN_CACHE = 64  # generated courses kept, so dragging back and forth costs nothing
@@ -60,6 +73,16 @@ TERRAIN_CACHE = 64  # generated courses kept, so dragging back and forth costs n
 MAX_UPLOAD_CELLS = 512 * 512
 CELL_SIZE_RANGE = (0.005, 5.0)
 HEIGHT_SCALE_MAX = 100.0
+
+
+@dataclass(frozen=True)
+class UploadedSite:
+    """The last uploaded map, whole, for a route over it: the name it came under, the map
+    and the terrain settings it was read with."""
+
+    name: str
+    file_map: FileMap
+    terrain: TerrainConfig
 
 
 @dataclass(frozen=True)
@@ -98,6 +121,7 @@ class ExplorerSession:
         self.current: Terrain | None = None
         self._lock = threading.Lock()  # requests arrive on a thread pool
         self._courses: OrderedDict[TerrainControls, HeightMap] = OrderedDict()
+        self._upload: UploadedSite | None = None
 
     # -- the network -----------------------------------------------------------------
     def load_checkpoint(self, source: str) -> NetworkInfo:
@@ -236,14 +260,15 @@ class ExplorerSession:
                 file_height_scale=height_scale,
             )
             started = time.perf_counter()
-            notes: list[str] = []
             try:
-                height_map = load_height_map(
-                    terrain_config, max_cells=MAX_UPLOAD_CELLS, report=notes.append
-                )
+                file_map = read_file_map(terrain_config, max_cells=MAX_UPLOAD_CELLS)
+                notes = list(file_map.notes)
+                height_map = course_from(file_map, file_map.heights, terrain_config, notes)
             except UsageError as error:
                 # The message names the temporary copy; the user knows the file by its name.
                 raise UsageError(str(error).replace(str(path), repr(name))) from None
+        with self._lock:
+            self._upload = UploadedSite(name, file_map, terrain_config)
         return Terrain(
             height_map,
             UploadedMap(
@@ -251,9 +276,76 @@ class ExplorerSession:
                 cells=height_map.shape,
                 cell_size_m=height_map.cell_size,
                 max_height_m=round(height_map.max_height, 4),
-                notes=" ".join(notes).replace(f"terrain file {path}: ", ""),
+                notes="; ".join(notes),
             ),
             (time.perf_counter() - started) * 1000,
+        )
+
+    def route(self, name: str, data: bytes) -> RouteAnswer:
+        """A route file sent by the page, over the last uploaded map: the map cut into
+        course windows along it (``designrl.sim.route``), the network's estimates on each,
+        and the designs ranked for the whole route by their worst segment."""
+        with self._lock:
+            site = self._upload
+        if site is None:
+            raise UsageError("no uploaded map yet: upload the site's map first, then its route")
+        suffix = Path(name).suffix.lower()
+        if suffix not in ROUTE_SUFFIXES:
+            raise UsageError(
+                f"route file {name!r}: unknown format {suffix or '(none)'!r} "
+                f"(allowed: {', '.join(ROUTE_SUFFIXES)})"
+            )
+        terrain = site.terrain
+        with tempfile.TemporaryDirectory(prefix="designrl-route-") as folder:
+            path = Path(folder) / f"route{suffix}"
+            path.write_bytes(data)
+            try:
+                route = load_route(str(path), terrain.length + terrain.x_start)
+                segments = route_segments(site.file_map, route, terrain)
+            except UsageError as error:
+                raise UsageError(str(error).replace(str(path), repr(name))) from None
+            route = replace(route, source=Path(name))
+            selector = self.selector
+            valid = [str(d) for d in self.space.valid_designs()]
+            per_segment = []
+            for segment in segments:
+                grid = make_observation_grid(segment.height_map, selector.observation)
+                both = terminal_estimates(selector.network, self.space, grid)
+                per_segment.append(
+                    {str(d): mean for d, (mean, _) in both.items() if str(d) in valid}
+                )
+            ranking = rank_route(per_segment)
+            picture = Path(folder) / "route.png"
+            save_route_plot(picture, site.file_map, route, segments, ranking, "estimate")
+            image = base64.b64encode(picture.read_bytes()).decode()
+        return RouteAnswer(
+            route=name,
+            map_file=site.name,
+            length_m=round(route.length_m, 3),
+            rule=ROUTE_RULE,
+            segments=tuple(
+                RouteSegmentView(
+                    segment.index,
+                    (round(segment.start[0], 3), round(segment.start[1], 3)),
+                    round(segment.heading_deg, 2),
+                    round(segment.length_m, 3),
+                    round(segment.off_map, 4),
+                    best,
+                    round(estimates[best], 3),
+                )
+                for segment, estimates in zip(segments, per_segment, strict=True)
+                for best in [max(estimates, key=lambda d: (estimates[d], d))]
+            ),
+            designs=tuple(
+                RouteDesignView(
+                    r.design,
+                    round(r.worst, 3),
+                    round(r.mean, 3),
+                    tuple(round(v, 3) for v in r.per_segment),
+                )
+                for r in ranking
+            ),
+            image=f"data:image/png;base64,{image}",
         )
 
     # -- selection -------------------------------------------------------------------

@@ -385,6 +385,85 @@ class UploadAnswer:
 
 
 @dataclass(frozen=True)
+class RouteSegmentView:
+    """One course window of a route: where it starts (map metres), its heading and length,
+    how much of it lies beyond the map, and the network's best design on it."""
+
+    index: int
+    start_m: Pair
+    heading_deg: float
+    length_m: float
+    off_map: float
+    best_design: str
+    best_estimate: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "index": self.index,
+            "start_m": list(self.start_m),
+            "heading_deg": self.heading_deg,
+            "length_m": self.length_m,
+            "off_map": self.off_map,
+            "best_design": self.best_design,
+            "best_estimate": self.best_estimate,
+        }
+
+
+@dataclass(frozen=True)
+class RouteDesignView:
+    """A design on the whole route: its worst segment's estimate (what ranks it), its mean
+    over the segments, and each segment's (m)."""
+
+    design: str
+    worst: float
+    mean: float
+    per_segment: tuple[float, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "design": self.design,
+            "worst": self.worst,
+            "mean": self.mean,
+            "per_segment": list(self.per_segment),
+        }
+
+
+@dataclass(frozen=True)
+class RouteAnswer:
+    """``/api/route``: the uploaded map cut along an uploaded route, selected per segment.
+
+    Attributes:
+        route: the route file's name.
+        map_file: the map it runs over (the last upload).
+        length_m: the route's length.
+        rule: how the route ranks designs (``min``: by the worst segment).
+        segments: the course windows, in order along the route.
+        designs: every valid design, best for the whole route first.
+        image: the map with the route and the numbered windows, over the route's
+            ranking, as a PNG data URL.
+    """
+
+    route: str
+    map_file: str
+    length_m: float
+    rule: str
+    segments: tuple[RouteSegmentView, ...]
+    designs: tuple[RouteDesignView, ...]
+    image: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "route": self.route,
+            "map_file": self.map_file,
+            "length_m": self.length_m,
+            "rule": self.rule,
+            "segments": [segment.to_json() for segment in self.segments],
+            "designs": [design.to_json() for design in self.designs],
+            "image": self.image,
+        }
+
+
+@dataclass(frozen=True)
 class SimulateAnswer:
     """``/api/simulate``: the design to drive, as parsed, and its live-view job (None: a
     newer request drives)."""

@@ -11,3 +11,5 @@ bootstrap: 10000
 hand_rule_height: 0.06
 output_dir: evaluation
 gifs: true
+real_reliefs: [0.15, 0.5]            # designrl bench real: patch reliefs (m)
+real_patches: 6

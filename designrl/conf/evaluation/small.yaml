@@ -10,3 +10,5 @@ bootstrap: 1000
 hand_rule_height: 0.06
 output_dir: evaluation
 gifs: false
+real_reliefs: [0.15]            # designrl bench real: patch reliefs (m)
+real_patches: 2

@@ -355,10 +355,43 @@ async function upload(file) {
     if (number < applied) return;
     applied = number;
     showMessage("");
+    $("route-upload").disabled = false;
+    $("route-panel").hidden = true;
     await showView(payload, true, null);
   } catch (error) {
     if (number >= applied) showMessage(error.message);
   }
+}
+
+async function uploadRoute(file) {
+  try {
+    const response = await fetch(`/api/route?${new URLSearchParams({ name: file.name })}`, {
+      method: "POST", body: file, headers: { "X-Designrl": "1" },
+    });
+    const payload = await response.json().catch(() => ({ error: `HTTP ${response.status}` }));
+    if (!response.ok) throw new Error(payload.error || `HTTP ${response.status}`);
+    showMessage("");
+    showRoute(payload);
+  } catch (error) {
+    showMessage(error.message);
+  }
+}
+
+function showRoute(answer) {
+  $("route-caption").textContent =
+    `${answer.route} over ${answer.map_file}: ${answer.length_m.toFixed(1)} m, ${answer.segments.length} segments`;
+  $("route-image").src = answer.image;
+  $("route-designs").tBodies[0].replaceChildren(...answer.designs.map((d) => {
+    const row = document.createElement("tr");
+    for (const text of [d.design, d.worst.toFixed(2), d.mean.toFixed(2),
+      d.per_segment.map((v) => v.toFixed(1)).join(" · ")]) {
+      const cell = document.createElement("td");
+      cell.textContent = text;
+      row.append(cell);
+    }
+    return row;
+  }));
+  $("route-panel").hidden = false;
 }
 
 function describeNetwork(network) {
@@ -407,8 +440,12 @@ async function start() {
     `${info.upload.formats.join(", ")}, up to ${info.upload.max_mb} MB; rows are y, columns x ` +
     "(x = driving direction); .png: height scale = metres at pixel value 255; point clouds " +
     "are gridded at the cell size, GeoTIFFs keep their own.";
+  $("upload").accept = info.upload.formats.join(",");
   $("upload").addEventListener("change", (event) => {
     if (event.target.files.length) upload(event.target.files[0]);
+  });
+  $("route-upload").addEventListener("change", (event) => {
+    if (event.target.files.length) uploadRoute(event.target.files[0]);
   });
   $("load-checkpoint").addEventListener("click", loadCheckpoint);
   $("check").addEventListener("click", () => postJson("/api/check", {}).catch((e) => showMessage(e.message)));
