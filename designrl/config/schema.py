@@ -183,6 +183,15 @@ class CloudStatistic(StrEnum):
     percentile = "percentile"
 
 
+class Landform(StrEnum):
+    """A ground shape under a generated course's blocks (``terrain.landform``)."""
+
+    hills = "hills"
+    ramp = "ramp"
+    steps = "steps"
+    rough = "rough"
+
+
 class CloudAlign(StrEnum):
     """Levelling a point cloud before gridding: none, a fitted ground plane, or ``up``."""
 
@@ -397,6 +406,30 @@ class CloudConfig:
 
 
 @dataclass
+class LandformConfig:
+    """Ground shapes laid under a generated course's blocks: the slopes, terraces and
+    roughness of real terrain, which a block course on a flat floor lacks.
+
+    A course has a landform with probability ``share``, of one kind drawn uniformly from
+    ``kinds``, from its own random stream: with ``share`` 0 every course is exactly the
+    block course it always was. The ground is shifted so that it is 0 under the start.
+
+    Attributes:
+        share: fraction of courses with a landform (0: none).
+        kinds: ``hills`` (smooth random relief, features 0.5-2 m across), ``ramp`` (a slope
+            up or down to a plateau and back), ``steps`` (2-4 terraces across the course),
+            ``rough`` (noise at every cell, a tenth of the relief).
+        relief: range of the landform's height span (m), drawn per course.
+        max_slope_deg: steepest ramp.
+    """
+
+    share: float = bounded(0.0, ge=0, le=1)
+    kinds: list[Landform] = field(default_factory=lambda: list(Landform))
+    relief: list[float] = bounded_list(lambda: [0.05, 0.5], length=2, ge=0, le=2, ordered=True)
+    max_slope_deg: float = bounded(15.0, gt=0, le=45)
+
+
+@dataclass
 class TerrainConfig:
     """A terrain preset (a distribution of block courses) or a height-map file.
 
@@ -420,7 +453,9 @@ class TerrainConfig:
         file_merge_tolerance: the simulator's collision boxes for a file's map merge
             neighbouring cells whose heights lie within this (m) of each other, each box
             at the middle of its cells' range (0: exact; a dense measured map then needs a
-            box per cell).
+            box per cell). The default, 2.5 mm, halves a rough scan's boxes and answers as
+            the exact boxes do within their own trial noise (``designrl bench sim
+            terrain.file=...``).
         cloud: how a point cloud is gridded.
         length, width, x_start: course extent in metres (x from ``x_start``, y centred).
         cell_size: resolution of generated height maps.
@@ -429,6 +464,7 @@ class TerrainConfig:
         block_size: range of block side lengths.
         block_height_fraction: block height as a fraction of the course maximum.
         start_clearance: radius around the start kept free of blocks.
+        landform: ground shapes under the blocks of some generated courses.
         observation: the network's height grid.
     """
 
@@ -438,7 +474,7 @@ class TerrainConfig:
     file_cell_size: float = bounded(0.05, gt=0, le=10)
     file_height_scale: float = bounded(1.0, gt=0, le=1000)
     file_max_holes: float = bounded(0.5, ge=0, le=1)
-    file_merge_tolerance: float = bounded(0.0, ge=0, le=0.1)
+    file_merge_tolerance: float = bounded(0.0025, ge=0, le=0.1)
     length: float = bounded(16.0, gt=0, le=1000)
     width: float = bounded(4.0, gt=0, le=1000)
     x_start: float = bounded(-1.0, ge=-1000, le=1000)
@@ -456,6 +492,7 @@ class TerrainConfig:
         lambda: [0.25, 1.0], length=2, ge=0, le=1, ordered=True
     )
     start_clearance: float = bounded(0.6, ge=0, le=100)
+    landform: LandformConfig = field(default_factory=LandformConfig)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     cloud: CloudConfig = field(default_factory=CloudConfig)
 

@@ -38,6 +38,8 @@ FAIL_LAUNCHED = "launched"
 # A body this far below the floor has fallen off the course's edge.
 FALL_DEPTH = 0.5
 SPAWN_CLEARANCE = 0.03
+# The robot spawns above the highest ground within this of its start (m): its legs' reach.
+SPAWN_FOOTPRINT = 0.5
 # on_step(body, step, distance travelled so far)
 StepCallback = Callable[[int, int, float], None]
 
@@ -148,6 +150,7 @@ class Simulator:
         self._terrain_bodies: list[int] = []
         self._course: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._floor = 0.0
+        self._height_map: HeightMap | None = None
         self._robot: _LoadedRobot | None = None
         # Saved world (terrain + robot at rest) that every trial starts from; see evaluate().
         self._world_state: int | None = None
@@ -203,6 +206,7 @@ class Simulator:
         for body in self._terrain_bodies:
             self.client.changeDynamics(body, -1, lateralFriction=self.sim.block_friction)
         self._terrain_bodies.insert(0, self._build_floor(height_map))
+        self._height_map = height_map
         self._terrain_key = key
 
     def _static_box(
@@ -386,8 +390,9 @@ class Simulator:
         dx, dy = rng.uniform(-p.position, p.position, size=2)
         yaw = rng.uniform(-p.yaw, p.yaw)
         self.controller.reset(robot.description.modules)
-        # Spawned a little above its standing height so that no part starts in the floor.
-        spawn_z = self._floor + self.controller.standing_height() + SPAWN_CLEARANCE
+        # Spawned a little above its standing height over the ground it starts on (a
+        # measured map's start may lie above its lowest point), so no part starts inside it.
+        spawn_z = self._ground_near(dx, dy) + self.controller.standing_height() + SPAWN_CLEARANCE
         client.resetBasePositionAndOrientation(
             robot.body,
             (dx, dy, spawn_z),
@@ -405,6 +410,26 @@ class Simulator:
         self.apply_commands(robot, nominal)
         for _ in range(self.sim.settle_steps * self.sim.physics_substeps):
             client.stepSimulation()
+
+    def _ground_near(self, x: float, y: float) -> float:
+        """The highest ground within ``SPAWN_FOOTPRINT`` of (x, y) (cell centres), and at
+        least the floor. A generated course keeps blocks farther than that from any
+        perturbed start (``terrain.start_clearance``), so there it is the floor."""
+        height_map = self._height_map
+        if height_map is None:
+            return self._floor
+        cell, (ox, oy) = height_map.cell_size, height_map.origin
+        nx, ny = height_map.shape
+        i0 = max(0, math.floor((x - SPAWN_FOOTPRINT - ox) / cell))
+        i1 = min(nx, math.floor((x + SPAWN_FOOTPRINT - ox) / cell) + 1)
+        j0 = max(0, math.floor((y - SPAWN_FOOTPRINT - oy) / cell))
+        j1 = min(ny, math.floor((y + SPAWN_FOOTPRINT - oy) / cell) + 1)
+        cx = ox + (np.arange(i0, i1) + 0.5) * cell - x
+        cy = oy + (np.arange(j0, j1) + 0.5) * cell - y
+        near = cx[:, None] ** 2 + cy[None, :] ** 2 <= SPAWN_FOOTPRINT**2
+        if not near.any():
+            return self._floor
+        return max(self._floor, float(height_map.heights[i0:i1, j0:j1][near].max()))
 
     def _trial(
         self,

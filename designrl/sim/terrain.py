@@ -25,6 +25,7 @@ from designrl.config.schema import ObservationConfig, TerrainConfig
 from designrl.errors import UsageError, first_line
 from designrl.runtime.files import describe_size, open_regular_file
 from designrl.sim.elevation import GEOTIFF_SUFFIXES, read_geotiff
+from designrl.sim.landforms import landform_ground
 from designrl.sim.point_cloud import CLOUD_SUFFIXES, grid_points, read_points
 
 # Grids made for this tool are taken as they are; elevation models and point clouds are
@@ -160,7 +161,8 @@ def _check_range(name: str, values: list[float], low: float, high: float) -> tup
 
 
 def generate_height_map(config: TerrainConfig) -> HeightMap:
-    """A block course drawn deterministically from ``config.seed``."""
+    """A block course drawn deterministically from ``config.seed``, on the ground of a
+    landform for a ``terrain.landform.share`` of the seeds (``designrl.sim.landforms``)."""
     h_low, h_high = _check_range("max_block_height", config.max_block_height, 0.0, 2.0)
     d_low, d_high = _check_range("min_block_distance", config.min_block_distance, 0.05, 50.0)
     s_low, s_high = _check_range("block_size", config.block_size, 0.01, 20.0)
@@ -174,8 +176,9 @@ def generate_height_map(config: TerrainConfig) -> HeightMap:
     rng = np.random.default_rng(config.seed)
     max_height = rng.uniform(h_low, h_high)
     min_distance = rng.uniform(d_low, d_high)
+    landform = landform_ground(config.landform, config.seed, (nx, ny), config.cell_size, origin)
     if max_height <= 0:
-        return HeightMap(heights, config.cell_size, origin)
+        return _on_ground(heights, landform, config.cell_size, origin)
     centres = poisson_disc(rng, nx * config.cell_size, ny * config.cell_size, min_distance)
     centres += np.array(origin)
     cell = config.cell_size
@@ -195,7 +198,18 @@ def generate_height_map(config: TerrainConfig) -> HeightMap:
         if i0 < i1 and j0 < j1:
             block = heights[i0:i1, j0:j1]
             np.maximum(block, height, out=block)
-    return HeightMap(heights, config.cell_size, origin)
+    return _on_ground(heights, landform, config.cell_size, origin)
+
+
+def _on_ground(
+    blocks: np.ndarray,
+    landform: tuple[np.ndarray, str] | None,
+    cell: float,
+    origin: tuple[float, float],
+) -> HeightMap:
+    """Blocks standing on a landform's ground (each block's top follows the ground)."""
+    heights = blocks if landform is None else blocks + landform[0]
+    return HeightMap(heights.astype(np.float32), cell, origin)
 
 
 def _read_npy(handle: BinaryIO, path: Path, size: int, max_cells: int) -> np.ndarray:

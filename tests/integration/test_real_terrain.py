@@ -57,7 +57,7 @@ def test_bench_sim_on_a_file_compares_each_representation_with_the_exact_boxes(
     config = load_config([*FAST, f"terrain.file={path}", "terrain.width=2.0"])
     figures = bench_dense_map(config, trials=1)
     rows = figures["representations"]
-    assert [r.get("merge_tolerance") for r in rows[:-1]] == list(DENSE_TOLERANCES)
+    assert [r["merge_tolerance"] for r in rows[:-1]] == list(DENSE_TOLERANCES)
     exact = rows[0]
     # A box per cell, but for the few equal neighbours the 0.1 mm rounding made.
     assert 0.9 * figures["cells"] < exact["boxes"] <= figures["cells"]

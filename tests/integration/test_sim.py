@@ -201,3 +201,22 @@ def test_a_dense_map_is_one_terrain_body_whose_surface_is_every_cell(
     short_simulator.set_terrain(HeightMap(heights[::-1].copy(), 0.05, (-1.0, -1.0)))
     again = short_simulator.client.rayTestBatch([(xs[0], ys[0], 1.0)], [(xs[0], ys[0], -1.0)])
     assert abs(again[0][3][2] - heights[-1, 0]) < 1e-4
+
+
+def test_a_robot_starts_on_the_ground_under_it_when_the_map_dips_below_the_start(
+    short_simulator: Simulator,
+) -> None:
+    # A measured map's lowest point (here a 30 cm pit 8 m ahead) is its floor; the robot
+    # still starts standing on the ground at the start, not inside it.
+    heights = np.zeros((320, 80), dtype=np.float32)
+    heights[180:200, :] = -0.3
+    pitted = HeightMap(heights, 0.05, (-1.0, -2.0))
+    flat = short_simulator.simulate(short_simulator.space.parse("www"), _flat(), 2, seed=4)
+    result = short_simulator.simulate(short_simulator.space.parse("www"), pitted, 2, seed=4)
+    assert not any(result.failed)
+    # 36 steps never reach the pit: the same drive as on a flat floor.
+    assert result.distances == pytest.approx(flat.distances, abs=0.05)
+    # The pit spans x 8-9 m: its rim is within a leg's reach (0.5 m) of 8.3, not of 8.5.
+    assert short_simulator._ground_near(0.0, 0.0) == 0.0
+    assert short_simulator._ground_near(8.3, 0.0) == 0.0
+    assert short_simulator._ground_near(8.5, 0.0) == pytest.approx(-0.3)

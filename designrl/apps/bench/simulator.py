@@ -183,7 +183,7 @@ def _agreement(a: dict[str, float], b: dict[str, float]) -> dict[str, float]:
     }
 
 
-def bench_dense_map(config: AppConfig, trials: int = 8) -> dict[str, Any]:
+def bench_dense_map(config: AppConfig, trials: int = 20) -> dict[str, Any]:
     """A measured map (``terrain.file``) against the exact box representation.
 
     For each merge tolerance in ``DENSE_TOLERANCES`` and for a heightfield: boxes built,
@@ -191,7 +191,8 @@ def bench_dense_map(config: AppConfig, trials: int = 8) -> dict[str, Any]:
     target is ``DENSE_TARGET_VS_GENERATED``), the surface's error at cell centres, and how
     the designs' mean distances agree with the exact boxes' under the same trial seeds.
     The noise beside it is the exact boxes against themselves with other seeds: a
-    representation whose disagreement is within it answers as the exact one does.
+    representation whose disagreement is within it answers as the exact one does. One
+    process, one core: time it on a quiet machine.
     """
     assert config.terrain.file is not None
     exact_config = copy.deepcopy(config)
@@ -204,10 +205,13 @@ def bench_dense_map(config: AppConfig, trials: int = 8) -> dict[str, Any]:
     exact = _dense_trials(exact_config, exact_map, trials, 0)
     exact_again = _dense_trials(exact_config, exact_map, trials, 1)
 
-    def row(name: str, measured: dict[str, Any], boxes: int | None) -> dict[str, Any]:
+    def row(name: str, measured: dict[str, Any], height_map: HeightMap | None) -> dict[str, Any]:
+        """One representation; ``height_map`` is the one its boxes were built from (None:
+        a heightfield)."""
         return {
             "collision": name,
-            "boxes": boxes,
+            "merge_tolerance": None if height_map is None else height_map.merge_tolerance,
+            "boxes": None if height_map is None else len(height_map_to_boxes(height_map)[0]),
             "trial_s_median": round(measured["trial_s_median"], 4),
             "vs_generated": round(measured["trial_s_median"] / generated["trial_s_median"], 3),
             "build_s": round(measured["build_s"], 3),
@@ -215,22 +219,15 @@ def bench_dense_map(config: AppConfig, trials: int = 8) -> dict[str, Any]:
             "agreement_with_exact": _agreement(measured["means"], exact["means"]),
         }
 
-    rows = [row("boxes, exact", exact, len(height_map_to_boxes(exact_map)[0]))]
+    rows = [row("boxes, exact", exact, exact_map)]
     for tolerance in DENSE_TOLERANCES[1:]:
         merged_map = dataclasses.replace(exact_map, merge_tolerance=tolerance)
         merged = _dense_trials(exact_config, merged_map, trials, 0)
-        rows.append(
-            row(
-                f"boxes, merged within {tolerance:g} m",
-                merged,
-                len(height_map_to_boxes(merged_map)[0]),
-            )
-        )
-        rows[-1]["merge_tolerance"] = tolerance
-    rows[0]["merge_tolerance"] = 0.0
+        rows.append(row(f"boxes, merged within {tolerance:g} m", merged, merged_map))
     heightfield_config = copy.deepcopy(exact_config)
     heightfield_config.sim.collision = Collision.heightfield
-    rows.append(row("heightfield", _dense_trials(heightfield_config, exact_map, trials, 0), None))
+    heightfield = _dense_trials(heightfield_config, exact_map, trials, 0)
+    rows.append(row("heightfield", heightfield, None))
     return {
         "file": config.terrain.file,
         "cells": int(exact_map.heights.size),
@@ -242,6 +239,7 @@ def bench_dense_map(config: AppConfig, trials: int = 8) -> dict[str, Any]:
             "boxes": len(height_map_to_boxes(generated_map)[0]),
             "trial_s_median": round(generated["trial_s_median"], 4),
         },
+        "default_merge_tolerance": config.terrain.file_merge_tolerance,
         "noise_exact_vs_itself": _agreement(exact_again["means"], exact["means"]),
         "representations": rows,
         "targets": {"vs_generated": DENSE_TARGET_VS_GENERATED},
