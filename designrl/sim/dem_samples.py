@@ -15,6 +15,7 @@ in training (which sees generated block courses only).
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from designrl.config.schema import TerrainConfig
 from designrl.sim.terrain import FileMap, HeightMap, course_from
 
 EARTH_M_PER_DEGREE = 111_320.0
+MAX_RELIEF = 2.0
 
 
 @dataclass(frozen=True)
@@ -120,8 +122,8 @@ def patch_course(
     """The patch as a course of ``terrain``'s length, width and cell size, with ``relief``
     metres between its 1st and 99th height percentile; and what it is like (the ground
     size it was cut from, its steepest slope and its largest height above the start)."""
-    if relief <= 0:
-        raise ValueError(f"relief={relief}: must be positive")
+    if not 0 < relief <= MAX_RELIEF:  # NaN fails too
+        raise ValueError(f"relief={relief}: must be above 0 and at most {MAX_RELIEF:g} m")
     raw, cell_m, path = read_window(patch)
     flat = detrend(raw, cell_m)
     nx = max(2, round(terrain.length / terrain.cell_size))
@@ -143,3 +145,33 @@ def patch_course(
         "min_height_m": round(float(course.heights.min()), 3),
     }
     return course, about
+
+
+def main(argv: list[str]) -> int:
+    """``python -m designrl.sim.dem_samples <patch> <relief> <out.npy>``: write a patch as
+    a height grid that ``terrain.file`` reads (rows are y, the top row the largest y)."""
+    names = {p.name: p for p in PATCHES}
+    if len(argv) != 3 or argv[0] not in names:
+        print(
+            "usage: python -m designrl.sim.dem_samples <patch> <relief m> <out.npy>; "
+            f"patches: {', '.join(names)}",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        relief = float(argv[1])
+    except ValueError:
+        print(f"relief={argv[1]!r}: not a number (metres, above 0)", file=sys.stderr)
+        return 2
+    try:
+        course, about = patch_course(names[argv[0]], TerrainConfig(), relief)
+    except ValueError as error:
+        print(error, file=sys.stderr)
+        return 2
+    np.save(argv[2], np.flipud(course.heights.T))
+    print(f"{argv[2]}: {argv[0]} at {relief:g} m relief, {about}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -154,6 +154,24 @@ CASES = [
     ("unknown bench", ["bench", "speed"], "unknown benchmark 'speed' (allowed:"),
     ("curve variant", ["bench", "curve", "curve.run=[fast]"], "no variant 'fast' (variants:"),
     ("soak minutes", ["bench", "soak", "soak.minutes=0"], "soak.minutes=0.0: must be"),
+    (
+        "real relief",
+        ["bench", "real", "evaluation.real_reliefs=[0.15,0]"],
+        "evaluation.real_reliefs=[0.15, 0.0]: ",
+    ),
+    ("real patches", ["bench", "real", "evaluation.real_patches=9"], "evaluation.real_patches=9"),
+    ("landform share", ["train", "train.terrain.landform.share=2"], "train.terrain.landform.sha"),
+    ("landform kind", ["simulate", "terrain.landform.kinds=[dunes]"], "'dunes'"),
+    (
+        "landform relief",
+        ["simulate", "terrain.landform.relief=[0.5,0.1]"],
+        "terrain.landform.relief=[0.5, 0.1]",
+    ),
+    (
+        "landform without kinds",
+        ["simulate", "design=www", "terrain.landform.share=1", "terrain.landform.kinds=[]"],
+        "terrain.landform.kinds=[]: give at least one kind",
+    ),
     ("unknown command", ["fly"], "unknown command 'fly' (allowed:"),
     ("not an override", ["simulate", "lwl"], "argument 'lwl' is not a key=value override"),
 ]

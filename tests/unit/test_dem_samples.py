@@ -3,13 +3,16 @@ scaled onto a course."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from designrl.config.loading import load_config
-from designrl.sim.dem_samples import PATCHES, SOURCES, detrend, patch_course, read_window
+from designrl.sim.dem_samples import PATCHES, SOURCES, detrend, main, patch_course, read_window
+from designrl.sim.terrain import load_height_map
 
 
 @settings(max_examples=50, deadline=None)
@@ -60,5 +63,18 @@ def test_windows_are_real_elevations_inside_their_grids() -> None:
         assert path.name == SOURCES[patch.source].file
         assert np.ptp(window) > 10  # metres of relief: terrain, not a constant
         assert 50 < cell[0] < 5000 and 50 < cell[1] < 5000
-    with pytest.raises(ValueError, match="relief"):
-        patch_course(PATCHES[0], load_config([]).terrain, 0.0)
+    for relief in (0.0, float("nan"), 3.0):
+        with pytest.raises(ValueError, match="relief"):
+            patch_course(PATCHES[0], load_config([]).terrain, relief)
+
+
+def test_the_module_writes_a_patch_terrain_file_reads(tmp_path: Path) -> None:
+    out = tmp_path / "patch.npy"
+    assert main(["jacksboro-c", "0.3", str(out)]) == 0
+    course = load_height_map(load_config([f"terrain.file={out}"]).terrain)
+    expected, _ = patch_course(PATCHES[2], load_config([]).terrain, 0.3)
+    np.testing.assert_allclose(course.heights, expected.heights, atol=1e-6)
+    for bad in (["jacksboro-c", "nan", str(out)], ["nowhere", "0.3", str(out)], []):
+        out.unlink(missing_ok=True)
+        assert main(bad) == 2
+        assert not out.exists()

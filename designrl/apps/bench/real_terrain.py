@@ -106,9 +106,8 @@ def bench_real(config: AppConfig) -> dict[str, Any]:
     reliefs = [real_class(r) for r in config.evaluation.real_reliefs]
     presets = class_presets(config)
     for name in reliefs:
-        presets[name] = dataclasses.replace(
-            config.terrain, name=name, file=None, observation=config.terrain.observation
-        )
+        # Labels and trial seeds only: a patch's map travels with its jobs.
+        presets[name] = dataclasses.replace(config.terrain, name=name, file=None)
     settings = dataclasses.replace(
         config.evaluation, classes=[*config.evaluation.classes, *reliefs], noise_floor=True
     )

@@ -146,7 +146,7 @@ def _dense_trials(
     config: AppConfig, height_map: HeightMap, trials: int, seed: int
 ) -> dict[str, Any]:
     """Every bench design's ``trials`` trials on one representation of a map: the per-design
-    mean distances, seconds per trial (median over designs) and the surface error."""
+    mean distances, CPU seconds per trial (median over designs) and the surface error."""
     space = make_design_space(config)
     means: dict[str, float] = {}
     seconds: list[float] = []
@@ -157,9 +157,11 @@ def _dense_trials(
         for design_text in SIM_DESIGNS:
             design = space.parse(design_text)
             simulator.simulate(design, height_map, 1, 10_000 + seed)  # load the robot
-            start = time.perf_counter()
+            # CPU seconds of this process (PyBullet DIRECT steps in it): other jobs on the
+            # machine do not move the ratios between representations.
+            start = time.process_time()
             result = simulator.simulate(design, height_map, trials, seed)
-            seconds.append((time.perf_counter() - start) / trials)
+            seconds.append((time.process_time() - start) / trials)
             means[design_text] = result.mean
         surface = _surface_error(simulator, height_map)
     return {
@@ -191,8 +193,8 @@ def bench_dense_map(config: AppConfig, trials: int = 20) -> dict[str, Any]:
     target is ``DENSE_TARGET_VS_GENERATED``), the surface's error at cell centres, and how
     the designs' mean distances agree with the exact boxes' under the same trial seeds.
     The noise beside it is the exact boxes against themselves with other seeds: a
-    representation whose disagreement is within it answers as the exact one does. One
-    process, one core: time it on a quiet machine.
+    representation whose disagreement is within it answers as the exact one does. Times
+    are CPU seconds of this one process.
     """
     assert config.terrain.file is not None
     exact_config = copy.deepcopy(config)
