@@ -150,7 +150,7 @@ def usage() -> str:
         )
     lines += [
         "",
-        "Overrides are Hydra's: terrain=<flat|low|mid|high|random>, terrain.seed=N, trials=N, ...",
+        "Overrides are Hydra's: terrain=<flat|low|mid|high|random|mixed>, terrain.seed=N, ...",
         "designrl <command> --help lists a command's keys; --cfg job prints the composed config.",
     ]
     return "\n".join(lines)

@@ -216,6 +216,21 @@ class Calibration:
 
 
 @dataclass(frozen=True)
+class CourseChoice:
+    """What the selector chose on one held-out course and what simulation found best.
+
+    Fields: ``terrain_class``, ``index``; ``selected`` and ``best`` designs and their
+    simulated means ``selected_m`` and ``best_m`` (m)."""
+
+    terrain_class: str
+    index: int
+    selected: str
+    selected_m: float
+    best: str
+    best_m: float
+
+
+@dataclass(frozen=True)
 class SimulationCost:
     """How the evaluation's simulations were answered.
 
@@ -254,6 +269,7 @@ class EvaluationReport:
     cost: SimulationCost | None = None
     # Per class; empty for a checkpoint without a calibrated uncertainty model.
     calibration: Mapping[str, Calibration] = field(default_factory=dict)
+    choices: tuple[CourseChoice, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -515,6 +531,7 @@ class Evaluation:
         per_course: dict[str, dict[str, tuple[CourseMeasures, ...]]] = {}
         comparisons: dict[str, tuple[PairedComparison, ...]] = {}
         calibration: dict[str, Calibration] = {}
+        choices: list[CourseChoice] = []
         for terrain_class in cfg.classes:
             rows: dict[str, list[CourseMeasures]] = {
                 "selector": [],
@@ -531,6 +548,10 @@ class Evaluation:
                     table1.append(self._table1_row(r))
                     continue
                 rows["selector"].append(measures(r.estimates, ranking, chosen, sims))
+                best = top_k(sims, 1)[0]
+                choices.append(
+                    CourseChoice(terrain_class, r.index, chosen, sims[chosen], best, sims[best])
+                )
                 shuffled = list(rng.permutation(self.valid))
                 rows["random"].append(measures({}, shuffled, shuffled[0], sims))
                 rows["best_on_average"].append(
@@ -558,6 +579,7 @@ class Evaluation:
             cfg.truth_trials,
             cost,
             calibration,
+            tuple(choices),
         )
 
     def _compare(

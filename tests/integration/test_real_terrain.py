@@ -38,6 +38,7 @@ def test_bench_real_measures_the_patches_beside_generated_courses_and_caches_the
         assert row["selector_minus_best_on_average"]["courses"] == 1
     (patch,) = figures["patches"]["real_0.15m"]
     assert patch["patch"] == "jacksboro-nw" and patch["max_slope_deg"] > 0
+    assert patch["best_m"] >= patch["selected_m"] and len(patch["selected"]) == 3
     assert Path(figures["plot"]).stat().st_size > 10_000
     written = json.loads((tmp_path / "real_terrain.json").read_text())
     assert written["rows"] == rows

@@ -96,6 +96,19 @@ def _rows(report: EvaluationReport) -> dict[str, Any]:
     return rows
 
 
+def _choice(report: EvaluationReport, terrain_class: str, index: int) -> dict[str, Any]:
+    """The selector's design on one course and simulation's best, with their means."""
+    for c in report.choices:
+        if c.terrain_class == terrain_class and c.index == index:
+            return {
+                "selected": c.selected,
+                "selected_m": round(c.selected_m, 3),
+                "best": c.best,
+                "best_m": round(c.best_m, 3),
+            }
+    return {}
+
+
 def bench_real(config: AppConfig) -> dict[str, Any]:
     """The real-terrain table (see the module docstring); a plot of every patch with its
     selected and simulated-best design goes to ``evaluation.output_dir``."""
@@ -154,7 +167,13 @@ def bench_real(config: AppConfig) -> dict[str, Any]:
         "truth_trials": settings.truth_trials,
         "courses_per_row": len(PATCHES[: config.evaluation.real_patches]),
         "rows": _rows(report),
-        "patches": about,
+        "patches": {
+            name: [
+                {**facts, **_choice(report, name, index)}
+                for index, facts in enumerate(about[name], start=1)
+            ]
+            for name in reliefs
+        },
         "plot": str(plot),
         "cost": dataclasses.asdict(report.cost) if report.cost else None,
         "wall_s": round(time.perf_counter() - started, 1),
