@@ -470,9 +470,14 @@ class Trainer:
         }
 
     def save(self) -> None:
-        """Flush metrics first, then checkpoint: the store never holds steps the checkpoint
-        does not know about, so a resume logs each step once. Metrics the store did not take
-        (a tracking server that is away) go into the checkpoint, so none is lost.
+        """Checkpoint first, with every metric not yet in the store, then write them to the
+        store: the store never holds a step that no checkpoint knows about. A kill between
+        the two leaves metrics both in the store and in the checkpoint, and a resume drops
+        from its restored metrics the ones the store already has, so each step is logged
+        once. Metrics the store did not take (a tracking server that is away) stay in the
+        next checkpoint, so none is lost. (Flushing first left a window, a checkpoint write
+        long, in which a kill made the resume log those steps a second time: seen under
+        load in the fault test.)
 
         A checkpoint that cannot be written (a full disk, a file-size limit, an I/O error)
         ends the run with ``ServiceError`` naming the last good checkpoint, which the atomic
@@ -480,7 +485,6 @@ class Trainer:
         the last good checkpoint is at risk from then on, the final checkpoint (the run's
         result) could not be written either, and stopping costs at most one checkpoint
         interval, which ``resume=`` recovers once there is space again."""
-        self.tracker.flush()
         state = self.state_dict()
         state["unlogged_metrics"] = self.tracker.unlogged_metrics()
         try:
@@ -500,6 +504,7 @@ class Trainer:
                 f"could not write the checkpoint at episode {self.completed} ({reason}); {kept}"
             ) from None
         self.saved_episodes = self.completed
+        self.tracker.flush()
         self.tracker.log_artifact(self.checkpoint_path, "checkpoints")
 
     def load(self, path: Path) -> None:

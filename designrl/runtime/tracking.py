@@ -261,10 +261,22 @@ class MlflowTracker:
         return [[m.key, m.value, m.timestamp, m.step] for m in self._buffer]
 
     def restore_metrics(self, rows: list[list[Any]]) -> None:
+        """Put a checkpoint's unlogged metrics back in the buffer, less those the store
+        already has (a process killed after its checkpoint but before or while writing
+        them; see ``Trainer.save``). A store that does not answer now keeps them all."""
         from mlflow.entities import Metric
 
         restored = [Metric(str(k), float(v), int(t), int(s)) for k, v, t, s in rows]
-        self._buffer[:0] = restored
+        try:
+            logged = {
+                (key, m.step)
+                for key in {m.key for m in restored}
+                for m in self._client.get_metric_history(self.run_id, key)
+            }
+        except Exception as error:  # connection errors surface as many types
+            self._went_away(error)
+            logged = set()
+        self._buffer[:0] = [m for m in restored if (m.key, m.step) not in logged]
 
     def log_artifact(self, path: Path, artifact_path: str | None = None) -> bool:
         try:

@@ -244,3 +244,25 @@ def test_thompson_exploration_trains_an_ensemble(tmp_path: Path) -> None:
     finally:
         pool.close()
     assert summary.episodes == 12 and trainer.learner.online.heads == 3
+
+
+def test_a_resume_drops_restored_metrics_the_store_already_holds(tmp_path: Path) -> None:
+    """A process killed after its checkpoint but before (or while) writing the metrics the
+    checkpoint also holds: the resumed run logs each of those steps once (real SQLite)."""
+    from mlflow.tracking import MlflowClient
+
+    from designrl.runtime.tracking import MlflowTracker
+
+    logger = load_config([f"logger.tracking_uri=sqlite:///{tmp_path / 'mlflow.db'}"]).logger
+    first = MlflowTracker.start(logger, "killed", {}, {})
+    first.log_metrics({"train/x": 1.0, "train/y": 2.0}, step=5)
+    rows = first.unlogged_metrics()  # what the checkpoint holds
+    assert first.flush()  # ... and then the store took them, just before the kill
+    resumed = MlflowTracker.start(logger, "killed", {}, {}, resume_run_id=first.run_id)
+    resumed.restore_metrics([*rows, ["train/x", 3.0, 0, 10]])
+    assert resumed.unlogged_metrics() == [["train/x", 3.0, 0, 10]]
+    assert resumed.flush()
+    client = MlflowClient(tracking_uri=logger.tracking_uri)
+    assert sorted(m.step for m in client.get_metric_history(first.run_id, "train/x")) == [5, 10]
+    assert [m.step for m in client.get_metric_history(first.run_id, "train/y")] == [5]
+    resumed.finish("FINISHED")
