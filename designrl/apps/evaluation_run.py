@@ -11,10 +11,11 @@ from pathlib import Path
 from tqdm import tqdm
 
 from designrl.config.loading import load_config
-from designrl.config.schema import AppConfig, LoggerName, TerrainConfig
+from designrl.config.schema import AppConfig, EvaluationConfig, LoggerName, TerrainConfig
 from designrl.evaluate.comparison import Evaluation, EvaluationReport
 from designrl.evaluate.plots import plot_course, plot_learning_curves
 from designrl.evaluate.report import write_reports
+from designrl.rl.episodes import EpisodePool
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.runtime.tracking import (
     MlflowTracker,
@@ -25,8 +26,8 @@ from designrl.runtime.tracking import (
     training_history,
 )
 from designrl.select.reference import reference_checkpoint
-from designrl.select.selector import check_compatible, load_selector
-from designrl.sim.cache import close_store, open_store, simulator_key
+from designrl.select.selector import TrainedSelector, check_compatible, load_selector
+from designrl.sim.cache import ResultStore, close_store, open_store, simulator_key
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import make_design_space, make_simulator
 from designrl.sim.render import record_rollout
@@ -96,6 +97,30 @@ def report_metrics(report: EvaluationReport) -> dict[str, float]:
     return metrics
 
 
+def make_evaluation(
+    config: AppConfig,
+    settings: EvaluationConfig,
+    presets: dict[str, TerrainConfig],
+    selector: TrainedSelector,
+    pool: EpisodePool,
+    store: ResultStore,
+) -> Evaluation:
+    """An ``Evaluation`` of ``selector`` under ``settings`` with the rest from ``config``:
+    its training terrain, design space, seed, samples and simulator key."""
+    return Evaluation(
+        settings,
+        presets,
+        config.train.terrain,
+        selector,
+        make_design_space(config),
+        pool,
+        seed=config.seed,
+        samples=config.samples,
+        simulator_key=simulator_key(config),
+        store=store,
+    )
+
+
 def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport, Path, str | None]:
     """Evaluate the configured checkpoint (the reference network without one): the report,
     the folder it was written to, and the MLflow run id (None with ``logger=none``)."""
@@ -134,18 +159,7 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
         bar = tqdm(
             desc="simulating test courses", unit="eval", disable=not progress, mininterval=1.0
         )
-        evaluation = Evaluation(
-            config.evaluation,
-            presets,
-            config.train.terrain,
-            selector,
-            space,
-            pool,
-            seed=config.seed,
-            samples=config.samples,
-            simulator_key=simulator_key(config),
-            store=store,
-        )
+        evaluation = make_evaluation(config, config.evaluation, presets, selector, pool, store)
         report = evaluation.run(progress=bar.update, on_total=lambda n: bar.reset(total=n))
         bar.close()
         paths = write_reports(report, folder)

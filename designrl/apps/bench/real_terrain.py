@@ -19,7 +19,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from designrl.apps.evaluation_run import class_presets
+from designrl.apps.evaluation_run import class_presets, make_evaluation
 from designrl.config.schema import AppConfig
 from designrl.evaluate.comparison import (
     NOISE_FLOOR,
@@ -33,7 +33,7 @@ from designrl.evaluate.report import write_text_atomically
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.select.reference import reference_checkpoint
 from designrl.select.selector import check_compatible, load_selector
-from designrl.sim.cache import close_store, open_store, simulator_key
+from designrl.sim.cache import close_store, open_store
 from designrl.sim.dem_samples import PATCHES, patch_course
 from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import HeightMap, generate_height_map
@@ -128,18 +128,7 @@ def bench_real(config: AppConfig) -> dict[str, Any]:
     pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
     started = time.perf_counter()
     try:
-        evaluation = Evaluation(
-            settings,
-            presets,
-            config.train.terrain,
-            selector,
-            space,
-            pool,
-            seed=config.seed,
-            samples=config.samples,
-            simulator_key=simulator_key(config),
-            store=store,
-        )
+        evaluation = make_evaluation(config, settings, presets, selector, pool, store)
         courses, about = _courses(config, evaluation, config.seed)
         bar = tqdm(desc="simulating courses", unit="eval", mininterval=1.0)
         report = evaluation.run(
