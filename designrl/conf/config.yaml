@@ -64,8 +64,8 @@ curve:                           # designrl bench curve: quality against trainin
     authors: [replay=uniform, dqn.double_q=false, dqn.batch_size=250]
     ensemble: [dqn.heads=5]
     thompson: [dqn.heads=5, dqn.exploration=thompson]
-    mirror: [train.mirror=true]
-    replay_ratio_4: [dqn.updates_per_episode=4]
+    mirror: [dqn.heads=5, train.mirror=true]        # the levers, each on the ensemble
+    replay_ratio_4: [dqn.heads=5, dqn.updates_per_episode=4]
   run: [default, authors]        # the variants compared
   output_dir: curves
 

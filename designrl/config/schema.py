@@ -686,7 +686,7 @@ class TrainConfig:
         terrain: the training distribution of courses (a terrain preset).
     """
 
-    episodes: int = bounded(5000, ge=1)
+    episodes: int = bounded(4000, ge=1)
     learning_starts: int = bounded(100, ge=0)
     in_flight_per_actor: int = bounded(2, ge=1, le=1000)
     log_interval: int = bounded(10, ge=1)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -52,3 +53,29 @@ def test_bad_overrides_name_the_key(override: str, fragment: str) -> None:
     with pytest.raises(UsageError) as error:
         load_config([override])
     assert fragment in str(error.value)
+
+
+def _differences(composed: object, declared: object, path: str = "") -> list[str]:
+    if dataclasses.is_dataclass(composed) and not isinstance(composed, type):
+        return [
+            difference
+            for item in dataclasses.fields(composed)
+            for difference in _differences(
+                getattr(composed, item.name), getattr(declared, item.name), f"{path}.{item.name}"
+            )
+        ]
+    return [] if composed == declared else [f"{path}: yaml {composed!r}, schema {declared!r}"]
+
+
+def test_the_yaml_defaults_are_the_schemas_defaults() -> None:
+    """The schema's defaults are what the docs and the help print; the YAML is what runs.
+    A lever defined one way in each was once measured as the other."""
+    # Given only by presets: the kit's geometry, and the training terrain group.
+    preset_only = {".design_space.slots", ".robot.chassis.mounts"}
+    differences = [
+        difference
+        for difference in _differences(load_config([]), AppConfig())
+        if difference.split(":")[0] not in preset_only
+        and not difference.startswith(".train.terrain.")
+    ]
+    assert differences == []
