@@ -67,6 +67,17 @@ COMMANDS: dict[str, CommandSpec] = {
         ),
         "[-m] [key=value ...]",
     ),
+    "train-controller": CommandSpec(
+        "train_controller",
+        "Evolve the learned shared controller (the scripted gait with learned per-module "
+        "reflexes) by evolution strategies on the Ray rollout actors, tracked in MLflow.",
+        ("seed", "resume"),
+        ("es", "train", "ray", "logger", *SIMULATOR_SECTIONS[1:]),
+        (
+            "designrl train-controller es.generations=5 'es.designs=[lwl,www]'",
+            "designrl train-controller resume=<run folder>/controller_checkpoint.json",
+        ),
+    ),
     "select": CommandSpec(
         "select",
         "Ranked designs for a terrain from a trained network (the paper's sampling tree), "

@@ -110,7 +110,7 @@ def _check_resumable(
     )
 
 
-def _remove_if_empty(folder: Path) -> None:
+def remove_if_empty(folder: Path) -> None:
     """A fresh run's folder that never got a checkpoint (the run failed first) goes."""
     with contextlib.suppress(OSError):
         folder.rmdir()
@@ -163,16 +163,16 @@ def train(
         stage(f"checkpoint folder {checkpoint_path.parent}")
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mlflow-start") as starter:
             tracking = (
-                starter.submit(_start_tracker, config, name, space, sweep, resume_run, stage)
+                starter.submit(start_tracker, config, name, space, sweep, resume_run, stage)
                 if config.logger.name is LoggerName.mlflow
                 else None
             )
-            pool, runtime, tracker = _start_pool_and_tracker(config, tracking, stage)
+            pool, runtime, tracker = start_pool_and_tracker(config, tracking, stage)
         try:
             if checkpoint_path.resolve() not in locked:
                 # A fresh folder: taken after the tracking run starts, so a store that is
                 # not there leaves no folder behind.
-                locks.callback(_remove_if_empty, checkpoint_path.parent)
+                locks.callback(remove_if_empty, checkpoint_path.parent)
                 locks.enter_context(
                     exclusive_lock(checkpoint_path, f"checkpoint {checkpoint_path}")
                 )
@@ -180,14 +180,14 @@ def train(
                 pool, runtime, config, space, checkpoint_path, tracker, resume_path, stage
             )
         except KeyboardInterrupt:
-            _finish_after_error(tracker, "KILLED")
+            finish_after_error(tracker, "KILLED")
             raise
         except ServiceError:
             # The store already had logger.retry_s to come back: do not wait a second time.
-            _finish_after_error(tracker, "FAILED", wait=False)
+            finish_after_error(tracker, "FAILED", wait=False)
             raise
         except BaseException:
-            _finish_after_error(tracker, "FAILED")
+            finish_after_error(tracker, "FAILED")
             raise
         finally:
             pool.close()
@@ -195,7 +195,7 @@ def train(
     return summary
 
 
-def _finish_after_error(tracker: Tracker, status: str, wait: bool = True) -> None:
+def finish_after_error(tracker: Tracker, status: str, wait: bool = True) -> None:
     """Close the run without hiding the error that ended it."""
     try:
         tracker.finish(status, wait=wait)
@@ -203,7 +203,7 @@ def _finish_after_error(tracker: Tracker, status: str, wait: bool = True) -> Non
         print(f"designrl: warning: {error}", file=sys.stderr)
 
 
-def _start_tracker(
+def start_tracker(
     config: AppConfig,
     name: str,
     space: DesignSpace,
@@ -230,7 +230,7 @@ def _start_tracker(
     return tracker
 
 
-def _start_pool_and_tracker(
+def start_pool_and_tracker(
     config: AppConfig, tracking: Future[Tracker] | None, stage: StageLog
 ) -> tuple[RolloutPool, RayRuntime, Tracker]:
     """The rollout actors (started here) and the tracker (started by ``tracking``, in
@@ -243,7 +243,7 @@ def _start_pool_and_tracker(
     except BaseException:
         if tracking is not None:
             with contextlib.suppress(Exception):
-                _finish_after_error(tracking.result(), "FAILED")
+                finish_after_error(tracking.result(), "FAILED")
         raise
     try:
         return pool, runtime, tracking.result() if tracking is not None else NullTracker()

@@ -69,6 +69,21 @@ curve:                           # designrl bench curve: quality against trainin
   run: [default, authors]        # the variants compared
   output_dir: curves
 
+es:                              # designrl train-controller: evolution strategies for the controller
+  generations: 300
+  population: 16                 # noise vectors; each with both signs, plus the mean: 33 members
+  sigma: 0.05
+  learning_rate: 0.02
+  weight_decay: 0.005            # pull toward 0, the scripted gait
+  pairs: 8                       # (design, course) pairs every member is scored on, per generation
+  trials: 1
+  designs: []                    # empty: every valid design
+  hidden: 0                      # 0: linear reflexes
+  eval_interval: 10              # generations between evaluations on fixed courses
+  eval_courses: 2
+  eval_trials: 2
+  checkpoint_dir: controller_checkpoints
+
 sweep:
   metric: eval/greedy_distance   # ranks the jobs of `train -m`; Optuna optimizes it
   direction: maximize

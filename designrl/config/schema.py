@@ -556,10 +556,18 @@ class SimConfig:
 
 @dataclass
 class ControllerConfig:
-    """The shared scripted controller (see ``designrl.control``).
+    """The shared controller (see ``designrl.sim.controllers``): the scripted gait's
+    constants, and which controller drives.
 
     Attributes:
-        name: controller label.
+        name: ``scripted`` (the hand-set gait), ``learned`` (the modular policy in
+            ``checkpoint``, trained by ``designrl train-controller``), or a plug-in's name
+            (with ``factory``).
+        checkpoint: ``learned``: the policy file (null: the one shipped with designrl). The
+            gait constants a policy corrects come from its file, not from the keys below.
+        factory: a plug-in: ``package.module:function``, called with this config and the
+            robot's leg and wheel configs, returning a ``Controller``.
+        options: a plug-in's own numeric settings (``+controller.options.gain=2``).
         gait_frequency: gait cycles per second.
         duty_factor: fraction of a cycle a leg is on the ground.
         stride_amplitude: hip yaw swing half-width (rad).
@@ -577,6 +585,9 @@ class ControllerConfig:
     """
 
     name: str = "scripted"
+    checkpoint: str | None = None
+    factory: str | None = None
+    options: dict[str, float] = field(default_factory=dict)
     gait_frequency: float = bounded(1.25, gt=0, le=20)
     duty_factor: float = bounded(0.5, gt=0, lt=1)
     stride_amplitude: float = bounded(0.45, ge=0, le=math.pi)
@@ -850,6 +861,44 @@ class CurveConfig:
 
 
 @dataclass
+class EvolutionConfig:
+    """``designrl train-controller``: evolution strategies for the learned controller
+    (``designrl.rl.evolution``), on the rollout actors, over ``train.terrain`` courses.
+
+    Attributes:
+        generations: generations to run.
+        population: noise vectors per generation; each is tried with both signs, so a
+            generation simulates ``2 * population + 1`` members (the last: the mean).
+        sigma: the perturbation's standard deviation (in parameter units).
+        learning_rate: Adam's step size.
+        weight_decay: pull of the parameters toward 0 (the scripted gait).
+        pairs: (design, course) pairs every member is scored on per generation, drawn
+            anew each generation from ``designs`` and the training distribution.
+        trials: trials per pair and member (a perturbed start each).
+        designs: the designs trained on (empty: every valid design of the space).
+        hidden: the policy's hidden units (0: linear reflexes).
+        eval_interval: generations between evaluations of the mean policy on fixed courses.
+        eval_courses: those fixed courses (of the training distribution).
+        eval_trials: trials per design and fixed course.
+        checkpoint_dir: folder for checkpoints (one subfolder per run).
+    """
+
+    generations: int = bounded(300, ge=1, le=10**6)
+    population: int = bounded(16, ge=1, le=10_000)
+    sigma: float = bounded(0.05, gt=0, le=10)
+    learning_rate: float = bounded(0.02, gt=0, le=10)
+    weight_decay: float = bounded(0.005, ge=0, le=10)
+    pairs: int = bounded(8, ge=1, le=10_000)
+    trials: int = bounded(1, ge=1, le=1000)
+    designs: list[str] = field(default_factory=list)
+    hidden: int = bounded(0, ge=0, le=256)
+    eval_interval: int = bounded(10, ge=1)
+    eval_courses: int = bounded(2, ge=0, le=1000)
+    eval_trials: int = bounded(2, ge=1, le=1000)
+    checkpoint_dir: str = "controller_checkpoints"
+
+
+@dataclass
 class ExploreConfig:
     """``designrl explore``: the interactive explorer (browser app or PyBullet window).
 
@@ -932,6 +981,7 @@ class AppConfig:
     sweep: SweepConfig = field(default_factory=SweepConfig)
     soak: SoakConfig = field(default_factory=SoakConfig)
     curve: CurveConfig = field(default_factory=CurveConfig)
+    es: EvolutionConfig = field(default_factory=EvolutionConfig)
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     experiment_name: str = "default"
     resume: str | None = None

@@ -21,9 +21,10 @@ from typing import Protocol
 
 import numpy as np
 
-from designrl.config.schema import TerrainConfig
-from designrl.sim.design import DesignSpace
+from designrl.config.schema import ControllerConfig, TerrainConfig
+from designrl.sim.design import Design, DesignSpace
 from designrl.sim.factory import SimulatorSections, make_simulator
+from designrl.sim.modular_policy import ModularPolicy, PolicyShape
 from designrl.sim.simulator import SimulationResult, TrialResult
 from designrl.sim.terrain import HeightMap, make_height_map, observation_grid
 
@@ -46,6 +47,21 @@ class CoursePreparation:
     terrain: TerrainConfig
 
 
+@dataclass(frozen=True, eq=False)
+class PolicyParameters:
+    """Drive a request with the modular policy of these parameters (a member of
+    ``train-controller``'s population) instead of the worker's own controller."""
+
+    hidden: int
+    parameters: np.ndarray
+    base: ControllerConfig
+
+    def controller(self, settings: SimulatorSections) -> ModularPolicy:
+        robot = settings.robot
+        shape = PolicyShape(self.hidden)
+        return ModularPolicy(self.base, robot.leg, robot.wheel, shape, self.parameters)
+
+
 @dataclass(frozen=True)
 class EpisodeRequest:
     """Simulate ``design`` on the course ``terrain`` (a preset with its seed), then prepare
@@ -61,6 +77,7 @@ class EpisodeRequest:
     # A course given as data (a terrain file's map, which a worker on another machine
     # cannot read); a generated course is rebuilt from its preset and seed instead.
     height_map: HeightMap | None = None
+    policy: PolicyParameters | None = None
 
     @staticmethod
     def preparation(prepare: CoursePreparation) -> EpisodeRequest:
@@ -125,6 +142,7 @@ class RolloutWorker:
 
     def __init__(self, settings: SimulatorSections, worker_index: int = 0) -> None:
         self.space = DesignSpace.from_config(settings.design_space)
+        self.settings = settings
         self.simulator = make_simulator(settings, self.space)
         self.index = worker_index
         self.name = f"{socket.gethostname()}:{os.getpid()}:{worker_index}"
@@ -159,7 +177,7 @@ class RolloutWorker:
             self.simulator.set_terrain(height_map)
             self.simulator.load_robot(design)
             trials_start = time.perf_counter()
-            result = self.simulator.simulate(design, height_map, request.trials, request.seed)
+            result = self._simulate(request, design, height_map)
             trial_seconds = time.perf_counter() - trials_start
             distances = tuple(result.distances)
             failures = tuple(t.failure for t in result.trials)
@@ -183,6 +201,18 @@ class RolloutWorker:
             started_at,
             attempts,
         )
+
+    def _simulate(
+        self, request: EpisodeRequest, design: Design, height_map: HeightMap
+    ) -> SimulationResult:
+        if request.policy is None:
+            return self.simulator.simulate(design, height_map, request.trials, request.seed)
+        own = self.simulator.controller
+        self.simulator.controller = request.policy.controller(self.settings)
+        try:
+            return self.simulator.simulate(design, height_map, request.trials, request.seed)
+        finally:
+            self.simulator.controller = own
 
     def close(self) -> None:
         self.simulator.close()

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Protocol
 
 from designrl.errors import UsageError, first_line
+from designrl.sim.controllers import controller_identity
 from designrl.sim.factory import SimulatorSections, SimulatorSettings
 from designrl.sim.simulator import SimulationResult, TrialResult
 
@@ -76,6 +77,7 @@ def close_store(store: ResultStore) -> None:
 def simulator_key(config: SimulatorSections) -> str:
     """A hash of everything a trial's outcome depends on besides design, course and seed."""
     settings = dataclasses.asdict(SimulatorSettings.of(config))
+    settings["controller"] = controller_identity(config.controller)
     text = json.dumps({"revision": SIMULATION_REVISION, **settings}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 

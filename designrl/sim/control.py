@@ -15,18 +15,59 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+import numpy as np
+
 from designrl.config.schema import ControllerConfig, LegConfig, WheelConfig
 from designrl.sim.robot import ModuleLayout
 
 
 @dataclass(frozen=True)
+class BodyMotion:
+    """The body's tilt, height and velocity in its own heading frame."""
+
+    roll: float
+    pitch: float
+    z: float
+    forward_speed: float  # m/s along the heading
+    lateral_speed: float  # m/s to the left of it
+    yaw_rate: float  # rad/s, counter-clockwise
+
+
+@dataclass(frozen=True)
+class JointReadings:
+    """Joint angles and rates aligned with ``RobotDescription.position_joints``, and wheel
+    speeds aligned with ``velocity_joints``."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    wheel_speeds: np.ndarray
+
+
+class Sensors(Protocol):
+    """What a controller may read during a control step, beyond ``BodyState``. Each call
+    reads the simulation as it is now; the scripted controller reads none of it, so it
+    costs nothing unless a controller asks."""
+
+    def body_motion(self) -> BodyMotion:
+        """Tilt, height and velocity of the body."""
+
+    def joints(self) -> JointReadings:
+        """The robot's joint states."""
+
+    def ground_heights(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Ground height at world points (the course's floor outside the map)."""
+
+
+@dataclass(frozen=True)
 class BodyState:
-    """What the controller observes each control step: time and the planar body pose."""
+    """What the controller observes each control step: time and the planar body pose, and
+    (in a simulation) the sensors for anything more."""
 
     time: float
     x: float
     y: float
     yaw: float
+    sensors: Sensors | None = None
 
 
 @dataclass(frozen=True)
@@ -137,6 +178,12 @@ class ScriptedController:
             heights.append(self._wheel.arm_length + self._wheel.wheel_radius)
         return max(heights, default=0.1)
 
+    def leg_phases(self, time: float) -> list[float]:
+        """Each leg's gait phase in [0, 1) at ``time``, legs in module order; a leg is in
+        stance while its phase is below the duty factor."""
+        cycle = time * self._config.gait_frequency
+        return [(cycle + leg.phase_offset) % 1.0 for leg in self._legs]
+
     def turn_command(self, state: BodyState) -> float:
         """High level: -1 (hard right) .. +1 (hard left) to head along +x toward y = 0."""
         config = self._config
@@ -149,8 +196,7 @@ class ScriptedController:
         turn = self.turn_command(state)
         positions: list[float] = []
         velocities: list[float] = []
-        legs = iter(self._legs)
-        cycle = state.time * config.gait_frequency
+        legs = iter(zip(self._legs, self.leg_phases(state.time), strict=True))
         duty = config.duty_factor
         for module in self._modules:
             if module.kind == "wheel":
@@ -159,8 +205,7 @@ class ScriptedController:
                     self._wheel_speed * (1.0 - module.side * config.wheel_turn_gain * turn)
                 )
                 continue
-            gait = next(legs)
-            phase = (cycle + gait.phase_offset) % 1.0
+            gait, phase = next(legs)
             if phase < duty:  # stance: foot sweeps from front to back on the ground
                 sweep = 1.0 - 2.0 * phase / duty
                 lift = 0.0
@@ -183,10 +228,3 @@ class ScriptedController:
             )
             positions.extend((hip, shoulder, knee))
         return JointCommands(positions, velocities)
-
-
-def make_controller(config: ControllerConfig, leg: LegConfig, wheel: WheelConfig) -> Controller:
-    """The controller a config names."""
-    if config.name == "scripted":
-        return ScriptedController(config, leg, wheel)
-    raise ValueError(f"controller.name={config.name!r}: allowed: scripted")

@@ -12,7 +12,7 @@ from designrl.config.schema import (
     SimConfig,
 )
 from designrl.errors import UsageError
-from designrl.sim.control import make_controller
+from designrl.sim.controllers import make_controller
 from designrl.sim.design import DesignSpace
 from designrl.sim.simulator import Simulator, pybullet
 

@@ -26,6 +26,7 @@ class ModuleLayout:
         yaw: outward direction of the mount (rad from +x).
         x: mount position along the body (m), used to order legs front to back.
         joints: joint names, proximal first (leg: hip, shoulder, knee; wheel: pitch, drive).
+        y: mount position across the body (m; left positive).
     """
 
     mount: str
@@ -34,6 +35,7 @@ class ModuleLayout:
     yaw: float
     x: float
     joints: tuple[str, ...]
+    y: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -311,7 +313,7 @@ def describe_robot(design: Design, space: DesignSpace, config: RobotConfig) -> R
         else:
             text, joints = _wheel(mount, spec.x, spec.y, yaw, side, config.wheel)
         parts.extend(text)
-        modules.append(ModuleLayout(mount, kind, side, yaw, spec.x, joints))
+        modules.append(ModuleLayout(mount, kind, side, yaw, spec.x, joints, spec.y))
     parts.append("</robot>\n")
     return RobotDescription(design, "\n".join(parts), tuple(modules))
 

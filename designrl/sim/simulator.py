@@ -29,6 +29,7 @@ from designrl.config.validation import field_problems
 from designrl.sim.control import BodyState, Controller, JointCommands
 from designrl.sim.design import Design, DesignSpace
 from designrl.sim.robot import RobotDescription, describe_robot
+from designrl.sim.sensors import TrialSensors
 from designrl.sim.terrain import Box, HeightMap, height_map_to_boxes
 
 FAIL_NON_FINITE = "non_finite"
@@ -439,6 +440,14 @@ class Simulator:
     ) -> TrialResult:
         self._reset(robot, rng)
         client, sim, body = self.client, self.sim, robot.body
+        sensors = TrialSensors(
+            client,
+            body,
+            robot.position_joints,
+            robot.velocity_joints,
+            self._height_map,
+            self._floor,
+        )
         _, x_max, y_min, y_max = self._course
         (x, y, z), _ = client.getBasePositionAndOrientation(body)
         start_x = last_x = x
@@ -463,7 +472,7 @@ class Simulator:
                 break
             yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
             self.apply_commands(
-                robot, self.controller.act(BodyState(step * sim.control_dt, x, y, yaw))
+                robot, self.controller.act(BodyState(step * sim.control_dt, x, y, yaw, sensors))
             )
             for _ in range(sim.physics_substeps):
                 client.stepSimulation()

@@ -45,7 +45,7 @@ def test_terrain_presets_order_by_block_height() -> None:
     [
         ("sim.substeps=3", "Key 'substeps' not in 'SimConfig'"),
         ("robot.leg.femur_length=long", "Value 'long'"),
-        ("controller=learned", "unknown controller preset 'learned'"),
+        ("controller=neural", "unknown controller preset 'neural'"),
         ("nonsense=1", "Key 'nonsense' not in 'AppConfig'"),
     ],
 )

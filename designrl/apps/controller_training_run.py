@@ -1,0 +1,111 @@
+"""``designrl train-controller``: wires config, MLflow, Ray and the controller trainer
+together, as ``designrl.apps.training_run`` does for the design DQN (the same stages, the
+same locks, the same run states)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import shlex
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from designrl.apps.startup import StageLog
+from designrl.apps.training_run import (
+    finish_after_error,
+    remove_if_empty,
+    start_pool_and_tracker,
+    start_tracker,
+)
+from designrl.config.loading import to_yaml
+from designrl.config.schema import AppConfig, LoggerName
+from designrl.errors import ServiceError, UsageError
+from designrl.rl.checkpoint import RUN_ID
+from designrl.rl.controller_training import (
+    CHECKPOINT_NAME,
+    ControllerTrainer,
+    ControllerTrainingSummary,
+)
+from designrl.runtime.files import exclusive_lock
+from designrl.runtime.tracking import git_commit
+from designrl.sim.factory import make_design_space
+
+
+def _run_name(config: AppConfig) -> str:
+    return f"controller__seed{config.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def _saved_run_id(path: Path) -> str | None:
+    """The MLflow run a controller checkpoint belongs to (checked by the trainer's load)."""
+    try:
+        run_id = json.loads(path.read_bytes()).get("run_id")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return run_id if isinstance(run_id, str) and RUN_ID.fullmatch(run_id) else None
+
+
+def train_controller(config: AppConfig, progress: bool = True) -> ControllerTrainingSummary:
+    """One run: fresh in ``es.checkpoint_dir/<run name>/``, or ``resume=<checkpoint>``,
+    which continues that checkpoint (and its MLflow run) in place."""
+    if config.controller.name != "scripted":
+        raise UsageError(
+            f"controller={config.controller.name}: train-controller evolves the scripted "
+            "gait's reflexes; run it with controller=scripted (the default)"
+        )
+    space = make_design_space(config)
+    name = _run_name(config)
+    resume = Path(config.resume).expanduser() if config.resume else None
+    if resume is not None and not resume.is_file():
+        raise UsageError(f"resume={config.resume!r}: no such controller checkpoint")
+    checkpoint_path = resume or Path(config.es.checkpoint_dir).resolve() / name / CHECKPOINT_NAME
+    resume_run = _saved_run_id(resume) if resume is not None else None
+    provenance = {
+        "train_command": "designrl train-controller " + shlex.join(sys.argv[2:]),
+        "commit": git_commit(),
+        "trained": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+    }
+    stage = StageLog(enabled=progress)
+    stage(f"checkpoint folder {checkpoint_path.parent}")
+    with contextlib.ExitStack() as locks:
+        if resume is not None:
+            locks.enter_context(exclusive_lock(resume, f"checkpoint {resume}"))
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mlflow-start") as starter:
+            tracking = (
+                starter.submit(start_tracker, config, name, space, None, resume_run, stage)
+                if config.logger.name is LoggerName.mlflow
+                else None
+            )
+            pool, _, tracker = start_pool_and_tracker(config, tracking, stage)
+        try:
+            trainer = ControllerTrainer(
+                config, pool, space, checkpoint_path, tracker, stage.enabled, provenance
+            )
+            if resume is not None:
+                trainer.load(resume)
+            else:
+                locks.callback(remove_if_empty, checkpoint_path.parent)
+                locks.enter_context(
+                    exclusive_lock(checkpoint_path, f"checkpoint {checkpoint_path}")
+                )
+                tracker.set_tags({"kind": "controller"})
+                tracker.log_text(to_yaml(config), "config.yaml")
+            stage(f"evolving: {len(trainer.designs)} designs, {trainer.shape.size} parameters")
+            summary = trainer.run()
+            tracker.wait_for_store("logging the policy", checkpoint_path)
+            tracker.log_artifact(summary.policy, "controller")
+            tracker.log_artifact(summary.checkpoint, "controller")
+        except KeyboardInterrupt:
+            finish_after_error(tracker, "KILLED")
+            raise
+        except ServiceError:
+            finish_after_error(tracker, "FAILED", wait=False)
+            raise
+        except BaseException:
+            finish_after_error(tracker, "FAILED")
+            raise
+        finally:
+            pool.close()
+    tracker.finish("FINISHED")
+    return summary

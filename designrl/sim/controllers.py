@@ -1,0 +1,99 @@
+"""Which controller drives: the scripted gait, the learned modular policy, or a plug-in,
+and the identity each gives its results (the simulation cache's key and every DQN
+checkpoint record it, so a ranking is never read against another controller's results).
+
+A plug-in is any ``Controller`` (``designrl.sim.control``) that a function builds from the
+controller, leg and wheel configs: ``controller.name=<yours>
+controller.factory=package.module:function`` (docs: "Plugging in a controller").
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from designrl.config.schema import ControllerConfig, LegConfig, WheelConfig
+from designrl.errors import UsageError
+from designrl.sim.control import Controller, ScriptedController
+from designrl.sim.modular_policy import ModularPolicy
+from designrl.sim.policy_file import PolicyFile, read_policy
+
+SHIPPED_POLICY = Path(__file__).resolve().parent / "learned_controller" / "policy.json"
+BUILT_IN = ("scripted", "learned")
+
+ControllerFactory = Callable[[ControllerConfig, LegConfig, WheelConfig], Controller]
+
+
+def policy_path(config: ControllerConfig) -> Path:
+    """The policy file ``controller=learned`` drives with."""
+    return Path(config.checkpoint).expanduser() if config.checkpoint else SHIPPED_POLICY
+
+
+@lru_cache(maxsize=8)
+def _read_cached(path: Path, size: int, mtime_ns: int) -> PolicyFile:
+    return read_policy(path)
+
+
+def load_policy(config: ControllerConfig) -> PolicyFile:
+    """The policy file of a ``learned`` config, read once per process while it is unchanged."""
+    path = policy_path(config)
+    try:
+        status = path.stat()
+    except OSError:
+        return read_policy(path)  # refuses it in one line
+    return _read_cached(path, status.st_size, status.st_mtime_ns)
+
+
+def _plug_in(config: ControllerConfig) -> ControllerFactory:
+    if not config.factory:
+        raise UsageError(
+            f"controller.name={config.name!r}: allowed: {', '.join(BUILT_IN)}, or a plug-in's "
+            "name with controller.factory=package.module:function"
+        )
+    module_name, _, attribute = config.factory.partition(":")
+    if not module_name or not attribute:
+        raise UsageError(f"controller.factory={config.factory!r}: must be package.module:function")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as error:
+        raise UsageError(f"controller.factory={config.factory!r}: cannot import: {error}") from None
+    factory = getattr(module, attribute, None)
+    if not callable(factory):
+        raise UsageError(
+            f"controller.factory={config.factory!r}: {module_name} has no function {attribute!r}"
+        )
+    return factory  # type: ignore[no-any-return]
+
+
+def make_controller(config: ControllerConfig, leg: LegConfig, wheel: WheelConfig) -> Controller:
+    """The controller a config names."""
+    if config.factory and config.name in BUILT_IN:
+        raise UsageError(
+            f"controller.factory={config.factory!r} is for a plug-in; controller.name="
+            f"{config.name!r} is built in (name the plug-in, or drop the factory)"
+        )
+    if config.name == "scripted":
+        return ScriptedController(config, leg, wheel)
+    if config.name == "learned":
+        policy = load_policy(config)
+        return ModularPolicy(policy.base, leg, wheel, policy.shape, policy.parameters)
+    return _plug_in(config)(config, leg, wheel)
+
+
+def controller_identity(config: ControllerConfig) -> dict[str, Any]:
+    """What names a controller's behaviour: the scripted gait by its constants (the config
+    says it all), a learned policy by its file's hash, a plug-in by its factory and
+    options (change its code: change its name)."""
+    if config.name == "learned":
+        return {"name": "learned", "policy_sha256": load_policy(config).sha256}
+    identity: dict[str, Any] = {
+        key: value
+        for key, value in vars(config).items()
+        if key not in ("checkpoint", "factory", "options")
+    }
+    if config.factory:
+        identity |= {"factory": config.factory, "options": dict(config.options)}
+    return identity
