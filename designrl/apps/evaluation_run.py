@@ -127,7 +127,7 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
     source = config.checkpoint or str(reference_checkpoint())
     selector = load_selector(source, config.logger)
     space = make_design_space(config)
-    check_compatible(selector, space, config.terrain.observation)
+    check_compatible(selector, space, config.terrain.observation, config.controller)
     presets = class_presets(config)
     # The selector knows its training run: no second read of a (large) training checkpoint.
     training_run = selector.run_id

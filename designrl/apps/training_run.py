@@ -9,6 +9,7 @@ FAILED, never left RUNNING. Each stage prints one line as it starts (``StageLog`
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import sys
 import tempfile
@@ -30,7 +31,7 @@ from designrl.rl.checkpoint import (
     entry,
     load_checkpoint,
 )
-from designrl.rl.resume_checks import check_design_space
+from designrl.rl.resume_checks import CONTROLLER_IDENTITY, check_design_space
 from designrl.rl.rollouts import RolloutPool, make_rollout_pool
 from designrl.rl.trainer import CHECKPOINT_NAME, Trainer, TrainSummary, check_mirror
 from designrl.rl.uncertainty import calibrate_on_pool
@@ -47,6 +48,7 @@ from designrl.runtime.tracking import (
     q_network_signature,
 )
 from designrl.sim.cache import simulator_key
+from designrl.sim.controllers import controller_identity
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import make_design_space
 
@@ -336,7 +338,8 @@ def _train_on(
     if resume_path is not None:
         trainer.load(resume_path)
     else:
-        tracker.log_text(to_yaml(config), "config.yaml")
+        identity = json.dumps(controller_identity(config.controller), sort_keys=True)
+        tracker.log_text(f"{to_yaml(config)}{CONTROLLER_IDENTITY}: {identity}\n", "config.yaml")
     summary = trainer.run()
     if not placed:  # no episode was left to run
         record_placements()

@@ -7,14 +7,26 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from designrl.config.schema import AppConfig
 from designrl.rl.episodes import EpisodePool
 from designrl.rl.network import QNetwork
+from designrl.rl.resume_checks import CONTROLLER_IDENTITY
 from designrl.rl.trainer import Trainer, make_network
 from designrl.rl.validation import Validator
 from designrl.runtime.tracking import NullTracker, Tracker
+from designrl.sim.controllers import controller_identity
 from designrl.sim.design import DesignSpace
+
+
+def recorded_config(config: AppConfig) -> dict[str, Any]:
+    """The resolved config a run records, with its controller's identity (a learned
+    policy's hash: its path alone does not say what drove)."""
+    return {
+        **dataclasses.asdict(config),
+        CONTROLLER_IDENTITY: controller_identity(config.controller),
+    }
 
 
 def make_q_network(config: AppConfig, space: DesignSpace) -> QNetwork:
@@ -55,7 +67,7 @@ def make_trainer(
         checkpoint_path,
         seed=config.seed,
         trials=trials,
-        recorded_config=dataclasses.asdict(config),
+        recorded_config=recorded_config(config),
         validator=validator,
         tracker=tracker,
         progress=progress,

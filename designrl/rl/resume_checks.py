@@ -6,13 +6,18 @@ line naming the key."""
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Mapping
 from typing import Any
 
 from designrl.config.schema import ObservationConfig
 from designrl.errors import UsageError
 from designrl.rl.checkpoint import entry, int_list, to_safe
+from designrl.sim.controllers import identity_from_record, identity_mismatch
 from designrl.sim.design import DesignSpace
+
+# Where a run's recorded config names its controller (``designrl.rl.builder``).
+CONTROLLER_IDENTITY = "controller_identity"
 
 
 def check_design_space(state: Mapping[str, Any], space: DesignSpace, source: str) -> None:
@@ -40,6 +45,27 @@ def check_compatible(
             f"{source}: trained on the observation grid {theirs}; this config's "
             f"train.terrain.observation is {grid}"
         )
+
+
+def check_controller(state: Mapping[str, Any], mine: Mapping[str, Any] | None, source: str) -> None:
+    """The checkpoint's rewards came from this run's controller (``mine``: its identity, as
+    the run records it; ``None``: a run that records none, checked by nothing)."""
+    if mine is None:
+        return
+    try:
+        recorded = json.loads(entry(state, "config", str, source))
+    except (ValueError, RecursionError):
+        raise UsageError(f"{source}: 'config' is not JSON") from None
+    theirs = recorded.get(CONTROLLER_IDENTITY) if isinstance(recorded, dict) else None
+    if (
+        theirs is None
+        and isinstance(recorded, dict)
+        and isinstance(recorded.get("controller"), dict)
+    ):
+        theirs = identity_from_record(recorded["controller"])
+    mismatch = identity_mismatch(theirs if isinstance(theirs, dict) else {}, mine)
+    if mismatch is not None:
+        raise UsageError(f"{source}: {mismatch} (a resumed run keeps its controller)")
 
 
 def check_progress(

@@ -60,7 +60,12 @@ from designrl.rl.learner import DQNLearner, LinearSchedule
 from designrl.rl.network import QNetwork
 from designrl.rl.policy import roll_out_each
 from designrl.rl.replay import PrioritizedReplay, Transition
-from designrl.rl.resume_checks import check_compatible, check_progress
+from designrl.rl.resume_checks import (
+    CONTROLLER_IDENTITY,
+    check_compatible,
+    check_controller,
+    check_progress,
+)
 from designrl.rl.schedule import Episode, EpisodeSchedule
 from designrl.rl.validation import INVALID_REWARD, Validator
 from designrl.runtime.tracking import NullTracker, Tracker
@@ -515,6 +520,7 @@ class Trainer:
         state = load_checkpoint(path)
         source = f"checkpoint {path}"
         check_compatible(state, self.space, self.train.terrain.observation, source)
+        check_controller(state, self.recorded_config.get(CONTROLLER_IDENTITY), source)
         template = to_safe(self.state_dict())
         template["design_space"] = ANY  # checked above, with a message that says why
         template["learner"]["optimizer"] = ANY  # checked against the optimizer below

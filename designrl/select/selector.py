@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from designrl.config.schema import (
+    ControllerConfig,
     DesignSpaceConfig,
     LoggerConfig,
     ObservationConfig,
@@ -32,8 +33,10 @@ from designrl.rl.checkpoint import (
     load_checkpoint,
 )
 from designrl.rl.network import QNetwork
+from designrl.rl.resume_checks import CONTROLLER_IDENTITY
 from designrl.rl.uncertainty import UncertaintyModel
 from designrl.runtime.tracking import download_checkpoint, load_logged_model
+from designrl.sim.controllers import controller_identity, identity_from_record, identity_mismatch
 from designrl.sim.design import DesignSpace
 
 
@@ -51,6 +54,8 @@ class TrainedSelector:
     training_terrain: dict[str, Any] | None = None
     # How far an estimate may be off (None: a checkpoint without a calibrated model).
     uncertainty: UncertaintyModel | None = None
+    # The controller whose distances it learned (``designrl.sim.controllers``).
+    controller: dict[str, Any] = field(default_factory=lambda: {"name": "scripted"})
 
     def std(self, spread: float) -> float | None:
         """The standard deviation (m) of an estimate whose heads spread by ``spread``."""
@@ -185,7 +190,21 @@ def _selector(
         run_id,
         terrain if isinstance(terrain, dict) and terrain else None,
         uncertainty,
+        _controller_from(config, source),
     )
+
+
+def _controller_from(config: dict[str, Any], source: str) -> dict[str, Any]:
+    """The controller identity a run recorded; a run from before identities were recorded
+    has only its controller section (all such runs drove with the scripted gait)."""
+    identity = config.get(CONTROLLER_IDENTITY)
+    if identity is None:
+        identity = identity_from_record(entry(config, "controller", dict, source))
+    if not isinstance(identity, dict):
+        raise UsageError(
+            f"{source}: not a usable designrl checkpoint: its controller identity is not a mapping"
+        )
+    return identity
 
 
 def _heads(config: dict[str, Any], source: str) -> int:
@@ -257,9 +276,20 @@ def load_selector(source: str, logger: LoggerConfig) -> TrainedSelector:
 
 
 def check_compatible(
-    selector: TrainedSelector, space: DesignSpace, observation: ObservationConfig
+    selector: TrainedSelector,
+    space: DesignSpace,
+    observation: ObservationConfig,
+    controller: ControllerConfig,
 ) -> None:
-    """Refuse a checkpoint trained for another design space or observation grid."""
+    """Refuse a checkpoint trained for another design space or observation grid, or on
+    another controller's distances (its estimates would answer for a robot that is not
+    the one this config simulates)."""
+    mismatch = identity_mismatch(selector.controller, controller_identity(controller))
+    if mismatch is not None:
+        raise UsageError(
+            f"{selector.source}: {mismatch} (its estimates are of that controller's "
+            "distances: select with the one it was trained with)"
+        )
     theirs = [s.name for s in selector.space.slots], list(selector.space.modules)
     mine = [s.name for s in space.slots], list(space.modules)
     if theirs != mine:

@@ -9,8 +9,9 @@ controller.factory=package.module:function`` (docs: "Plugging in a controller").
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -89,11 +90,40 @@ def controller_identity(config: ControllerConfig) -> dict[str, Any]:
     options (change its code: change its name)."""
     if config.name == "learned":
         return {"name": "learned", "policy_sha256": load_policy(config).sha256}
-    identity: dict[str, Any] = {
-        key: value
-        for key, value in vars(config).items()
-        if key not in ("checkpoint", "factory", "options")
-    }
-    if config.factory:
-        identity |= {"factory": config.factory, "options": dict(config.options)}
+    return identity_from_record(dataclasses.asdict(config))
+
+
+def identity_from_record(recorded: Mapping[str, Any]) -> dict[str, Any]:
+    """The identity of a controller section as a run recorded it (a checkpoint written
+    before checkpoints recorded identities holds only its config). A learned one's policy
+    hash cannot be known from its path: it is ``None``, which matches no controller."""
+    if recorded.get("name") == "learned":
+        return {"name": "learned", "policy_sha256": recorded.get("policy_sha256")}
+    identity = {k: v for k, v in recorded.items() if k not in ("checkpoint", "factory", "options")}
+    if recorded.get("factory"):
+        identity |= {"factory": recorded["factory"], "options": dict(recorded.get("options") or {})}
     return identity
+
+
+def describe_identity(identity: Mapping[str, Any]) -> str:
+    if identity.get("name") == "learned":
+        digest = identity.get("policy_sha256")
+        return f"learned (policy {str(digest)[:12]})" if digest else "learned (policy unrecorded)"
+    return str(identity.get("name"))
+
+
+def identity_mismatch(theirs: Mapping[str, Any], mine: Mapping[str, Any]) -> str | None:
+    """How a recorded controller identity differs from this config's, in a few words
+    (None: they are the same)."""
+    if theirs == mine:
+        return None
+    if theirs.get("name") != mine.get("name") or theirs.get("name") == "learned":
+        return (
+            f"trained with controller {describe_identity(theirs)}; this config drives with "
+            f"{describe_identity(mine)}"
+        )
+    key = sorted(k for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k))[0]
+    return (
+        f"trained with controller {describe_identity(theirs)} at controller.{key}="
+        f"{theirs.get(key)!r}; this config has {mine.get(key)!r}"
+    )

@@ -115,7 +115,7 @@ def bench_real(config: AppConfig) -> dict[str, Any]:
     source = config.checkpoint or str(reference_checkpoint())
     selector = load_selector(source, config.logger)
     space = make_design_space(config)
-    check_compatible(selector, space, config.terrain.observation)
+    check_compatible(selector, space, config.terrain.observation, config.controller)
     reliefs = [real_class(r) for r in config.evaluation.real_reliefs]
     presets = class_presets(config)
     for name in reliefs:

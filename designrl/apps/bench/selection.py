@@ -36,7 +36,7 @@ def bench_select(config: AppConfig, repeats: int = 200) -> dict[str, Any]:
     source = config.checkpoint or str(reference_checkpoint())
     selector = load_selector(source, config.logger)
     space = make_design_space(config)
-    check_compatible(selector, space, config.terrain.observation)
+    check_compatible(selector, space, config.terrain.observation, config.controller)
     height_map = make_height_map(config.terrain)
     grid = observation_grid(height_map, config.terrain.observation)
     rng = np.random.default_rng(0)

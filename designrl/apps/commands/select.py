@@ -168,7 +168,7 @@ def run(overrides: Sequence[str]) -> int:
             f"verify={config.verify}: must be between 0 and {valid}, the number of valid designs"
         )
     selector = load_selector(config.checkpoint or str(reference_checkpoint()), config.logger)
-    check_compatible(selector, space, config.terrain.observation)
+    check_compatible(selector, space, config.terrain.observation, config.controller)
     if config.route:
         return select_route(config, selector)
     height_map = load_terrain(config.terrain)

@@ -114,7 +114,7 @@ class ExplorerSession:
     """One explorer: a selector for a design space, and the terrain last released."""
 
     def __init__(self, config: AppConfig, space: DesignSpace, selector: TrainedSelector):
-        check_compatible(selector, space, config.terrain.observation)
+        check_compatible(selector, space, config.terrain.observation, config.controller)
         self.config = config
         self.space = space
         self.selector = selector
@@ -144,7 +144,9 @@ class ExplorerSession:
         # A directory, FIFO, device or symlink to one, a file over the size limit, and
         # anything that is not a designrl checkpoint are refused there, never read.
         selector = selector_from_checkpoint(path)
-        check_compatible(selector, self.space, self.config.terrain.observation)
+        check_compatible(
+            selector, self.space, self.config.terrain.observation, self.config.controller
+        )
         with self._lock:
             self.selector = selector
         return self.network_info()

@@ -1,0 +1,111 @@
+"""``designrl train-controller`` end to end: real Ray actors, real PyBullet, a real SQLite
+MLflow store; the policy it writes drives ``simulate``, and a network trained on another
+controller's distances is refused by ``select``."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO
+from tests.system.servers import clean_env, run_designrl
+
+TINY = [
+    "sim.control_steps=40",
+    "sim.settle_steps=5",
+    "es.population=2",
+    "es.pairs=2",
+    "es.designs=[lwl,www]",
+    "es.eval_courses=1",
+    "es.eval_trials=1",
+    "es.eval_interval=2",
+    "ray.num_actors=2",
+]
+
+
+def _client(cwd: Path):  # type: ignore[no-untyped-def]
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=f"sqlite:///{cwd / 'mlflow.db'}")
+
+
+@pytest.fixture(scope="module")
+def evolved(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, Path]:
+    """Two generations, then the same run resumed from its checkpoint to three."""
+    cwd = tmp_path_factory.mktemp("controller")
+    first = run_designrl(cwd, "train-controller", *TINY, "es.generations=2")
+    assert first.returncode == 0, first.stderr[-3000:]
+    run_id = first.stdout.split("MLflow run: ")[1].split()[0]
+    checkpoint = Path(first.stdout.split("checkpoint: ")[1].split()[0])
+    second = run_designrl(
+        cwd, "train-controller", *TINY, "es.generations=3", f"resume={checkpoint}"
+    )
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert f"MLflow run: {run_id}" in second.stdout
+    return cwd, run_id, checkpoint.with_name("policy.json")
+
+
+def test_the_run_logs_fitness_and_evaluations_once_per_generation(
+    evolved: tuple[Path, str, Path],
+) -> None:
+    cwd, run_id, _ = evolved
+    client = _client(cwd)
+    run = client.get_run(run_id)
+    assert run.info.status == "FINISHED" and run.data.tags["kind"] == "controller"
+    for key in ("fitness/mean", "fitness/max", "fitness/mean_policy", "es/trials_per_s"):
+        assert [m.step for m in client.get_metric_history(run_id, key)] == [1, 2, 3], key
+    steps = [m.step for m in client.get_metric_history(run_id, "eval/distance/lwl")]
+    assert steps == [0, 2, 3]  # the scripted gait first, then every 2nd and the last
+    logged = {a.path for a in client.list_artifacts(run_id, "controller")}
+    assert logged == {"controller/policy.json", "controller/controller_checkpoint.json"}
+
+
+def test_the_policy_drives_simulate_and_is_refused_by_a_scripted_network(
+    evolved: tuple[Path, str, Path],
+) -> None:
+    cwd, _, policy = evolved
+    learned = ["controller=learned", f"controller.checkpoint={policy}"]
+    simulated = run_designrl(cwd, "simulate", "design=lwl", "terrain=high", *learned)
+    assert simulated.returncode == 0, simulated.stderr
+    assert "mean " in simulated.stdout
+    refused = run_designrl(cwd, "select", "terrain=high", *learned)
+    assert refused.returncode == 2
+    assert refused.stderr.count("\n") == 1 and "Traceback" not in refused.stderr
+    assert "trained with controller scripted; this config drives with learned" in refused.stderr
+
+
+def test_a_plug_in_controller_runs_from_the_command_line(tmp_path: Path) -> None:
+    env = clean_env(PYTHONPATH=str(REPO))
+    result = run_designrl(
+        tmp_path,
+        "simulate",
+        "design=lwl",
+        "controller.name=still",
+        "controller.factory=tests.plugins.still_controller:make_still",
+        "output=json",
+        env=env,
+    )
+    assert result.returncode == 0, result.stderr
+    assert '"mean"' in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("es.designs=[xyz]", "es.designs: 'xyz' is not a valid design"),
+        ("resume=missing.json", "resume='missing.json': no such controller checkpoint"),
+        ("controller=learned", "train-controller evolves the scripted gait's reflexes"),
+        ("es.population=0", "es.population=0"),
+    ],
+)
+def test_bad_input_is_one_line_and_leaves_nothing(
+    tmp_path: Path, override: str, message: str
+) -> None:
+    result: subprocess.CompletedProcess[str] = run_designrl(
+        tmp_path, "train-controller", "logger=none", override
+    )
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1 and message in result.stderr, result.stderr
+    assert list(tmp_path.iterdir()) == []
