@@ -111,11 +111,12 @@ COMMANDS: dict[str, CommandSpec] = {
     "bench": CommandSpec(
         "bench",
         "A benchmark, printed as JSON: sim, pipeline, learning, select, soak, explore, replay, "
-        "truth, curve, real.",
+        "truth, curve, real, controller.",
         ("seed", "trials", "samples", "checkpoint"),
         ("ray", "train", "dqn", "soak", "explore", *SIMULATOR_SECTIONS),
         ("designrl bench sim", "designrl bench soak soak.minutes=2"),
-        "<sim|pipeline|learning|select|soak|explore|replay|truth|curve|real> [key=value ...]",
+        "<sim|pipeline|learning|select|soak|explore|replay|truth|curve|real|controller> "
+        "[key=value ...]",
     ),
     "urdf": CommandSpec(
         "urdf",
@@ -150,6 +151,8 @@ BENCHMARK_HELP: dict[str, str] = {
     "truth": "the simulator against itself per trial count: how many trials a ground truth needs",
     "curve": "selection quality against training episodes per variant and seed, one plot",
     "real": "the selector on real elevation patches beside generated courses, with noise floors",
+    "controller": "the learned controller against the scripted gait per design and class, and "
+    "how much the ranking changes between them",
 }
 
 

@@ -220,3 +220,31 @@ def plot_quality_curves(
     axes[0].legend()
     figure.suptitle("Selection quality on held-out courses, mean over classes")
     save_figure(figure, path, dpi=100)
+
+
+def save_controller_plot(
+    table: dict[str, dict[str, dict[str, Any]]], designs: Sequence[str], path: Path
+) -> None:
+    """Mean distance of every design under the scripted and the learned controller, one
+    panel per class, bars with the spread over perturbed starts."""
+    plt = _pyplot()
+    classes = list(table)
+    figure, axes = plt.subplots(len(classes), 1, figsize=(10, 2.8 * len(classes)), squeeze=False)
+    x = np.arange(len(designs))
+    for axis, terrain_class in zip(axes[:, 0], classes, strict=True):
+        for offset, name in ((-0.2, "scripted"), (0.2, "learned")):
+            rows = [table[terrain_class][d][name] for d in designs]
+            axis.bar(
+                x + offset,
+                [r["mean"] for r in rows],
+                0.4,
+                yerr=[r["spread"] for r in rows],
+                capsize=2,
+                label=name,
+            )
+        axis.set_xticks(x, list(designs))
+        axis.set_ylabel("distance (m)")
+        axis.set_title(f"{terrain_class}: mean over courses, error bar: spread over starts")
+        axis.grid(axis="y", alpha=0.3)
+    axes[0, 0].legend()
+    save_figure(figure, path, dpi=100)

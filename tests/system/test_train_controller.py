@@ -4,6 +4,8 @@ controller's distances is refused by ``select``."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import subprocess
 from pathlib import Path
 
@@ -109,3 +111,34 @@ def test_bad_input_is_one_line_and_leaves_nothing(
     assert result.returncode == 2, result.stderr
     assert result.stderr.count("\n") == 1 and message in result.stderr, result.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_bench_controller_tables_both_controllers_per_design(
+    evolved: tuple[Path, str, Path],
+) -> None:
+    cwd, _, policy = evolved
+    result = run_designrl(
+        cwd,
+        "bench",
+        "controller",
+        f"controller.checkpoint={policy}",
+        "evaluation.terrains_per_class=1",
+        "evaluation.truth_trials=1",
+        "sim.control_steps=40",
+        "evaluation.output_dir=bench",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    figures = json.loads(result.stdout)
+    assert set(figures["table"]) == {"low", "mid", "high"}
+    row = figures["table"]["high"]["lwl"]
+    assert set(row) == {"scripted", "learned", "ratio"}
+    assert set(row["learned"]) == {"mean", "spread", "flipped", "off_course"}
+    assert len(figures["per_design_ratio"]) == 12
+    for terrain_class in ("low", "mid", "high"):
+        change = figures["ranking_change"][terrain_class]
+        assert -1 <= change["learned_vs_scripted"]["spearman"] <= 1
+        assert 0 <= change["noise_floor"]["top1_agreement"] <= 1
+    # 3 classes x 12 designs: scripted, its replica with other seeds, learned.
+    assert figures["simulated"]["learned"]["simulated"] == 36
+    assert (cwd / "bench" / "controller_comparison.png").stat().st_size > 10_000
+    assert figures["policy"]["sha256"] == hashlib.sha256(policy.read_bytes()).hexdigest()

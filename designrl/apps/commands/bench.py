@@ -6,6 +6,7 @@ import json
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from designrl.apps.bench.controller import bench_controller
 from designrl.apps.bench.curve import bench_curve
 from designrl.apps.bench.explorer import bench_explore
 from designrl.apps.bench.learning import bench_learning
@@ -31,6 +32,7 @@ BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
     "replay": bench_replay,
     "truth": bench_truth,
     "real": bench_real,
+    "controller": bench_controller,
 }
 
 
