@@ -39,6 +39,10 @@ markdown_extensions:
       permalink: true
   - pymdownx.superfences
   - pymdownx.details
+  # Pages quote tested files verbatim (the plug-in example is tests/plugins/still_controller.py).
+  - pymdownx.snippets:
+      base_path: [.]
+      check_paths: true
 
 nav:
   - Home: index.md
@@ -47,6 +51,7 @@ nav:
   - Selection and evaluation: selection-and-evaluation.md
   - Sweeps and clusters: sweeps-and-clusters.md
   - The explorer: explorer.md
+  - Controllers: controllers.md
   - Benchmarks and results: benchmarks-and-results.md
   - Reliability and security: security-and-deployment.md
   - Configuration: configuration.md
