@@ -31,7 +31,7 @@ from typing import Protocol
 
 from designrl.errors import UsageError, first_line
 from designrl.sim.controllers import controller_identity
-from designrl.sim.factory import SimulatorSections, SimulatorSettings
+from designrl.sim.factory import SimulatorSections
 from designrl.sim.simulator import SimulationResult, TrialResult
 
 SIMULATION_REVISION = 2
@@ -76,8 +76,13 @@ def close_store(store: ResultStore) -> None:
 
 def simulator_key(config: SimulatorSections) -> str:
     """A hash of everything a trial's outcome depends on besides design, course and seed."""
-    settings = dataclasses.asdict(SimulatorSettings.of(config))
-    settings["controller"] = controller_identity(config.controller)
+    settings = {
+        "design_space": dataclasses.asdict(config.design_space),
+        "robot": dataclasses.asdict(config.robot),
+        "sim": dataclasses.asdict(config.sim),
+        # A learned policy by its file's hash (what drives), not by its path.
+        "controller": controller_identity(config.controller),
+    }
     text = json.dumps({"revision": SIMULATION_REVISION, **settings}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 

@@ -69,8 +69,11 @@ def _plug_in(config: ControllerConfig) -> ControllerFactory:
     return factory  # type: ignore[no-any-return]
 
 
-def make_controller(config: ControllerConfig, leg: LegConfig, wheel: WheelConfig) -> Controller:
-    """The controller a config names."""
+def make_controller(
+    config: ControllerConfig, leg: LegConfig, wheel: WheelConfig, policy: PolicyFile | None = None
+) -> Controller:
+    """The controller a config names; ``policy``: a learned controller's policy, already
+    read (else read from ``controller.checkpoint``)."""
     if config.factory and config.name in BUILT_IN:
         raise UsageError(
             f"controller.factory={config.factory!r} is for a plug-in; controller.name="
@@ -79,7 +82,7 @@ def make_controller(config: ControllerConfig, leg: LegConfig, wheel: WheelConfig
     if config.name == "scripted":
         return ScriptedController(config, leg, wheel)
     if config.name == "learned":
-        policy = load_policy(config)
+        policy = policy or load_policy(config)
         return ModularPolicy(policy.base, leg, wheel, policy.shape, policy.parameters)
     return _plug_in(config)(config, leg, wheel)
 

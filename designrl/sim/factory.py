@@ -12,8 +12,9 @@ from designrl.config.schema import (
     SimConfig,
 )
 from designrl.errors import UsageError
-from designrl.sim.controllers import make_controller
+from designrl.sim.controllers import load_policy, make_controller
 from designrl.sim.design import DesignSpace
+from designrl.sim.policy_file import PolicyFile
 from designrl.sim.simulator import Simulator, pybullet
 
 
@@ -35,16 +36,20 @@ class SimulatorSections(Protocol):
 
 @dataclass(frozen=True)
 class SimulatorSettings:
-    """Just what a rollout worker needs to build its simulator: sent to every actor."""
+    """Just what a rollout worker needs to build its simulator: sent to every actor, with
+    a learned controller's policy read here (an actor on another node may not have the
+    file)."""
 
     design_space: DesignSpaceConfig
     robot: RobotConfig
     sim: SimConfig
     controller: ControllerConfig
+    policy: PolicyFile | None = None
 
     @classmethod
     def of(cls, config: SimulatorSections) -> SimulatorSettings:
-        return cls(config.design_space, config.robot, config.sim, config.controller)
+        policy = load_policy(config.controller) if config.controller.name == "learned" else None
+        return cls(config.design_space, config.robot, config.sim, config.controller, policy)
 
 
 def make_design_space(config: SimulatorSections) -> DesignSpace:
@@ -58,7 +63,10 @@ def make_simulator(config: SimulatorSections, space: DesignSpace, gui: bool = Fa
     """A simulator with its own PyBullet client (headless, or PyBullet's window with
     ``gui``) and the configured shared controller."""
     try:
-        controller = make_controller(config.controller, config.robot.leg, config.robot.wheel)
+        policy = config.policy if isinstance(config, SimulatorSettings) else None
+        controller = make_controller(
+            config.controller, config.robot.leg, config.robot.wheel, policy
+        )
         mode = pybullet.GUI if gui else pybullet.DIRECT
         return Simulator(space, config.robot, config.sim, controller, connection_mode=mode)
     except ValueError as error:

@@ -14,10 +14,10 @@ from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
 from designrl.rl.controller_training import ControllerTrainer
-from designrl.rl.episodes import LocalPool
+from designrl.rl.episodes import LocalPool, RolloutWorker
 from designrl.sim.cache import simulator_key
 from designrl.sim.control import BodyState, ScriptedController
-from designrl.sim.factory import make_design_space, make_simulator
+from designrl.sim.factory import SimulatorSettings, make_design_space, make_simulator
 from designrl.sim.modular_policy import SCALED_GAIT, ModularPolicy, PolicyShape
 from designrl.sim.policy_file import PolicyFile, write_policy
 from designrl.sim.robot import describe_robot
@@ -173,3 +173,27 @@ def test_a_resume_is_refused_for_other_settings_or_files(tmp_path: Path) -> None
     with pytest.raises(UsageError, match=r"es.designs: 'xyz' is not a valid design"):
         config = load_config([*TINY_ES, "es.designs=[xyz]"])
         ControllerTrainer(config, LocalPool(config), make_design_space(config), bad)
+
+
+def test_the_policy_travels_to_the_actors_with_their_settings(tmp_path: Path) -> None:
+    """An actor on another node may not have the file: the settings carry the policy."""
+    shape = PolicyShape()
+    path = tmp_path / "policy.json"
+    parameters = shape.initial(0) + 0.02
+    write_policy(PolicyFile(shape, parameters, load_config([]).controller, {}), path)
+    settings = SimulatorSettings.of(
+        load_config([*SHORT, "controller=learned", f"controller.checkpoint={path}"])
+    )
+    path.unlink()
+    worker = RolloutWorker(settings)
+    try:
+        assert isinstance(worker.simulator.controller, ModularPolicy)
+        np.testing.assert_array_equal(worker.simulator.controller._blocks["gait_scales"][0], 0.02)
+    finally:
+        worker.close()
+
+
+def test_the_scripted_gaits_cache_key_is_what_it_was() -> None:
+    """Every stored ground truth is keyed by this: a change that moves it must be meant
+    (bump SIMULATION_REVISION and update the pin), never a side effect of a refactor."""
+    assert simulator_key(load_config([])) == "f92ef6fe42a7da10f2859f0a7e533554"
