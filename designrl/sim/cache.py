@@ -34,7 +34,7 @@ from designrl.sim.controllers import controller_identity
 from designrl.sim.factory import SimulatorSections
 from designrl.sim.simulator import SimulationResult, TrialResult
 
-SIMULATION_REVISION = 2
+SIMULATION_REVISION = 3
 BUSY_TIMEOUT_MS = 60_000
 
 _SCHEMA = """

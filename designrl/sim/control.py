@@ -78,6 +78,27 @@ class JointCommands:
     velocities: list[float]
 
 
+class ActuatorLimits:
+    """Holds each control step's commands to the actuators' rated speeds: a position
+    target moves at most ``position_steps`` (rad per control step) from the last one, a
+    wheel's speed stays within ``velocity_limits``."""
+
+    def __init__(
+        self, position_steps: np.ndarray, velocity_limits: np.ndarray, start: JointCommands
+    ) -> None:
+        self._steps = position_steps
+        self._speeds = velocity_limits
+        self._targets = np.array(start.positions, dtype=float)
+
+    def hold(self, commands: JointCommands) -> JointCommands:
+        targets = np.array(commands.positions, dtype=float)
+        if len(targets):
+            targets = np.clip(targets, self._targets - self._steps, self._targets + self._steps)
+            self._targets = targets
+        speeds = np.clip(np.array(commands.velocities, dtype=float), -self._speeds, self._speeds)
+        return JointCommands(targets.tolist(), speeds.tolist())
+
+
 class Controller(Protocol):
     """What the simulator needs from a controller."""
 
@@ -227,4 +248,11 @@ class ScriptedController:
                 leg.tibia_length,
             )
             positions.extend((hip, shoulder, knee))
+        # A turn speeds the outer wheels up: past their rated speed, all wheels slow by one
+        # factor, which keeps the turn's curvature (the actuator limits would clip only the
+        # outer side and steer less).
+        fastest = max((abs(v) for v in velocities), default=0.0)
+        rated = self._wheel.drive_max_velocity
+        if fastest > rated:
+            velocities = [v * rated / fastest for v in velocities]
         return JointCommands(positions, velocities)

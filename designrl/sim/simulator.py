@@ -26,7 +26,7 @@ with quiet_c_output():
 
 from designrl.config.schema import Collision, FailurePolicy, RobotConfig, SimConfig
 from designrl.config.validation import field_problems
-from designrl.sim.control import BodyState, Controller, JointCommands
+from designrl.sim.control import ActuatorLimits, BodyState, Controller, JointCommands
 from designrl.sim.design import Design, DesignSpace
 from designrl.sim.robot import RobotDescription, describe_robot
 from designrl.sim.sensors import TrialSensors
@@ -122,6 +122,10 @@ class _LoadedRobot:
     velocity_joints: list[int]
     position_forces: list[float]
     velocity_forces: list[float]
+    # The actuators' rated speeds (the URDF's joint velocity limits, rad/s), which PyBullet
+    # does not enforce: ``ActuatorLimits`` holds every command to them.
+    position_speeds: np.ndarray
+    velocity_speeds: np.ndarray
 
 
 class Simulator:
@@ -153,6 +157,7 @@ class Simulator:
         self._floor = 0.0
         self._height_map: HeightMap | None = None
         self._robot: _LoadedRobot | None = None
+        self._nominal = JointCommands([], [])
         # Saved world (terrain + robot at rest) that every trial starts from; see evaluate().
         self._world_state: int | None = None
 
@@ -292,7 +297,7 @@ class Simulator:
                     lateralFriction=wheel.friction,
                     anisotropicFriction=[1.0, wheel.lateral_friction_ratio, 1.0],
                 )
-        efforts = {j: self.client.getJointInfo(body, j)[10] for j in index.values()}
+        info = {j: self.client.getJointInfo(body, j) for j in index.values()}
         position_joints = [index[n] for n in description.position_joints]
         velocity_joints = [index[n] for n in description.velocity_joints]
         self._robot = _LoadedRobot(
@@ -300,8 +305,10 @@ class Simulator:
             body,
             position_joints,
             velocity_joints,
-            [efforts[j] for j in position_joints],
-            [efforts[j] for j in velocity_joints],
+            [info[j][10] for j in position_joints],
+            [info[j][10] for j in velocity_joints],
+            np.array([info[j][11] for j in position_joints]),
+            np.array([info[j][11] for j in velocity_joints]),
         )
         return self._robot
 
@@ -409,6 +416,7 @@ class Simulator:
         for joint in robot.velocity_joints:
             client.resetJointState(robot.body, joint, 0.0, 0.0)
         self.apply_commands(robot, nominal)
+        self._nominal = nominal
         for _ in range(self.sim.settle_steps * self.sim.physics_substeps):
             client.stepSimulation()
 
@@ -452,6 +460,11 @@ class Simulator:
         (x, y, z), _ = client.getBasePositionAndOrientation(body)
         start_x = last_x = x
         last = (x, y, z)
+        # Commands move no joint faster than its actuator can: a controller (a learned one
+        # above all) must not win distance by speeds the kit does not have.
+        limits = ActuatorLimits(
+            robot.position_speeds * sim.control_dt, robot.velocity_speeds, self._nominal
+        )
         # Farther than this in one control step is an exploded simulation, not a robot.
         max_step = sim.max_speed * sim.control_dt
         for step in range(sim.control_steps):
@@ -471,9 +484,8 @@ class Simulator:
             if x >= x_max:  # reached the end of the course: done, not failed
                 break
             yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-            self.apply_commands(
-                robot, self.controller.act(BodyState(step * sim.control_dt, x, y, yaw, sensors))
-            )
+            commands = self.controller.act(BodyState(step * sim.control_dt, x, y, yaw, sensors))
+            self.apply_commands(robot, limits.hold(commands))
             for _ in range(sim.physics_substeps):
                 client.stepSimulation()
             if on_step is not None:

@@ -85,15 +85,21 @@ def test_legs_win_on_high_ground(pool: ProcessPoolExecutor) -> None:
 def test_the_best_design_changes_at_least_twice_from_flat_to_high(
     pool: ProcessPoolExecutor,
 ) -> None:
-    winners = []
+    winners, flat = [], {}
     for height in SWEEP:
         means = average(pool, [("random", height, s) for s in SEEDS])
+        flat = flat or means
         winners.append(max(means, key=means.__getitem__))
         print(f"max block height {height:.3f} m: best {winners[-1]} {means[winners[-1]]:.2f} m")
     changes = sum(a != b for a, b in itertools.pairwise(winners))
     assert changes >= 2, winners
-    # The changes follow the terrain, not noise: no legs on flat, mostly legs at the top.
-    assert legged_pairs(winners[0]) == 0
+    # The changes follow the terrain, not noise. On flat ground every wheeled design runs
+    # at the wheels' rated speed, so they tie within a few centimetres (which of them wins
+    # is noise): the pure-wheel design is within 2 % of the best and legs alone far
+    # behind. At the top, mostly legs.
+    best_flat = flat[winners[0]]
+    assert legged_pairs(winners[0]) <= 1
+    assert flat["www"] >= 0.98 * best_flat and flat["lll"] < 0.9 * best_flat, flat
     assert legged_pairs(winners[-1]) >= 2
 
 
