@@ -12,20 +12,22 @@ from typing import Any
 from designrl.config.schema import AppConfig
 from designrl.rl.episodes import EpisodePool
 from designrl.rl.network import QNetwork
-from designrl.rl.resume_checks import CONTROLLER_IDENTITY
+from designrl.rl.resume_checks import CONTROLLER_IDENTITY, SIMULATION_REVISION_KEY
 from designrl.rl.trainer import Trainer, make_network
 from designrl.rl.validation import Validator
 from designrl.runtime.tracking import NullTracker, Tracker
+from designrl.sim.cache import SIMULATION_REVISION
 from designrl.sim.controllers import controller_identity
 from designrl.sim.design import DesignSpace
 
 
 def recorded_config(config: AppConfig) -> dict[str, Any]:
     """The resolved config a run records, with its controller's identity (a learned
-    policy's hash: its path alone does not say what drove)."""
+    policy's hash: its path alone does not say what drove) and the simulator revision."""
     return {
         **dataclasses.asdict(config),
         CONTROLLER_IDENTITY: controller_identity(config.controller),
+        SIMULATION_REVISION_KEY: SIMULATION_REVISION,
     }
 
 

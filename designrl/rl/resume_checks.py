@@ -18,6 +18,8 @@ from designrl.sim.design import DesignSpace
 
 # Where a run's recorded config names its controller (``designrl.rl.builder``).
 CONTROLLER_IDENTITY = "controller_identity"
+# And the simulator revision its rewards came from (``designrl.sim.cache``).
+SIMULATION_REVISION_KEY = "simulation_revision"
 
 
 def check_design_space(state: Mapping[str, Any], space: DesignSpace, source: str) -> None:

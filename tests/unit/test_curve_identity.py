@@ -10,6 +10,7 @@ import pytest
 
 from designrl.apps.bench.curve import _differences, training_identity
 from designrl.config.loading import load_config
+from designrl.rl.builder import recorded_config
 
 pytestmark = pytest.mark.unit
 
@@ -37,3 +38,23 @@ def test_a_setting_added_after_the_run_counts_at_its_default() -> None:
     assert _differences(training_identity(old), training_identity(_record("dqn.heads=3"))) == [
         "dqn.heads"
     ]
+
+
+def test_a_damaged_record_is_another_configuration_not_a_crash() -> None:
+    current = _record()
+    damaged = {**current, "train": None}
+    assert _differences(training_identity(damaged), training_identity(current)) == ["train"]
+    not_a_mapping = training_identity([])  # type: ignore[arg-type]
+    assert "design_space.slots" in _differences(not_a_mapping, training_identity(current))
+
+
+def test_runs_under_another_simulator_revision_or_policy_are_other_experiments() -> None:
+    config = load_config([])
+    now = json.loads(json.dumps(recorded_config(config)))
+    before = _record()  # a record from before revisions and controller identities
+    assert _differences(training_identity(before), training_identity(now)) == [
+        "controller_identity",
+        "simulation_revision",
+    ]
+    older = {**now, "simulation_revision": now["simulation_revision"] - 1}
+    assert _differences(training_identity(older), training_identity(now)) == ["simulation_revision"]

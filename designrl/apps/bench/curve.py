@@ -32,7 +32,9 @@ from designrl.config.schema import AppConfig, LoggerName
 from designrl.errors import UsageError
 from designrl.evaluate.comparison import NOISE_FLOOR, EvaluationReport
 from designrl.evaluate.plots import plot_quality_curves
+from designrl.rl.builder import recorded_config
 from designrl.rl.checkpoint import load_checkpoint
+from designrl.rl.resume_checks import CONTROLLER_IDENTITY, SIMULATION_REVISION_KEY
 from designrl.rl.trainer import CHECKPOINT_NAME
 from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import MlflowTracker
@@ -51,6 +53,10 @@ TRAINING_SECTIONS = (
     "train",
     "seed",
     "trials",
+    # What the record adds to the config (``designrl.rl.builder.recorded_config``): runs
+    # under other physics, or on another policy file's distances, are other experiments.
+    SIMULATION_REVISION_KEY,
+    CONTROLLER_IDENTITY,
 )
 RUN_RECORD = "curve_run.json"
 
@@ -59,9 +65,11 @@ def training_identity(config: dict[str, Any]) -> dict[str, Any]:
     """``TRAINING_SECTIONS`` of a recorded (JSON) config, without the checkpoint folder, so
     a curve folder that was moved still matches its runs. A setting the record lacks (added
     to the schema after the run) counts at its default: that default keeps the old behaviour."""
-    identity = _merged(_recorded(AppConfig()), config)
+    identity = _merged(_recorded(AppConfig()), config if isinstance(config, dict) else {})
     identity = {k: identity.get(k) for k in TRAINING_SECTIONS}
-    identity["train"] = {k: v for k, v in identity["train"].items() if k != "checkpoint_dir"}
+    train = identity["train"]
+    if isinstance(train, dict):  # a damaged record's is compared as it is
+        identity["train"] = {k: v for k, v in train.items() if k != "checkpoint_dir"}
     return identity
 
 
@@ -107,7 +115,7 @@ class PriorRun:
 def prior_run(folder: Path, run_config: AppConfig) -> PriorRun | None:
     """The most advanced run in ``folder`` (a resumed run goes on in a new subfolder), or
     ``None`` for an empty folder; ``UsageError`` if a run there has another configuration."""
-    expected = training_identity(_recorded(run_config))
+    expected = training_identity(json.loads(json.dumps(recorded_config(run_config))))
     best: tuple[int, PriorRun] | None = None
     for path in sorted(folder.glob(f"*/{CHECKPOINT_NAME}")):
         payload = load_checkpoint(path)
