@@ -21,7 +21,7 @@ from typing import Any, Generic, Protocol, TypeVar
 
 import ray
 import ray._private.ray_constants as ray_constants
-from ray.exceptions import ActorUnavailableError, RayActorError
+from ray.exceptions import ActorUnavailableError, GetTimeoutError, RayActorError
 
 from designrl.config.schema import RayConfig
 
@@ -222,15 +222,18 @@ class RayActorPool(Generic[Request, Result]):
     def workers(self, timeout_s: float = RESTART_WAIT_S) -> list[str]:
         """``node:pid`` of every actor, in actor order. An actor being restarted (Ray's
         memory monitor killed its process, say) is asked again until it is back, for up to
-        ``timeout_s``: a run is not ended by asking where its actors live."""
+        ``timeout_s``: a run is not ended by asking where its actors live, and the whole
+        question never takes longer than that (an actor that does not answer raises
+        ``GetTimeoutError``)."""
         deadline = time.monotonic() + timeout_s
         places: list[str] = []
         for actor in self._actors:
             while True:
                 try:
-                    places.append(str(ray.get(actor.where.remote())))
+                    remaining = max(deadline - time.monotonic(), 0.1)
+                    places.append(str(ray.get(actor.where.remote(), timeout=remaining)))
                     break
-                except (RayActorError, ActorUnavailableError):
+                except (RayActorError, ActorUnavailableError, GetTimeoutError):
                     if time.monotonic() > deadline:
                         raise
                     time.sleep(0.5)

@@ -142,3 +142,32 @@ def test_ranking_on_the_pool_gives_the_in_process_answer(runtime) -> None:  # ty
     finally:
         pool.close()
     assert [(r.design, r.distances) for r in pooled] == [(r.design, r.distances) for r in local]
+
+
+class _SlowWorker:
+    """Answers each request after ``seconds``: an actor busy with a long simulation."""
+
+    def __init__(self, seconds: float, index: int = 0) -> None:
+        self.seconds = seconds
+
+    def run(self, request: int) -> int:
+        time.sleep(self.seconds)
+        return request
+
+
+def test_asking_where_the_actors_are_is_bounded_while_they_are_busy(runtime) -> None:  # type: ignore[no-untyped-def]
+    from ray.exceptions import GetTimeoutError
+
+    from designrl.runtime.ray_pool import RayActorPool
+
+    pool = RayActorPool(functools.partial(_SlowWorker, 20.0), 1, 1)
+    try:
+        assert pool.workers(timeout_s=60)  # idle: it answers
+        pool.submit(1)
+        time.sleep(0.5)  # the actor is now inside run(), and answers only after it
+        started = time.monotonic()
+        with pytest.raises(GetTimeoutError):
+            pool.workers(timeout_s=2.0)
+        assert time.monotonic() - started < 6.0
+    finally:
+        pool.close()
