@@ -14,14 +14,14 @@ from pathlib import Path
 
 from designrl.apps.startup import StageLog
 from designrl.apps.training_run import (
-    finish_after_error,
+    ending_run,
     remove_if_empty,
     start_pool_and_tracker,
     start_tracker,
 )
 from designrl.config.loading import to_yaml
 from designrl.config.schema import AppConfig, LoggerName
-from designrl.errors import ServiceError, UsageError
+from designrl.errors import UsageError
 from designrl.rl.checkpoint import RUN_ID
 from designrl.rl.controller_training import (
     CHECKPOINT_NAME,
@@ -78,7 +78,7 @@ def train_controller(config: AppConfig, progress: bool = True) -> ControllerTrai
                 else None
             )
             pool, _, tracker = start_pool_and_tracker(config, tracking, stage)
-        try:
+        with ending_run(tracker, pool):
             trainer = ControllerTrainer(
                 config, pool, space, checkpoint_path, tracker, stage.enabled, provenance
             )
@@ -96,16 +96,4 @@ def train_controller(config: AppConfig, progress: bool = True) -> ControllerTrai
             tracker.wait_for_store("logging the policy", checkpoint_path)
             tracker.log_artifact(summary.policy, "controller")
             tracker.log_artifact(summary.checkpoint, "controller")
-        except KeyboardInterrupt:
-            finish_after_error(tracker, "KILLED")
-            raise
-        except ServiceError:
-            finish_after_error(tracker, "FAILED", wait=False)
-            raise
-        except BaseException:
-            finish_after_error(tracker, "FAILED")
-            raise
-        finally:
-            pool.close()
-    tracker.finish("FINISHED")
     return summary

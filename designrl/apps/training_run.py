@@ -14,6 +14,7 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -170,7 +171,7 @@ def train(
                 else None
             )
             pool, runtime, tracker = start_pool_and_tracker(config, tracking, stage)
-        try:
+        with ending_run(tracker, pool):
             if checkpoint_path.resolve() not in locked:
                 # A fresh folder: taken after the tracking run starts, so a store that is
                 # not there leaves no folder behind.
@@ -181,20 +182,28 @@ def train(
             summary = _train_on(
                 pool, runtime, config, space, checkpoint_path, tracker, resume_path, stage
             )
-        except KeyboardInterrupt:
-            finish_after_error(tracker, "KILLED")
-            raise
-        except ServiceError:
-            # The store already had logger.retry_s to come back: do not wait a second time.
-            finish_after_error(tracker, "FAILED", wait=False)
-            raise
-        except BaseException:
-            finish_after_error(tracker, "FAILED")
-            raise
-        finally:
-            pool.close()
-    tracker.finish("FINISHED")
     return summary
+
+
+@contextlib.contextmanager
+def ending_run(tracker: Tracker, pool: RolloutPool) -> Iterator[None]:
+    """End the tracking run with its block: FINISHED, KILLED (interrupted) or FAILED, the
+    pool closed either way, and a failure never hidden by the tracker's own."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        finish_after_error(tracker, "KILLED")
+        raise
+    except ServiceError:
+        # The store already had logger.retry_s to come back: do not wait a second time.
+        finish_after_error(tracker, "FAILED", wait=False)
+        raise
+    except BaseException:
+        finish_after_error(tracker, "FAILED")
+        raise
+    finally:
+        pool.close()
+    tracker.finish("FINISHED")
 
 
 def finish_after_error(tracker: Tracker, status: str, wait: bool = True) -> None:
