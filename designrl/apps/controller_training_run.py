@@ -5,7 +5,6 @@ same locks, the same run states)."""
 from __future__ import annotations
 
 import contextlib
-import json
 import shlex
 import sys
 import time
@@ -25,12 +24,14 @@ from designrl.errors import UsageError
 from designrl.rl.checkpoint import RUN_ID
 from designrl.rl.controller_training import (
     CHECKPOINT_NAME,
+    MAX_CHECKPOINT_BYTES,
     ControllerTrainer,
     ControllerTrainingSummary,
 )
 from designrl.runtime.files import exclusive_lock
 from designrl.runtime.tracking import git_commit
 from designrl.sim.factory import make_design_space
+from designrl.sim.policy_file import read_json_document
 
 
 def _run_name(config: AppConfig) -> str:
@@ -38,11 +39,13 @@ def _run_name(config: AppConfig) -> str:
 
 
 def _saved_run_id(path: Path) -> str | None:
-    """The MLflow run a controller checkpoint belongs to (checked by the trainer's load)."""
+    """The MLflow run a controller checkpoint belongs to (the rest is checked by the
+    trainer's load, which refuses a damaged file in one line)."""
     try:
-        run_id = json.loads(path.read_bytes()).get("run_id")
-    except (OSError, ValueError, AttributeError):
+        state = read_json_document(path, MAX_CHECKPOINT_BYTES, "controller checkpoint")
+    except ValueError:
         return None
+    run_id = state.get("run_id") if isinstance(state, dict) else None
     return run_id if isinstance(run_id, str) and RUN_ID.fullmatch(run_id) else None
 
 
@@ -60,6 +63,11 @@ def train_controller(config: AppConfig, progress: bool = True) -> ControllerTrai
     if resume is not None and not resume.is_file():
         raise UsageError(f"resume={config.resume!r}: no such controller checkpoint")
     checkpoint_path = resume or Path(config.es.checkpoint_dir).resolve() / name / CHECKPOINT_NAME
+    # Bad settings or a checkpoint this run cannot resume are refused before Ray or a
+    # tracking run starts (which would be left FAILED for it).
+    probe = ControllerTrainer(config, None, space, checkpoint_path)
+    if resume is not None:
+        probe.load(resume)
     resume_run = _saved_run_id(resume) if resume is not None else None
     provenance = {
         "train_command": "designrl train-controller " + shlex.join(sys.argv[2:]),

@@ -554,6 +554,10 @@ class SimConfig:
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
 
 
+# The ControllerConfig keys that choose a controller rather than shape the scripted gait.
+CONTROLLER_CHOICE_KEYS = ("checkpoint", "factory", "options")
+
+
 @dataclass
 class ControllerConfig:
     """The shared controller (see ``designrl.sim.controllers``): the scripted gait's

@@ -6,14 +6,14 @@ A generation draws ``es.pairs`` (design, course, trial seed) pairs from its own 
 every member of the population is simulated on all of them; results are placed by index,
 so the order the actors finish in changes nothing and a run is reproduced by its seed. The
 fitness is the distance travelled. Every generation ends with a checkpoint (a small JSON
-file: the parameters, Adam's moments, the generation) and the mean policy as a policy file
-beside it, which ``controller=learned controller.checkpoint=<it>`` drives with.
+file: the parameters, Adam's moments, the generation); the run ends by writing the mean
+policy as a policy file beside it, which ``controller=learned controller.checkpoint=<it>``
+drives with.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -30,7 +30,13 @@ from designrl.rl.evolution import EvolutionState, generation_noise, members, ste
 from designrl.runtime.tracking import NullTracker, Tracker
 from designrl.sim.design import DesignSpace
 from designrl.sim.modular_policy import PolicyShape
-from designrl.sim.policy_file import PolicyFile, gait_constants, write_policy
+from designrl.sim.policy_file import (
+    PolicyFile,
+    gait_constants,
+    is_number,
+    read_json_document,
+    write_policy,
+)
 
 CHECKPOINT_NAME = "controller_checkpoint.json"
 POLICY_NAME = "policy.json"
@@ -77,6 +83,17 @@ def evaluation_pairs(
     ]
 
 
+def _is_metric_row(row: Any) -> bool:
+    """A metric the store had not taken, as ``Tracker.unlogged_metrics`` gives it."""
+    return (
+        isinstance(row, list)
+        and len(row) == 4
+        and isinstance(row[0], str)
+        and is_number(row[1])
+        and all(type(v) is int and v >= 0 for v in row[2:])
+    )
+
+
 @dataclass
 class ControllerTrainingSummary:
     generations: int
@@ -89,12 +106,13 @@ class ControllerTrainingSummary:
 
 
 class ControllerTrainer:
-    """Runs the generations of one ``train-controller`` run on a pool of rollout workers."""
+    """Runs the generations of one ``train-controller`` run on a pool of rollout workers
+    (built without one, it only checks its settings and a checkpoint to resume)."""
 
     def __init__(
         self,
         config: AppConfig,
-        pool: EpisodePool,
+        pool: EpisodePool | None,
         space: DesignSpace,
         checkpoint_path: Path,
         tracker: Tracker | None = None,
@@ -135,6 +153,8 @@ class ControllerTrainer:
     ) -> np.ndarray:
         """Mean distance of each parameter row on each pair (rows x pairs), simulated on the
         pool; requests go pair by pair, so a worker keeps a course built for many members."""
+        if self.pool is None:
+            raise RuntimeError("a trainer built without a pool only checks its settings")
         rows = len(parameters)
         for k, pair in enumerate(pairs):
             for m in range(rows):
@@ -227,6 +247,9 @@ class ControllerTrainer:
         bar.close()
         if not self.checkpoint_path.exists():
             self.save()
+        # Written once, at the end: a file that a running evolution rewrote every generation
+        # could change between a command's reading it and its actors' driving with it.
+        write_policy(self.policy(), self.policy_path)
         return ControllerTrainingSummary(
             self.state.generation,
             self.trials,
@@ -276,23 +299,16 @@ class ControllerTrainer:
         partial = self.checkpoint_path.with_name(self.checkpoint_path.name + ".partial")
         partial.write_text(json.dumps(self.state_dict()))
         partial.replace(self.checkpoint_path)
-        write_policy(self.policy(), self.policy_path)
         self.tracker.flush()
 
     def load(self, path: Path) -> None:
         """Resume a checkpoint of this run's settings (only ``es.generations`` and
         ``es.checkpoint_dir`` may differ); anything else is refused in one line."""
         source = f"resume={str(path)!r}"
-        if not path.is_file():
-            raise UsageError(f"{source}: no such controller checkpoint")
-        if path.stat().st_size > MAX_CHECKPOINT_BYTES:
-            raise UsageError(
-                f"{source}: over {MAX_CHECKPOINT_BYTES >> 20} MB, not a controller checkpoint"
-            )
         try:
-            state = json.loads(path.read_bytes())
-        except (UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise UsageError(f"{source}: not a controller checkpoint (not JSON: {error})") from None
+            state = read_json_document(path, MAX_CHECKPOINT_BYTES, "controller checkpoint")
+        except ValueError as error:
+            raise UsageError(f"{source}: {error}") from None
         if not isinstance(state, dict) or state.get("format") != FORMAT:
             raise UsageError(f'{source}: not a controller checkpoint (no "format": {FORMAT!r})')
         mine = self.state_dict()
@@ -316,7 +332,7 @@ class ControllerTrainer:
             if (
                 not isinstance(values, list)
                 or len(values) != self.shape.size
-                or not all(type(v) in (int, float) and math.isfinite(v) for v in values)
+                or not all(is_number(v) for v in values)
             ):
                 raise UsageError(f"{source}: {key}: must be {self.shape.size} finite numbers")
             vectors.append(np.array(values, dtype=float))
@@ -327,5 +343,12 @@ class ControllerTrainer:
         self.state = EvolutionState(parameters, first_moment, second_moment, generation)
         self.trials = trials
         last_eval = state.get("last_eval", {})
-        self.last_eval = dict(last_eval) if isinstance(last_eval, dict) else {}
-        self.tracker.restore_metrics(list(state.get("unlogged_metrics", [])))
+        if not isinstance(last_eval, dict) or not all(
+            isinstance(k, str) and is_number(v) for k, v in last_eval.items()
+        ):
+            raise UsageError(f"{source}: last_eval: must map metric names to numbers")
+        unlogged = state.get("unlogged_metrics", [])
+        if not isinstance(unlogged, list) or not all(_is_metric_row(row) for row in unlogged):
+            raise UsageError(f"{source}: unlogged_metrics: must be [key, value, time, step] rows")
+        self.last_eval = {k: float(v) for k, v in last_eval.items()}
+        self.tracker.restore_metrics(unlogged)

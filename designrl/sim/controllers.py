@@ -16,25 +16,32 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from designrl.config.schema import ControllerConfig, LegConfig, WheelConfig
-from designrl.errors import UsageError
+from designrl.config.schema import CONTROLLER_CHOICE_KEYS, ControllerConfig, LegConfig, WheelConfig
+from designrl.errors import UsageError, first_line
 from designrl.sim.control import Controller, ScriptedController
 from designrl.sim.modular_policy import ModularPolicy
 from designrl.sim.policy_file import PolicyFile, read_policy
 
 SHIPPED_POLICY = Path(__file__).resolve().parent / "learned_controller" / "policy.json"
 BUILT_IN = ("scripted", "learned")
+# What a Controller must have (``designrl.sim.control.Controller``).
+PROTOCOL = ("reset", "nominal", "standing_height", "act")
 
 ControllerFactory = Callable[[ControllerConfig, LegConfig, WheelConfig], Controller]
 
 
 def policy_path(config: ControllerConfig) -> Path:
     """The policy file ``controller=learned`` drives with."""
-    return Path(config.checkpoint).expanduser() if config.checkpoint else SHIPPED_POLICY
+    if not config.checkpoint:
+        return SHIPPED_POLICY
+    try:
+        return Path(config.checkpoint).expanduser()
+    except RuntimeError as error:  # ~user that does not exist
+        raise UsageError(f"controller.checkpoint={config.checkpoint!r}: {error}") from None
 
 
 @lru_cache(maxsize=8)
-def _read_cached(path: Path, size: int, mtime_ns: int) -> PolicyFile:
+def _read_cached(path: Path, inode: int, size: int, mtime_ns: int) -> PolicyFile:
     return read_policy(path)
 
 
@@ -45,7 +52,7 @@ def load_policy(config: ControllerConfig) -> PolicyFile:
         status = path.stat()
     except OSError:
         return read_policy(path)  # refuses it in one line
-    return _read_cached(path, status.st_size, status.st_mtime_ns)
+    return _read_cached(path, status.st_ino, status.st_size, status.st_mtime_ns)
 
 
 def _plug_in(config: ControllerConfig) -> ControllerFactory:
@@ -59,14 +66,36 @@ def _plug_in(config: ControllerConfig) -> ControllerFactory:
         raise UsageError(f"controller.factory={config.factory!r}: must be package.module:function")
     try:
         module = importlib.import_module(module_name)
-    except ImportError as error:
-        raise UsageError(f"controller.factory={config.factory!r}: cannot import: {error}") from None
+    except Exception as error:  # the user's module: whatever its import raises
+        raise UsageError(
+            f"controller.factory={config.factory!r}: cannot import {module_name}: "
+            f"{type(error).__name__}: {first_line(error)}"
+        ) from None
     factory = getattr(module, attribute, None)
     if not callable(factory):
         raise UsageError(
             f"controller.factory={config.factory!r}: {module_name} has no function {attribute!r}"
         )
     return factory  # type: ignore[no-any-return]
+
+
+def _built_by_plug_in(config: ControllerConfig, leg: LegConfig, wheel: WheelConfig) -> Controller:
+    try:
+        controller = _plug_in(config)(config, leg, wheel)
+    except UsageError:
+        raise
+    except Exception as error:
+        raise UsageError(
+            f"controller.factory={config.factory!r} failed: {type(error).__name__}: "
+            f"{first_line(error)}"
+        ) from None
+    missing = [m for m in PROTOCOL if not callable(getattr(controller, m, None))]
+    if missing:
+        raise UsageError(
+            f"controller.factory={config.factory!r} returned a {type(controller).__name__}, "
+            f"not a Controller (no {', '.join(missing)})"
+        )
+    return controller
 
 
 def make_controller(
@@ -84,7 +113,7 @@ def make_controller(
     if config.name == "learned":
         policy = policy or load_policy(config)
         return ModularPolicy(policy.base, leg, wheel, policy.shape, policy.parameters)
-    return _plug_in(config)(config, leg, wheel)
+    return _built_by_plug_in(config, leg, wheel)
 
 
 def controller_identity(config: ControllerConfig) -> dict[str, Any]:
@@ -102,9 +131,14 @@ def identity_from_record(recorded: Mapping[str, Any]) -> dict[str, Any]:
     hash cannot be known from its path: it is ``None``, which matches no controller."""
     if recorded.get("name") == "learned":
         return {"name": "learned", "policy_sha256": recorded.get("policy_sha256")}
-    identity = {k: v for k, v in recorded.items() if k not in ("checkpoint", "factory", "options")}
+    identity = {k: v for k, v in recorded.items() if k not in CONTROLLER_CHOICE_KEYS}
     if recorded.get("factory"):
-        identity |= {"factory": recorded["factory"], "options": dict(recorded.get("options") or {})}
+        options = recorded.get("options") or {}
+        identity |= {
+            "factory": recorded["factory"],
+            # A damaged record's options are compared as they are (and match nothing).
+            "options": dict(options) if isinstance(options, dict) else options,
+        }
     return identity
 
 

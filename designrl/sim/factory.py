@@ -48,8 +48,13 @@ class SimulatorSettings:
 
     @classmethod
     def of(cls, config: SimulatorSections) -> SimulatorSettings:
-        policy = load_policy(config.controller) if config.controller.name == "learned" else None
-        return cls(config.design_space, config.robot, config.sim, config.controller, policy)
+        controller = config.controller
+        policy = load_policy(controller) if controller.name == "learned" else None
+        if controller.factory:
+            # Built here once, so a plug-in that fails does so in one line, not in every
+            # actor (an actor whose constructor fails is dead for good).
+            make_controller(controller, config.robot.leg, config.robot.wheel)
+        return cls(config.design_space, config.robot, config.sim, controller, policy)
 
 
 def make_design_space(config: SimulatorSections) -> DesignSpace:

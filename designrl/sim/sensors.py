@@ -59,13 +59,6 @@ class TrialSensors:
     def ground_heights(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Height of the cell under each point, never below the floor (which goes on past
         the map's edges)."""
-        heights = np.full(np.shape(x), self._floor)
-        height_map = self._height_map
-        if height_map is None:
-            return heights
-        (ox, oy), cell = height_map.origin, height_map.cell_size
-        i = np.floor((np.asarray(x) - ox) / cell).astype(int)
-        j = np.floor((np.asarray(y) - oy) / cell).astype(int)
-        inside = (i >= 0) & (i < height_map.shape[0]) & (j >= 0) & (j < height_map.shape[1])
-        heights[inside] = np.maximum(height_map.heights[i[inside], j[inside]], self._floor)
-        return heights
+        if self._height_map is None:
+            return np.full(np.shape(x), self._floor)
+        return np.asarray(np.maximum(self._height_map.heights_at(x, y, self._floor), self._floor))

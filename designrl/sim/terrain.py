@@ -79,11 +79,16 @@ class HeightMap:
 
     def height_at(self, x: float, y: float) -> float:
         """Height of the cell under (x, y); 0 outside the map."""
-        i = int((x - self.origin[0]) // self.cell_size)
-        j = int((y - self.origin[1]) // self.cell_size)
-        if 0 <= i < self.shape[0] and 0 <= j < self.shape[1]:
-            return float(self.heights[i, j])
-        return 0.0
+        return float(self.heights_at(np.array(x), np.array(y), 0.0))
+
+    def heights_at(self, x: np.ndarray, y: np.ndarray, outside: float) -> np.ndarray:
+        """Heights of the cells under points (arrays of one shape); ``outside`` off the map."""
+        i = np.floor((np.asarray(x) - self.origin[0]) / self.cell_size).astype(int)
+        j = np.floor((np.asarray(y) - self.origin[1]) / self.cell_size).astype(int)
+        inside = (i >= 0) & (i < self.shape[0]) & (j >= 0) & (j < self.shape[1])
+        heights = np.full(np.shape(i), outside, dtype=float)
+        heights[inside] = self.heights[i[inside], j[inside]]
+        return heights
 
 
 @dataclass(frozen=True)

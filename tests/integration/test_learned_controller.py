@@ -197,3 +197,35 @@ def test_the_scripted_gaits_cache_key_is_what_it_was() -> None:
     """Every stored ground truth is keyed by this: a change that moves it must be meant
     (bump SIMULATION_REVISION and update the pin), never a side effect of a refactor."""
     assert simulator_key(load_config([])) == "275e874dcd24f8953dd0950bec3b5a13"
+
+
+@pytest.mark.parametrize(
+    ("factory", "message"),
+    [
+        (
+            "tests.plugins.broken_controller:make",
+            "cannot import tests.plugins.broken_controller: RuntimeError: no robot here",
+        ),
+        (".relative:make", "cannot import .relative: TypeError"),
+        ("os:getcwd", "failed: TypeError"),
+        ("tests.plugins.still_controller:ScriptedController", "is for a plug-in"),
+        (
+            "builtins:slice",
+            "returned a slice, not a Controller (no reset, nominal, standing_height, act)",
+        ),
+    ],
+)
+def test_a_broken_plug_in_is_refused_in_one_line_before_any_actor_starts(
+    factory: str, message: str
+) -> None:
+    name = "scripted" if "ScriptedController" in factory else "mine"
+    config = load_config([f"controller.name={name}", f"controller.factory={factory}"])
+    with pytest.raises(UsageError) as error:
+        SimulatorSettings.of(config)  # what every rollout pool is built from
+    assert message in str(error.value) and "\n" not in str(error.value)
+
+
+def test_a_policy_path_of_an_unknown_user_is_refused_in_one_line() -> None:
+    config = load_config(["controller=learned", "controller.checkpoint='~nosuchuser12/p.json'"])
+    with pytest.raises(UsageError, match=r"controller.checkpoint='~nosuchuser12/p.json'"):
+        SimulatorSettings.of(config)

@@ -4,13 +4,13 @@ controller's distances is refused by ``select``."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import subprocess
 from pathlib import Path
 
 import pytest
 
+from designrl.sim.policy_file import read_policy
 from tests.conftest import REPO
 from tests.system.servers import clean_env, run_designrl
 
@@ -141,4 +141,4 @@ def test_bench_controller_tables_both_controllers_per_design(
     # 3 classes x 12 designs: scripted, its replica with other seeds, learned.
     assert figures["simulated"]["learned"]["simulated"] == 36
     assert (cwd / "bench" / "controller_comparison.png").stat().st_size > 10_000
-    assert figures["policy"]["sha256"] == hashlib.sha256(policy.read_bytes()).hexdigest()
+    assert figures["policy"]["sha256"] == read_policy(policy).sha256

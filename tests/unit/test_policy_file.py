@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from designrl.config.schema import ControllerConfig
+from designrl.config.schema import CONTROLLER_CHOICE_KEYS, ControllerConfig
 from designrl.errors import UsageError
 from designrl.sim.controllers import (
     controller_identity,
@@ -63,6 +63,18 @@ def test_anything_but_a_policy_file_is_refused_in_one_line(tmp_path: Path) -> No
         tmp_path, {**good, "gait": {**good["gait"], "duty_factor": 1.5}}
     )
     assert "no such policy file" in _refusal_of_missing(tmp_path)
+    # Numbers no float can hold, and documents no parser should recurse through.
+    huge = (
+        b'{"format": "designrl-controller", "version": 1, "hidden": 0, "parameters": [1'
+        + b"0" * 400
+        + b"]}"
+    )
+    assert "parameters" in _refusal(tmp_path, huge)
+    assert "not a policy file (ValueError)" in _refusal(tmp_path, b"[" + b"1" * 5000 + b"]")
+    assert "RecursionError" in _refusal(tmp_path, b"[" * 100_000)
+    assert "version True" in _refusal(tmp_path, {**good, "version": True})
+    gait = {**good["gait"], "duty_factor": 10**400}
+    assert "gait: every constant must be a number" in _refusal(tmp_path, {**good, "gait": gait})
 
 
 def _refusal_of_missing(tmp_path: Path) -> str:
@@ -79,6 +91,20 @@ def test_an_oversized_file_is_refused_before_it_is_read(tmp_path: Path) -> None:
         read_policy(path)
 
 
+def test_a_policy_is_named_by_what_it_does_not_by_its_provenance(tmp_path: Path) -> None:
+    policy = _policy()
+    first = write_policy(policy, tmp_path / "a.json")
+    again = PolicyFile(policy.shape, policy.parameters, policy.base, {"resumed": True})
+    assert write_policy(again, tmp_path / "b.json") == first
+    assert read_policy(tmp_path / "b.json").sha256 == first
+
+
+def test_a_damaged_record_of_a_plug_in_matches_nothing_and_does_not_crash() -> None:
+    record = {"name": "mine", "factory": "m:f", "options": 5}
+    mine = {"name": "mine", "factory": "m:f", "options": {}}
+    assert identity_mismatch(identity_from_record(record), mine) is not None
+
+
 def test_identities_tell_controllers_apart(tmp_path: Path) -> None:
     scripted = ControllerConfig()
     assert identity_mismatch(controller_identity(scripted), controller_identity(scripted)) is None
@@ -92,7 +118,5 @@ def test_identities_tell_controllers_apart(tmp_path: Path) -> None:
     # A record without a hash (a path alone) matches no policy.
     assert identity_mismatch(identity_from_record({"name": "learned", "checkpoint": "a.json"}), a)
     # A record of the scripted controller from before identities were recorded.
-    legacy = {
-        k: v for k, v in vars(scripted).items() if k not in ("checkpoint", "factory", "options")
-    }
+    legacy = {k: v for k, v in vars(scripted).items() if k not in CONTROLLER_CHOICE_KEYS}
     assert identity_mismatch(identity_from_record(legacy), controller_identity(scripted)) is None
