@@ -10,8 +10,11 @@ untrained policy drives exactly as the scripted controller does and evolution st
 gait that already works (a policy learned from nothing must first learn to stand; see the
 README's controller section for the measurement).
 
-Every lateral quantity is signed by the module's side, so the policy is mirror-symmetric: a
-left leg on a left-leaning body does what a right leg does on a right-leaning one.
+Every lateral quantity is signed by the module's side, so the reflexes are mirror-symmetric:
+a left leg on a left-leaning body does what a right leg does on a right-leaning one at the
+same gait phase. (The gait itself runs the two sides half a cycle apart, as the scripted
+gait does.) Without sensors (outside a simulation) the reflexes are silent and only the
+scaled gait drives.
 """
 
 from __future__ import annotations

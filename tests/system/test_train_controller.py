@@ -138,7 +138,8 @@ def test_bench_controller_tables_both_controllers_per_design(
         change = figures["ranking_change"][terrain_class]
         assert -1 <= change["learned_vs_scripted"]["spearman"] <= 1
         assert 0 <= change["noise_floor"]["top1_agreement"] <= 1
-    # 3 classes x 12 designs: scripted, its replica with other seeds, learned.
+    # 3 classes x 12 designs: the scripted gait with two seed sets, the learned one with one.
+    assert figures["simulated"]["scripted"]["simulated"] == 72
     assert figures["simulated"]["learned"]["simulated"] == 36
     assert (cwd / "bench" / "controller_comparison.png").stat().st_size > 10_000
     assert figures["policy"]["sha256"] == read_policy(policy).sha256

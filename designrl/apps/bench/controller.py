@@ -115,10 +115,12 @@ def bench_controller(config: AppConfig) -> dict[str, Any]:
             for design in designs
         ]
 
-    counts = {name: JobCounts() for name in (SCRIPTED, REPLICA, LEARNED)}
+    counts = {name: JobCounts() for name in (SCRIPTED, LEARNED)}
+    # Both seed sets of the scripted gait on one pool (its truth and its replica).
+    both = _simulate(scripted, jobs(0) + jobs(1), SCRIPTED, counts[SCRIPTED])
     results = {
-        SCRIPTED: _simulate(scripted, jobs(0), SCRIPTED, counts[SCRIPTED]),
-        REPLICA: _simulate(scripted, jobs(1), REPLICA, counts[REPLICA]),
+        SCRIPTED: both[: len(both) // 2],
+        REPLICA: both[len(both) // 2 :],
         LEARNED: _simulate(learned, jobs(0), LEARNED, counts[LEARNED]),
     }
     n = len(designs)
