@@ -33,6 +33,13 @@ def make_rollout_pool(
     return pool, runtime
 
 
+def make_ranking_pool(config: AppConfig, designs: int) -> RolloutPool:
+    """The pool that ranks ``designs`` designs on a course: ``ray.num_actors`` actors (never
+    more than there are designs), or one per CPU."""
+    pool, _ = make_rollout_pool(config, min(designs, config.ray.num_actors or 0) or None)
+    return pool
+
+
 class PoolOnDemand:
     """An ``EpisodePool`` that starts its actors on the first request, so a command whose
     simulations the cache answers whole (a second ``evaluate`` of the same courses) never

@@ -14,7 +14,7 @@ from designrl.config.loading import load_config
 from designrl.config.schema import Output
 from designrl.evaluate.plots import save_ranking_plot
 from designrl.evaluate.pooled_ranking import rank_on_pool
-from designrl.rl.rollouts import make_rollout_pool
+from designrl.rl.rollouts import make_ranking_pool
 from designrl.sim.factory import make_design_space
 
 
@@ -28,7 +28,7 @@ def run(overrides: Sequence[str]) -> int:
     space = make_design_space(config)
     height_map = load_terrain(config.terrain)
     designs = [str(d) for d in space.valid_designs()]
-    pool, _ = make_rollout_pool(config, min(len(designs), config.ray.num_actors or 0) or None)
+    pool = make_ranking_pool(config, len(designs))
     try:
         results = rank_on_pool(
             pool,

@@ -15,7 +15,7 @@ from designrl.config.schema import AppConfig, Output
 from designrl.errors import UsageError
 from designrl.evaluate.plots import save_route_plot
 from designrl.evaluate.pooled_ranking import rank_on_pool
-from designrl.rl.rollouts import make_rollout_pool
+from designrl.rl.rollouts import make_ranking_pool
 from designrl.rl.uncertainty import terminal_estimates
 from designrl.select.route_ranking import ROUTE_RULE, RouteDesign, rank_route
 from designrl.select.selector import TrainedSelector
@@ -69,7 +69,7 @@ def rank_route_by_simulation(config: AppConfig) -> int:
         check_writable(config.plot, "plot", ".png")
     file_map, route, segments = _segments(config)
     designs = [str(d) for d in make_design_space(config).valid_designs()]
-    pool, _ = make_rollout_pool(config, min(len(designs), config.ray.num_actors or 0) or None)
+    pool = make_ranking_pool(config, len(designs))
     answers: list[SegmentAnswer] = []
     try:
         for segment in segments:
