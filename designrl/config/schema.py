@@ -636,7 +636,7 @@ class DQNConfig:
     kernel_size: int = bounded(3, ge=1, le=15)
     hidden_sizes: list[int] = bounded_list(lambda: [128, 128], ge=1, le=16384)
     height_scale: float = bounded(0.1, gt=0, le=100)
-    heads: int = bounded(1, ge=1, le=64)
+    heads: int = bounded(5, ge=1, le=64)
     lr: float = bounded(1e-3, gt=0, le=1)
     batch_size: int = bounded(128, ge=1, le=65536)
     updates_per_episode: int = bounded(1, ge=1, le=10_000)
@@ -701,7 +701,7 @@ class TrainConfig:
         terrain: the training distribution of courses (a terrain preset).
     """
 
-    episodes: int = bounded(4000, ge=1)
+    episodes: int = bounded(3000, ge=1)
     learning_starts: int = bounded(100, ge=0)
     in_flight_per_actor: int = bounded(2, ge=1, le=1000)
     log_interval: int = bounded(10, ge=1)
@@ -852,7 +852,13 @@ class CurveConfig:
     variants: dict[str, list[str]] = field(
         default_factory=lambda: {
             "default": [],
-            "authors": ["replay=uniform", "dqn.double_q=false", "dqn.batch_size=250"],
+            "authors": [
+                "replay=uniform",
+                "dqn.double_q=false",
+                "dqn.batch_size=250",
+                "dqn.heads=1",
+            ],
+            "one_head": ["dqn.heads=1"],
             "ensemble": ["dqn.heads=5"],
             # The levers, each on top of the ensemble (the ablation compares with it).
             "thompson": ["dqn.heads=5", "dqn.exploration=thompson"],

@@ -87,7 +87,11 @@ CASES = [
         ["train", "design_space=asymmetric", "train.mirror=true"],
         "train.mirror=true: design space 'asymmetric' is not mirror-invariant",
     ),
-    ("thompson one head", ["train", "dqn.exploration=thompson"], "needs dqn.heads >= 2"),
+    (
+        "thompson one head",
+        ["train", "dqn.exploration=thompson", "dqn.heads=1"],
+        "needs dqn.heads >= 2",
+    ),
     ("heads zero", ["train", "dqn.heads=0"], "dqn.heads=0: must be"),
     ("actors zero", ["train", "ray.num_actors=0"], "ray.num_actors=0: must be at least 1"),
     ("failure policy", ["train", "sim.on_failure=ignore"], "allowed: score, retry"),

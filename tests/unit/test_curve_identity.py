@@ -26,7 +26,7 @@ def test_the_checkpoint_folder_and_the_evaluation_do_not_make_another_experiment
 
 
 def test_a_training_setting_does_and_is_named() -> None:
-    a, b = _record("dqn.heads=5", "seed=1"), _record("seed=2")
+    a, b = _record("dqn.heads=3", "seed=1"), _record("seed=2")
     assert _differences(training_identity(a), training_identity(b)) == ["dqn.heads", "seed"]
 
 

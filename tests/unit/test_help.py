@@ -40,7 +40,7 @@ def test_help_shows_defaults_as_composed_with_the_overrides(
     quick = capsys.readouterr().out
     assert "  train.episodes: int = 60" in quick
     assert main(["train", "--help"]) == 0
-    assert "  train.episodes: int = 4000" in capsys.readouterr().out
+    assert "  train.episodes: int = 3000" in capsys.readouterr().out
 
 
 def test_every_config_field_has_a_one_line_doc() -> None:

@@ -196,4 +196,4 @@ def test_thompson_needs_an_ensemble() -> None:
 
     assert load_config(["dqn.exploration=thompson", "dqn.heads=3"]).dqn.heads == 3
     with pytest.raises(UsageError, match=r"dqn\.exploration=thompson: needs dqn\.heads >= 2"):
-        load_config(["dqn.exploration=thompson"])
+        load_config(["dqn.exploration=thompson", "dqn.heads=1"])

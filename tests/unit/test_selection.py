@@ -13,7 +13,7 @@ from designrl.sim.factory import make_design_space
 
 @pytest.fixture(scope="module")
 def setup() -> tuple:  # type: ignore[type-arg]
-    config = load_config([])
+    config = load_config(["dqn.heads=1"])  # the seeded shape below is of one head
     space = make_design_space(config)
     torch.manual_seed(3)
     network = make_q_network(config, space)

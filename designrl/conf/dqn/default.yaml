@@ -2,7 +2,7 @@
 conv_channels: [8, 16]
 kernel_size: 3
 hidden_sizes: [128, 128]
-heads: 1
+heads: 5                 # an ensemble: estimates with a standard deviation (bench curve: it ties one head on quality)
 lr: 0.001
 batch_size: 128
 updates_per_episode: 1

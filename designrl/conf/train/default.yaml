@@ -1,5 +1,5 @@
 # The default experiment (`make run`); its measured wall time is in the README's headline table.
-episodes: 4000
+episodes: 3000           # the learning curves level off by here (bench curve)
 learning_starts: 100
 in_flight_per_actor: 2
 log_interval: 10
