@@ -48,6 +48,11 @@ def _read_cached(path: Path, inode: int, size: int, mtime_ns: int) -> PolicyFile
 def load_policy(config: ControllerConfig) -> PolicyFile:
     """The policy file of a ``learned`` config, read once per process while it is unchanged."""
     path = policy_path(config)
+    if not config.checkpoint and not path.is_file():
+        raise UsageError(
+            "controller=learned: no learned policy ships with this installation yet; train "
+            "one (designrl train-controller) and pass controller.checkpoint=<its policy.json>"
+        )
     try:
         status = path.stat()
     except OSError:

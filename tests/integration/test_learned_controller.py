@@ -229,3 +229,13 @@ def test_a_policy_path_of_an_unknown_user_is_refused_in_one_line() -> None:
     config = load_config(["controller=learned", "controller.checkpoint='~nosuchuser12/p.json'"])
     with pytest.raises(UsageError, match=r"controller.checkpoint='~nosuchuser12/p.json'"):
         SimulatorSettings.of(config)
+
+
+def test_without_a_shipped_policy_the_refusal_says_how_to_get_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from designrl.sim import controllers
+
+    monkeypatch.setattr(controllers, "SHIPPED_POLICY", tmp_path / "absent.json")
+    with pytest.raises(UsageError, match="designrl train-controller"):
+        SimulatorSettings.of(load_config(["controller=learned"]))
