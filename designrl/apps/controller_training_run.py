@@ -8,7 +8,6 @@ import contextlib
 import shlex
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from designrl.apps.startup import StageLog
@@ -16,37 +15,22 @@ from designrl.apps.training_run import (
     ending_run,
     remove_if_empty,
     start_pool_and_tracker,
-    start_tracker,
 )
 from designrl.config.loading import to_yaml
-from designrl.config.schema import AppConfig, LoggerName
+from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
-from designrl.rl.checkpoint import RUN_ID
 from designrl.rl.controller_training import (
     CHECKPOINT_NAME,
-    MAX_CHECKPOINT_BYTES,
     ControllerTrainer,
     ControllerTrainingSummary,
 )
 from designrl.runtime.files import exclusive_lock
 from designrl.runtime.tracking import git_commit
 from designrl.sim.factory import make_design_space
-from designrl.sim.policy_file import read_json_document
 
 
 def _run_name(config: AppConfig) -> str:
     return f"controller__seed{config.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-
-
-def _saved_run_id(path: Path) -> str | None:
-    """The MLflow run a controller checkpoint belongs to (the rest is checked by the
-    trainer's load, which refuses a damaged file in one line)."""
-    try:
-        state = read_json_document(path, MAX_CHECKPOINT_BYTES, "controller checkpoint")
-    except ValueError:
-        return None
-    run_id = state.get("run_id") if isinstance(state, dict) else None
-    return run_id if isinstance(run_id, str) and RUN_ID.fullmatch(run_id) else None
 
 
 def train_controller(config: AppConfig, progress: bool = True) -> ControllerTrainingSummary:
@@ -68,7 +52,7 @@ def train_controller(config: AppConfig, progress: bool = True) -> ControllerTrai
     probe = ControllerTrainer(config, None, space, checkpoint_path)
     if resume is not None:
         probe.load(resume)
-    resume_run = _saved_run_id(resume) if resume is not None else None
+    resume_run = probe.saved_run_id
     provenance = {
         "train_command": "designrl train-controller " + shlex.join(sys.argv[2:]),
         "commit": git_commit(),
@@ -79,13 +63,7 @@ def train_controller(config: AppConfig, progress: bool = True) -> ControllerTrai
     with contextlib.ExitStack() as locks:
         if resume is not None:
             locks.enter_context(exclusive_lock(resume, f"checkpoint {resume}"))
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mlflow-start") as starter:
-            tracking = (
-                starter.submit(start_tracker, config, name, space, None, resume_run, stage)
-                if config.logger.name is LoggerName.mlflow
-                else None
-            )
-            pool, _, tracker = start_pool_and_tracker(config, tracking, stage)
+        pool, _, tracker = start_pool_and_tracker(config, name, space, None, resume_run, stage)
         with ending_run(tracker, pool):
             trainer = ControllerTrainer(
                 config, pool, space, checkpoint_path, tracker, stage.enabled, provenance

@@ -164,13 +164,9 @@ def train(
         )
         stage = StageLog(enabled=progress)
         stage(f"checkpoint folder {checkpoint_path.parent}")
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mlflow-start") as starter:
-            tracking = (
-                starter.submit(start_tracker, config, name, space, sweep, resume_run, stage)
-                if config.logger.name is LoggerName.mlflow
-                else None
-            )
-            pool, runtime, tracker = start_pool_and_tracker(config, tracking, stage)
+        pool, runtime, tracker = start_pool_and_tracker(
+            config, name, space, sweep, resume_run, stage
+        )
         with ending_run(tracker, pool):
             if checkpoint_path.resolve() not in locked:
                 # A fresh folder: taken after the tracking run starts, so a store that is
@@ -192,21 +188,21 @@ def ending_run(tracker: Tracker, pool: RolloutPool) -> Iterator[None]:
     try:
         yield
     except KeyboardInterrupt:
-        finish_after_error(tracker, "KILLED")
+        _finish_after_error(tracker, "KILLED")
         raise
     except ServiceError:
         # The store already had logger.retry_s to come back: do not wait a second time.
-        finish_after_error(tracker, "FAILED", wait=False)
+        _finish_after_error(tracker, "FAILED", wait=False)
         raise
     except BaseException:
-        finish_after_error(tracker, "FAILED")
+        _finish_after_error(tracker, "FAILED")
         raise
     finally:
         pool.close()
     tracker.finish("FINISHED")
 
 
-def finish_after_error(tracker: Tracker, status: str, wait: bool = True) -> None:
+def _finish_after_error(tracker: Tracker, status: str, wait: bool = True) -> None:
     """Close the run without hiding the error that ended it."""
     try:
         tracker.finish(status, wait=wait)
@@ -214,7 +210,7 @@ def finish_after_error(tracker: Tracker, status: str, wait: bool = True) -> None
         print(f"designrl: warning: {error}", file=sys.stderr)
 
 
-def start_tracker(
+def _start_tracker(
     config: AppConfig,
     name: str,
     space: DesignSpace,
@@ -242,6 +238,25 @@ def start_tracker(
 
 
 def start_pool_and_tracker(
+    config: AppConfig,
+    name: str,
+    space: DesignSpace,
+    sweep: SweepMembership | None,
+    resume_run: str | None,
+    stage: StageLog,
+) -> tuple[RolloutPool, RayRuntime, Tracker]:
+    """The rollout actors, and the run's tracker (``_start_tracker``, for ``logger=mlflow``)
+    started meanwhile in another thread: each costs seconds, and neither needs the other."""
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mlflow-start") as starter:
+        tracking = (
+            starter.submit(_start_tracker, config, name, space, sweep, resume_run, stage)
+            if config.logger.name is LoggerName.mlflow
+            else None
+        )
+        return _start_pool_beside(config, tracking, stage)
+
+
+def _start_pool_beside(
     config: AppConfig, tracking: Future[Tracker] | None, stage: StageLog
 ) -> tuple[RolloutPool, RayRuntime, Tracker]:
     """The rollout actors (started here) and the tracker (started by ``tracking``, in
@@ -254,7 +269,7 @@ def start_pool_and_tracker(
     except BaseException:
         if tracking is not None:
             with contextlib.suppress(Exception):
-                finish_after_error(tracking.result(), "FAILED")
+                _finish_after_error(tracking.result(), "FAILED")
         raise
     try:
         return pool, runtime, tracking.result() if tracking is not None else NullTracker()

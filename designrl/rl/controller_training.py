@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from designrl.config.schema import AppConfig, ControllerConfig, TerrainConfig
 from designrl.errors import UsageError
+from designrl.rl.checkpoint import RUN_ID
 from designrl.rl.episodes import EpisodeKind, EpisodePool, EpisodeRequest, PolicyParameters
 from designrl.rl.evolution import EvolutionState, generation_noise, members, step
 from designrl.runtime.tracking import NullTracker, Tracker
@@ -133,6 +134,8 @@ class ControllerTrainer:
         self.state = EvolutionState.start(self.shape.initial(config.seed))
         self.trials = 0
         self.last_eval: dict[str, float] = {}
+        # The MLflow run of a resumed checkpoint (``load``), which the resume continues.
+        self.saved_run_id: str | None = None
         self._eval_pairs = evaluation_pairs(
             config.seed, self.designs, self.es.eval_courses, config.train.terrain
         )
@@ -351,4 +354,6 @@ class ControllerTrainer:
         if not isinstance(unlogged, list) or not all(_is_metric_row(row) for row in unlogged):
             raise UsageError(f"{source}: unlogged_metrics: must be [key, value, time, step] rows")
         self.last_eval = {k: float(v) for k, v in last_eval.items()}
+        run_id = state.get("run_id")
+        self.saved_run_id = run_id if isinstance(run_id, str) and RUN_ID.fullmatch(run_id) else None
         self.tracker.restore_metrics(unlogged)

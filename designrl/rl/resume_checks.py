@@ -49,6 +49,20 @@ def check_compatible(
         )
 
 
+def recorded_controller_identity(recorded: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """The controller identity a run recorded with its config; a run from before
+    identities were recorded has only its controller section (all such runs drove with
+    the scripted gait)."""
+    identity = recorded.get(CONTROLLER_IDENTITY)
+    if identity is None:
+        identity = identity_from_record(entry(recorded, "controller", dict, source))
+    if not isinstance(identity, dict):
+        raise UsageError(
+            f"{source}: not a usable designrl checkpoint: its controller identity is not a mapping"
+        )
+    return identity
+
+
 def check_controller(state: Mapping[str, Any], mine: Mapping[str, Any] | None, source: str) -> None:
     """The checkpoint's rewards came from this run's controller (``mine``: its identity, as
     the run records it; ``None``: a run that records none, checked by nothing)."""
@@ -58,14 +72,9 @@ def check_controller(state: Mapping[str, Any], mine: Mapping[str, Any] | None, s
         recorded = json.loads(entry(state, "config", str, source))
     except (ValueError, RecursionError):
         raise UsageError(f"{source}: 'config' is not JSON") from None
-    theirs = recorded.get(CONTROLLER_IDENTITY) if isinstance(recorded, dict) else None
-    if (
-        theirs is None
-        and isinstance(recorded, dict)
-        and isinstance(recorded.get("controller"), dict)
-    ):
-        theirs = identity_from_record(recorded["controller"])
-    mismatch = identity_mismatch(theirs if isinstance(theirs, dict) else {}, mine)
+    if not isinstance(recorded, dict):
+        raise UsageError(f"{source}: 'config' is not a mapping")
+    mismatch = identity_mismatch(recorded_controller_identity(recorded, source), mine)
     if mismatch is not None:
         raise UsageError(f"{source}: {mismatch} (a resumed run keeps its controller)")
 

@@ -33,10 +33,10 @@ from designrl.rl.checkpoint import (
     load_checkpoint,
 )
 from designrl.rl.network import QNetwork
-from designrl.rl.resume_checks import CONTROLLER_IDENTITY
+from designrl.rl.resume_checks import recorded_controller_identity
 from designrl.rl.uncertainty import UncertaintyModel
 from designrl.runtime.tracking import download_checkpoint, load_logged_model
-from designrl.sim.controllers import controller_identity, identity_from_record, identity_mismatch
+from designrl.sim.controllers import controller_identity, identity_mismatch
 from designrl.sim.design import DesignSpace
 
 
@@ -190,21 +190,8 @@ def _selector(
         run_id,
         terrain if isinstance(terrain, dict) and terrain else None,
         uncertainty,
-        _controller_from(config, source),
+        recorded_controller_identity(config, source),
     )
-
-
-def _controller_from(config: dict[str, Any], source: str) -> dict[str, Any]:
-    """The controller identity a run recorded; a run from before identities were recorded
-    has only its controller section (all such runs drove with the scripted gait)."""
-    identity = config.get(CONTROLLER_IDENTITY)
-    if identity is None:
-        identity = identity_from_record(entry(config, "controller", dict, source))
-    if not isinstance(identity, dict):
-        raise UsageError(
-            f"{source}: not a usable designrl checkpoint: its controller identity is not a mapping"
-        )
-    return identity
 
 
 def _heads(config: dict[str, Any], source: str) -> int:

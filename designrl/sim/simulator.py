@@ -157,7 +157,6 @@ class Simulator:
         self._floor = 0.0
         self._height_map: HeightMap | None = None
         self._robot: _LoadedRobot | None = None
-        self._nominal = JointCommands([], [])
         # Saved world (terrain + robot at rest) that every trial starts from; see evaluate().
         self._world_state: int | None = None
 
@@ -389,8 +388,9 @@ class Simulator:
             if result.failure is None or attempts > retries:
                 return TrialResult(result.distance, result.failure, attempts)
 
-    def _reset(self, robot: _LoadedRobot, rng: np.random.Generator) -> None:
-        """Place the robot at a perturbed start and let it settle in its nominal pose."""
+    def _reset(self, robot: _LoadedRobot, rng: np.random.Generator) -> JointCommands:
+        """Place the robot at a perturbed start and let it settle in its nominal pose;
+        returns that pose's commands (where the trial's commands start from)."""
         p = self.sim.perturbation
         client = self.client
         if self._world_state is not None:
@@ -416,9 +416,9 @@ class Simulator:
         for joint in robot.velocity_joints:
             client.resetJointState(robot.body, joint, 0.0, 0.0)
         self.apply_commands(robot, nominal)
-        self._nominal = nominal
         for _ in range(self.sim.settle_steps * self.sim.physics_substeps):
             client.stepSimulation()
+        return nominal
 
     def _ground_near(self, x: float, y: float) -> float:
         """The highest ground within ``SPAWN_FOOTPRINT`` of (x, y) (cell centres), and at
@@ -446,7 +446,7 @@ class Simulator:
         rng: np.random.Generator,
         on_step: StepCallback | None = None,
     ) -> TrialResult:
-        self._reset(robot, rng)
+        nominal = self._reset(robot, rng)
         client, sim, body = self.client, self.sim, robot.body
         sensors = TrialSensors(
             client,
@@ -463,7 +463,7 @@ class Simulator:
         # Commands move no joint faster than its actuator can: a controller (a learned one
         # above all) must not win distance by speeds the kit does not have.
         limits = ActuatorLimits(
-            robot.position_speeds * sim.control_dt, robot.velocity_speeds, self._nominal
+            robot.position_speeds * sim.control_dt, robot.velocity_speeds, nominal
         )
         # Farther than this in one control step is an exploded simulation, not a robot.
         max_step = sim.max_speed * sim.control_dt
