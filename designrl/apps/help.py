@@ -153,6 +153,8 @@ BENCHMARK_HELP: dict[str, str] = {
     "real": "the selector on real elevation patches beside generated courses, with noise floors",
     "controller": "the learned controller against the scripted gait per design and class, and "
     "how much the ranking changes between them",
+    "wheel-leg": "the wheel-leg (h) rolling, walking and both, on flat, low and high courses "
+    "beside legs and wheels",
 }
 
 

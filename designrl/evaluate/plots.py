@@ -248,3 +248,24 @@ def save_controller_plot(
         axis.grid(axis="y", alpha=0.3)
     axes[0, 0].legend()
     save_figure(figure, path, dpi=100)
+
+
+def save_wheel_leg_plot(table: dict[str, dict[str, dict[str, Any]]], path: Path) -> None:
+    """Mean distance per design (and per way of driving its wheel-legs), a panel per class."""
+    plt = _pyplot()
+    classes = list(table)
+    figure, axes = plt.subplots(len(classes), 1, figsize=(11, 2.6 * len(classes)), squeeze=False)
+    for axis, terrain_class in zip(axes[:, 0], classes, strict=True):
+        labels = list(table[terrain_class])
+        colours = [
+            "tab:gray"
+            if "/" not in label
+            else f"C{['roll', 'walk', 'both'].index(label.split('/')[1])}"
+            for label in labels
+        ]
+        axis.bar(labels, [table[terrain_class][k]["mean"] for k in labels], color=colours)
+        axis.tick_params(axis="x", labelrotation=45, labelsize=8)
+        axis.set_ylabel("distance (m)")
+        axis.set_title(f"{terrain_class}: design/way of driving its wheel-legs (h)")
+        axis.grid(axis="y", alpha=0.3)
+    save_figure(figure, path, dpi=100)

@@ -5,7 +5,12 @@ High level: steer toward the x-axis while heading along +x (lateral offset and y
 one turn command). Mid level: turn that command into joint targets for whatever modules are
 present. Legs walk an alternating gait from a phase oscillator and steer by stride length;
 wheels drive and steer by differential speed; in a mixed design both run together, legs at
-their gait and wheels at a surface speed matched to it, so neither drags the other.
+their gait and wheels at a surface speed matched to it, so neither drags the other. A
+wheel-leg (a leg whose ankle carries a driven wheel) walks with the legs while its wheel
+drives at their speed, so in stance the foot rolls forward as the leg sweeps back; it can
+also roll with its leg held out to the side, or walk on a held wheel (``WHEEL_LEG_GAITS``).
+Walking and driving at once is the fastest of the three on flat, low and high courses
+(``designrl bench wheel-leg``; the README has the table).
 """
 
 from __future__ import annotations
@@ -18,7 +23,13 @@ from typing import Protocol
 import numpy as np
 
 from designrl.config.schema import ControllerConfig, LegConfig, WheelConfig
-from designrl.sim.robot import ModuleLayout
+from designrl.sim.robot import ModuleLayout, wheel_leg_reach
+
+# How the scripted controller drives a wheel-leg: ``roll`` (leg held out to the side, wheel
+# driven), ``walk`` (with the legs' gait, wheel held still) or ``both`` (the gait, and the
+# wheel driven at the legs' speed).
+WHEEL_LEG_GAITS = ("roll", "walk", "both")
+WHEEL_LEG_GAIT = "both"  # the fastest of the three on every class: designrl bench wheel-leg
 
 
 @dataclass(frozen=True)
@@ -137,21 +148,61 @@ class _Leg:
     neutral_yaw: float
 
 
+def rolling_yaw(module: ModuleLayout, hip_limit: float) -> float:
+    """The hip yaw that points a leg straight out to its side, where a wheel on its ankle
+    rolls along the body (as near as the hip's limit allows)."""
+    return max(-hip_limit, min(hip_limit, wrap_angle(module.side * math.pi / 2 - module.yaw)))
+
+
 class ScriptedController:
     """Heading controller + phase-oscillator gait + differential wheels (see module docstring)."""
 
-    def __init__(self, config: ControllerConfig, leg: LegConfig, wheel: WheelConfig) -> None:
+    def __init__(
+        self,
+        config: ControllerConfig,
+        leg: LegConfig,
+        wheel: WheelConfig,
+        wheel_leg_gait: str = WHEEL_LEG_GAIT,
+    ) -> None:
         if not 0.0 < config.duty_factor < 1.0:
             raise ValueError(f"controller.duty_factor={config.duty_factor} must be in (0, 1)")
+        if wheel_leg_gait not in WHEEL_LEG_GAITS:
+            raise ValueError(f"wheel_leg_gait={wheel_leg_gait!r}; allowed: {WHEEL_LEG_GAITS}")
         self._config = config
         self._leg = leg
         self._wheel = wheel
+        self._wheel_leg_gait = wheel_leg_gait
         self._legs: list[_Leg] = []
+        self._walkers: list[ModuleLayout] = []
         self._modules: list[ModuleLayout] = []
+        self._rolling_yaw: dict[str, float] = {}
         self._wheel_speed = config.wheel_speed
         self._stance = leg_ik(
             config.stance_radius, config.stance_depth, leg.femur_length, leg.tibia_length
         )
+        self._wheel_leg_stance = self._wheel_leg_pose(0.0)
+
+    def _walks(self, module: ModuleLayout) -> bool:
+        return module.kind == "leg" or (
+            module.kind == "wheel_leg" and self._wheel_leg_gait != "roll"
+        )
+
+    def _drives(self, module: ModuleLayout) -> bool:
+        return module.kind == "wheel" or (
+            module.kind == "wheel_leg" and self._wheel_leg_gait != "walk"
+        )
+
+    def _wheel_leg_pose(self, lift: float) -> tuple[float, float, float]:
+        """Shoulder, knee and ankle of a wheel-leg: the wheel's centre where a foot would be
+        and its bottom at the feet's depth, the ankle holding the axle level."""
+        config, leg = self._config, self._leg
+        shoulder, knee = leg_ik(
+            config.stance_radius - wheel_leg_reach(self._wheel),
+            config.stance_depth + leg.foot_radius - self._wheel.wheel_radius - lift,
+            leg.femur_length,
+            leg.tibia_length,
+        )
+        return shoulder, knee, -(shoulder + knee)
 
     def reset(self, modules: Sequence[ModuleLayout]) -> None:
         self._modules = list(modules)
@@ -159,7 +210,7 @@ class ScriptedController:
         # antiphase: a tripod gait for six legs, a trot for four, whatever the mounts used.
         count = {1: 0, -1: 0}
         legs = []
-        for module in sorted((m for m in modules if m.kind == "leg"), key=lambda m: -m.x):
+        for module in sorted((m for m in modules if self._walks(m)), key=lambda m: -m.x):
             k = count[module.side]
             count[module.side] += 1
             offset = 0.5 * ((k + (0 if module.side > 0 else 1)) % 2)
@@ -167,16 +218,25 @@ class ScriptedController:
             neutral = self._config.leg_splay * wrap_angle(module.side * math.pi / 2 - module.yaw)
             legs.append((module.mount, _Leg(module.side, offset, neutral)))
         by_mount = dict(legs)
-        self._legs = [by_mount[m.mount] for m in self._modules if m.kind == "leg"]
-        has_legs = bool(self._legs)
+        self._walkers = [m for m in self._modules if self._walks(m)]
+        self._legs = [by_mount[m.mount] for m in self._walkers]
+        self._rolling_yaw = {
+            m.mount: rolling_yaw(m, self._leg.hip_limit)
+            for m in self._modules
+            if m.kind == "wheel_leg"
+        }
         config = self._config
         self._wheel_speed = config.wheel_speed
-        if has_legs:
+        if self._legs:
             # The legs' stance speed: foot sweep per stance over the stance time.
             foot_radius = self._leg.hip_offset + config.stance_radius
             stance_time = config.duty_factor / config.gait_frequency
             leg_speed = 2 * config.stride_amplitude * foot_radius / stance_time
             self._wheel_speed = min(config.wheel_speed, leg_speed / self._wheel.wheel_radius)
+
+    def walking_modules(self) -> list[ModuleLayout]:
+        """The modules that walk the gait, in module order (``leg_phases`` is aligned)."""
+        return list(self._walkers)
 
     def nominal(self) -> JointCommands:
         shoulder, knee = self._stance
@@ -186,6 +246,12 @@ class ScriptedController:
         for module in self._modules:
             if module.kind == "leg":
                 positions.extend((next(legs).neutral_yaw, shoulder, knee))
+            elif module.kind == "wheel_leg":
+                hip = next(legs).neutral_yaw if self._walks(module) else None
+                if hip is None:
+                    hip = self._rolling_yaw[module.mount]
+                positions.extend((hip, *self._wheel_leg_stance))
+                velocities.append(0.0)
             else:
                 positions.append(0.0)
                 velocities.append(0.0)
@@ -193,15 +259,16 @@ class ScriptedController:
 
     def standing_height(self) -> float:
         heights = []
-        if self._legs:
+        if any(m.kind in ("leg", "wheel_leg") for m in self._modules):
+            # A wheel-leg's wheel stands where a foot's bottom would.
             heights.append(self._config.stance_depth + self._leg.foot_radius)
         if any(m.kind == "wheel" for m in self._modules):
             heights.append(self._wheel.arm_length + self._wheel.wheel_radius)
         return max(heights, default=0.1)
 
     def leg_phases(self, time: float) -> list[float]:
-        """Each leg's gait phase in [0, 1) at ``time``, legs in module order; a leg is in
-        stance while its phase is below the duty factor."""
+        """Each walking module's gait phase in [0, 1) at ``time``, in module order; a leg is
+        in stance while its phase is below the duty factor."""
         cycle = time * self._config.gait_frequency
         return [(cycle + leg.phase_offset) % 1.0 for leg in self._legs]
 
@@ -212,35 +279,48 @@ class ScriptedController:
         error = wrap_angle(desired - state.yaw)
         return max(-1.0, min(1.0, config.yaw_gain * error))
 
+    def _stride(self, gait: _Leg, phase: float, turn: float) -> tuple[float, float]:
+        """A walking module's hip yaw and foot lift (0..1) at its gait phase."""
+        config, leg = self._config, self._leg
+        duty = config.duty_factor
+        if phase < duty:  # stance: foot sweeps from front to back on the ground
+            sweep = 1.0 - 2.0 * phase / duty
+            lift = 0.0
+        else:  # swing: foot lifts and returns to the front
+            s = (phase - duty) / (1.0 - duty)
+            sweep = -1.0 + 2.0 * s
+            lift = math.sin(math.pi * s)
+        # A side strides longer to turn toward the other side.
+        amplitude = config.stride_amplitude * max(
+            0.0, 1.0 + gait.side * (-config.stride_turn_gain) * turn
+        )
+        # Positive hip yaw moves a left foot backward and a right foot forward.
+        hip = gait.neutral_yaw - gait.side * amplitude * sweep
+        return max(-leg.hip_limit, min(leg.hip_limit, hip)), lift
+
     def act(self, state: BodyState) -> JointCommands:
         config, leg = self._config, self._leg
         turn = self.turn_command(state)
         positions: list[float] = []
         velocities: list[float] = []
         legs = iter(zip(self._legs, self.leg_phases(state.time), strict=True))
-        duty = config.duty_factor
         for module in self._modules:
-            if module.kind == "wheel":
-                positions.append(0.0)
+            if self._drives(module):
                 velocities.append(
                     self._wheel_speed * (1.0 - module.side * config.wheel_turn_gain * turn)
                 )
+            elif module.kind == "wheel_leg":
+                velocities.append(0.0)  # walking on a held wheel
+            if module.kind == "wheel":
+                positions.append(0.0)
                 continue
-            gait, phase = next(legs)
-            if phase < duty:  # stance: foot sweeps from front to back on the ground
-                sweep = 1.0 - 2.0 * phase / duty
-                lift = 0.0
-            else:  # swing: foot lifts and returns to the front
-                s = (phase - duty) / (1.0 - duty)
-                sweep = -1.0 + 2.0 * s
-                lift = math.sin(math.pi * s)
-            # A side strides longer to turn toward the other side.
-            amplitude = config.stride_amplitude * max(
-                0.0, 1.0 + gait.side * (-config.stride_turn_gain) * turn
-            )
-            # Positive hip yaw moves a left foot backward and a right foot forward.
-            hip = gait.neutral_yaw - gait.side * amplitude * sweep
-            hip = max(-leg.hip_limit, min(leg.hip_limit, hip))
+            if not self._walks(module):  # a rolling wheel-leg
+                positions.extend((self._rolling_yaw[module.mount], *self._wheel_leg_stance))
+                continue
+            hip, lift = self._stride(*next(legs), turn)
+            if module.kind == "wheel_leg":
+                positions.extend((hip, *self._wheel_leg_pose(lift * config.lift_height)))
+                continue
             shoulder, knee = leg_ik(
                 config.stance_radius,
                 config.stance_depth - lift * config.lift_height,

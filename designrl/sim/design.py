@@ -17,7 +17,7 @@ import numpy as np
 from designrl.config.schema import DesignSpaceConfig
 from designrl.errors import UsageError
 
-MODULE_KINDS = ("leg", "wheel", "none")
+MODULE_KINDS = ("leg", "wheel", "wheel_leg", "none")
 
 
 @dataclass(frozen=True)

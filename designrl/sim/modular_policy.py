@@ -1,5 +1,5 @@
 """The learned shared controller: one modular policy for every design, its parameters shared
-per module type (every leg the leg's, every wheel the wheel's).
+per module type (every leg the leg's, every wheel the wheel's, a wheel-leg's wheel too).
 
 It is the scripted controller's gait (``ScriptedController``: the phase oscillator, the
 heading control, the differential wheels) with learned reflexes on top. Each module's
@@ -38,6 +38,8 @@ LEG_OUTPUTS = 3  # hip, shoulder, knee corrections
 WHEEL_OUTPUTS = 1  # wheel speed factor
 # The gait constants the policy may stretch, each by a factor exp(s), s in [-1, 1].
 SCALED_GAIT = ("gait_frequency", "stride_amplitude", "lift_height", "wheel_speed")
+# Position joints per module kind, in the order the command lists hold them.
+POSITION_JOINTS = {"leg": 3, "wheel": 1, "wheel_leg": 4}
 # Largest joint correction (rad) and wheel speed change (fraction).
 JOINT_CORRECTION = 0.5
 WHEEL_CORRECTION = 0.5
@@ -131,14 +133,22 @@ class ModularPolicy:
         self._gait.reset(modules)
         self._modules = list(modules)
         legs = [m for m in modules if m.kind == "leg"]
-        wheels = [m for m in modules if m.kind == "wheel"]
+        # Every driven wheel takes the wheel's reflexes, a wheel-leg's included; a wheel-leg's
+        # joints follow the gait (its ankle keeps the axle level whatever it does).
+        wheels = [m for m in modules if m.kind in ("wheel", "wheel_leg")]
         # Where each module's joints sit in the command lists: a leg has three position
-        # joints, a wheel one position joint (its pitch, held) and one velocity joint.
+        # joints, a wheel one position joint (its pitch, held) and one velocity joint, a
+        # wheel-leg four position joints and one velocity joint.
         leg_slots, at = [], 0
         for module in modules:
             if module.kind == "leg":
                 leg_slots.append(at)
-            at += 3 if module.kind == "leg" else 1
+            at += POSITION_JOINTS[module.kind]
+        # The gait's phases cover every walking module; the reflexes take the legs'.
+        walking = [m.kind for m in self._gait.walking_modules()]
+        self._leg_phase_rows = np.array(
+            [i for i, kind in enumerate(walking) if kind == "leg"], dtype=int
+        )
         self._leg_slots = np.array(leg_slots, dtype=int)
         self._leg_side = np.array([m.side for m in legs], dtype=float)
         self._wheel_side = np.array([m.side for m in wheels], dtype=float)
@@ -175,7 +185,8 @@ class ModularPolicy:
         signed = np.array((turn, motion.roll, motion.lateral_speed, motion.yaw_rate))
         if len(self._leg_slots):
             side = self._leg_side[:, None]
-            phase = 2 * math.pi * np.array(self._gait.leg_phases(state.time))[:, None]
+            phases = np.array(self._gait.leg_phases(state.time))[self._leg_phase_rows]
+            phase = 2 * math.pi * phases[:, None]
             slots = self._leg_slots[:, None] + np.arange(3)
             angles, rates = joints.positions[slots], 0.1 * joints.velocities[slots]
             features = np.hstack(

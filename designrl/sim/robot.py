@@ -14,6 +14,10 @@ from pathlib import Path
 from designrl.config.schema import LegConfig, RobotConfig, WheelConfig
 from designrl.sim.design import Design, DesignSpace
 
+# The edge of the cube that stands for a wheel-leg's ankle actuator (m), as wide as the
+# wheel module's arm.
+WHEEL_LEG_ACTUATOR = 0.05
+
 
 @dataclass(frozen=True)
 class ModuleLayout:
@@ -21,11 +25,12 @@ class ModuleLayout:
 
     Attributes:
         mount: chassis mount name.
-        kind: ``leg`` or ``wheel``.
+        kind: ``leg``, ``wheel`` or ``wheel_leg``.
         side: +1 on the left (y > 0), -1 on the right.
         yaw: outward direction of the mount (rad from +x).
         x: mount position along the body (m), used to order legs front to back.
-        joints: joint names, proximal first (leg: hip, shoulder, knee; wheel: pitch, drive).
+        joints: joint names, proximal first (leg: hip, shoulder, knee; wheel: pitch, drive;
+            wheel_leg: hip, shoulder, knee, ankle, drive).
         y: mount position across the body (m; left positive).
     """
 
@@ -133,9 +138,10 @@ def _joint(
 
 
 def _leg(
-    mount: str, x: float, y: float, yaw: float, leg: LegConfig
+    mount: str, x: float, y: float, yaw: float, leg: LegConfig, foot: bool = True
 ) -> tuple[list[str], tuple[str, ...]]:
-    """Hip yaw at the mount, shoulder pitch after the hip actuator, knee pitch after the femur.
+    """Hip yaw at the mount, shoulder pitch after the hip actuator, knee pitch after the femur,
+    and a spherical foot at the tibia's end (unless ``foot`` is false: a wheel-leg's ankle).
 
     Pitch axes are +y of the leg frame (x outward), so positive angles turn the link down.
     """
@@ -208,10 +214,16 @@ def _leg(
                     _vec((leg.tibia_length - leg.foot_radius) / 2, 0, 0),
                     "0 0 0",
                 ),
-                (
-                    f'<sphere radius="{_f(leg.foot_radius)}"/>',
-                    _vec(leg.tibia_length, 0, 0),
-                    "0 0 0",
+                *(
+                    [
+                        (
+                            f'<sphere radius="{_f(leg.foot_radius)}"/>',
+                            _vec(leg.tibia_length, 0, 0),
+                            "0 0 0",
+                        )
+                    ]
+                    if foot
+                    else []
                 ),
             ],
             (leg.tibia_length / 2, 0, 0),
@@ -219,6 +231,74 @@ def _leg(
     ]
     joints = (f"{mount}_hip_yaw", f"{mount}_shoulder", f"{mount}_knee")
     return parts, joints
+
+
+def _wheel_leg(
+    mount: str, x: float, y: float, yaw: float, side: int, leg: LegConfig, wheel: WheelConfig
+) -> tuple[list[str], tuple[str, ...]]:
+    """The leg's hip, femur and tibia, then the wheel module's pitch actuator as an ankle at
+    the tibia's end, carrying the kit's wheel beside it.
+
+    The ankle pitches about the leg's pitch axis, so holding it at minus the tibia's pitch
+    keeps the axle level and pointing along the leg, outward; the wheel then rolls across
+    the leg, the direction a foot sweeps in stance. Positive drive speed rolls toward +x
+    when the leg points straight out to its side.
+    """
+    parts, joints = _leg(mount, x, y, yaw, leg, foot=False)
+    tibia, ankle, disc = f"{mount}_tibia", f"{mount}_ankle", f"{mount}_wheel"
+    r, width = wheel.wheel_radius, wheel.wheel_width
+    actuator = WHEEL_LEG_ACTUATOR
+    wheel_izz = wheel.wheel_mass * r * r / 2
+    wheel_ixx = wheel.wheel_mass * (3 * r * r + width * width) / 12
+    parts += [
+        _joint(
+            f"{mount}_ankle",
+            "revolute",
+            tibia,
+            ankle,
+            _vec(leg.tibia_length, 0, 0),
+            "0 0 0",
+            "0 1 0",
+            (-leg.knee_limit, leg.knee_limit, wheel.pitch_effort, leg.max_velocity),
+        ),
+        _link(
+            ankle,
+            wheel.arm_mass,
+            _box_inertia(wheel.arm_mass, actuator, actuator, actuator),
+            [(f'<box size="{_vec(actuator, actuator, actuator)}"/>', "0 0 0", "0 0 0")],
+        ),
+        # Yaw -pi/2 turns the wheel frame's y (its axle, the axis the wheel's anisotropic
+        # friction is set along) onto the leg's outward x.
+        _joint(
+            f"{mount}_wheel_drive",
+            "continuous",
+            ankle,
+            disc,
+            _vec(wheel_leg_reach(wheel), 0, 0),
+            _vec(0, 0, -math.pi / 2),
+            _vec(0, side, 0),
+            (0.0, 0.0, wheel.drive_effort, wheel.drive_max_velocity),
+        ),
+        _link(
+            disc,
+            wheel.wheel_mass,
+            (wheel_ixx, wheel_izz, wheel_ixx),
+            [
+                (
+                    f'<cylinder radius="{_f(r)}" length="{_f(width)}"/>',
+                    "0 0 0",
+                    _vec(math.pi / 2, 0, 0),
+                )
+            ],
+        ),
+    ]
+    return parts, (*joints, f"{mount}_ankle", f"{mount}_wheel_drive")
+
+
+def wheel_leg_reach(wheel: WheelConfig) -> float:
+    """How far outward of its ankle a wheel-leg's wheel centre sits (m): beside the
+    actuator, with a few millimetres to spare."""
+    return WHEEL_LEG_ACTUATOR / 2 + wheel.wheel_width / 2 + 0.005
 
 
 def _wheel(
@@ -310,6 +390,8 @@ def describe_robot(design: Design, space: DesignSpace, config: RobotConfig) -> R
         side = 1 if spec.y > 0 else -1
         if kind == "leg":
             text, joints = _leg(mount, spec.x, spec.y, yaw, config.leg)
+        elif kind == "wheel_leg":
+            text, joints = _wheel_leg(mount, spec.x, spec.y, yaw, side, config.leg, config.wheel)
         else:
             text, joints = _wheel(mount, spec.x, spec.y, yaw, side, config.wheel)
         parts.extend(text)

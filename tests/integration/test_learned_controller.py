@@ -58,6 +58,27 @@ def test_an_untrained_policy_drives_exactly_as_the_scripted_gait(hidden: int) ->
             assert learned == scripted  # bit for bit
 
 
+def test_the_policy_drives_wheel_legs_with_no_parameters_of_their_own() -> None:
+    """A wheel-leg's wheel takes the wheel's reflexes and its joints the gait: an untrained
+    policy is still the scripted gait, and a trained one of the same size drives it."""
+    config = load_config(
+        [*SHORT, "terrain=high", "terrain.seed=3", "design_space=wheel_leg_symmetric"]
+    )
+    space = make_design_space(config)
+    height_map = make_height_map(config.terrain)
+    trained = _policy(config, np.random.default_rng(0).normal(0, 0.5, PolicyShape().size))
+    with make_simulator(config, space) as simulator:
+        for design in ("hhh", "lhw", "hnl"):
+            simulator.controller = ScriptedController(
+                config.controller, config.robot.leg, config.robot.wheel
+            )
+            scripted = simulator.simulate(space.parse(design), height_map, 2, 5).distances
+            simulator.controller = _policy(config, PolicyShape().initial(0))
+            assert simulator.simulate(space.parse(design), height_map, 2, 5).distances == scripted
+            simulator.controller = trained
+            assert simulator.simulate(space.parse(design), height_map, 2, 5).distances != scripted
+
+
 def test_a_trained_policy_acts_on_what_it_senses() -> None:
     config = load_config([*SHORT, "terrain=high", "terrain.seed=3"])
     space = make_design_space(config)

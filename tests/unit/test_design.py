@@ -22,6 +22,43 @@ def test_asymmetric_space_is_a_config_change_with_144_valid_designs() -> None:
     assert str(space.parse("lwlwnw")) == "lwlwnw"
 
 
+@pytest.mark.parametrize(
+    ("name", "valid", "total"),
+    [
+        ("symmetric", 12, 3**3),
+        ("asymmetric", 144, 3**6),
+        ("wheel_leg_symmetric", 36, 4**3),
+        ("wheel_leg_asymmetric", 1296, 4**6),
+    ],
+)
+def test_every_design_of_every_space_is_valid_or_refused_by_the_rule(
+    name: str, valid: int, total: int
+) -> None:
+    space = DesignSpace.from_config(load_config([f"design_space={name}"]).design_space)
+    designs = space.all_designs()
+    assert len(designs) == total
+    required = [space.slots[i].name for i in sorted(space.required)]
+    accepted = 0
+    for design in designs:
+        empty = [s.name for s, m in zip(space.slots, design.modules, strict=True) if m == "n"]
+        if set(empty) & set(required):
+            with pytest.raises(UsageError, match="must hold a module"):
+                space.parse(str(design))
+        else:
+            assert space.parse(str(design)) == design
+            accepted += 1
+    assert accepted == len(space.valid_designs()) == valid
+
+
+def test_the_wheel_leg_is_letter_h() -> None:
+    space = DesignSpace.from_config(load_config(["design_space=wheel_leg_symmetric"]).design_space)
+    assert space.module_kinds["h"] == "wheel_leg"
+    assert space.mount_kinds(space.parse("hnw"))["front_left"] == "wheel_leg"
+    # The paper's space does not know the letter.
+    with pytest.raises(UsageError, match="unknown module 'h'"):
+        DesignSpace.from_config(load_config([]).design_space).parse("hwh")
+
+
 def test_parse_round_trips_and_maps_mounts(space: DesignSpace) -> None:
     design = space.parse("lwl")
     assert design == Design(("l", "w", "l"))

@@ -17,6 +17,7 @@ from designrl.apps.bench.selection import bench_select
 from designrl.apps.bench.simulator import bench_sim
 from designrl.apps.bench.soak import bench_soak
 from designrl.apps.bench.truth import bench_truth
+from designrl.apps.bench.wheel_leg import bench_wheel_leg
 from designrl.apps.commands.json_output import stdout_for_json_only
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
@@ -33,6 +34,7 @@ BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
     "truth": bench_truth,
     "real": bench_real,
     "controller": bench_controller,
+    "wheel-leg": bench_wheel_leg,
 }
 
 
