@@ -155,6 +155,8 @@ BENCHMARK_HELP: dict[str, str] = {
     "how much the ranking changes between them",
     "wheel-leg": "the wheel-leg (h) rolling, walking and both, on flat, low and high courses "
     "beside legs and wheels",
+    "drift": "lopsided designs of a space with independent sides on flat ground: distance and "
+    "lateral offset",
 }
 
 

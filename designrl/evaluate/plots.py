@@ -269,3 +269,19 @@ def save_wheel_leg_plot(table: dict[str, dict[str, dict[str, Any]]], path: Path)
         axis.set_title(f"{terrain_class}: design/way of driving its wheel-legs (h)")
         axis.grid(axis="y", alpha=0.3)
     save_figure(figure, path, dpi=100)
+
+
+def save_drift_plot(paths: dict[str, list[tuple[float, float]]], path: Path) -> None:
+    """Each design's path over flat ground (one trial): lateral offset against distance."""
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(10, 4))
+    for index, (design, points) in enumerate(paths.items()):
+        xs, ys = zip(*points, strict=True)
+        axis.plot(xs, ys, label=design, color=f"C{index % 10}", lw=1.2)
+    axis.axhline(0.0, color="black", lw=0.5)
+    axis.set_xlabel("x (m)")
+    axis.set_ylabel("lateral offset y (m)")
+    axis.set_title("lopsided designs on flat ground: the heading control steers back to y = 0")
+    axis.legend(fontsize=7, ncol=4)
+    axis.grid(alpha=0.3)
+    save_figure(figure, path, dpi=100)

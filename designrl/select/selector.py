@@ -279,9 +279,13 @@ def check_compatible(
         )
     theirs = [s.name for s in selector.space.slots], list(selector.space.modules)
     mine = [s.name for s in space.slots], list(space.modules)
-    if theirs != mine:
+    # The same letters for other modules (or other mounts) are another space too.
+    same_modules = selector.space.module_kinds == space.module_kinds and [
+        s.mounts for s in selector.space.slots
+    ] == [s.mounts for s in space.slots]
+    if theirs != mine or not same_modules:
         raise UsageError(
-            f"checkpoint {selector.source}: trained for design space "
+            f"{selector.source}: trained for design space "
             f"{selector.space.name!r} (slots {theirs[0]}, modules {theirs[1]}), not "
             f"{space.name!r} (slots {mine[0]}, modules {mine[1]})"
         )
@@ -291,7 +295,7 @@ def check_compatible(
         list(selector.observation.y_range),
     ) != (list(observation.shape), list(observation.x_range), list(observation.y_range)):
         raise UsageError(
-            f"checkpoint {selector.source}: trained on a {selector.observation.shape} "
+            f"{selector.source}: trained on a {selector.observation.shape} "
             f"observation grid over x {selector.observation.x_range}, y "
             f"{selector.observation.y_range}; this terrain config asks for {observation.shape} "
             f"over x {observation.x_range}, y {observation.y_range}"

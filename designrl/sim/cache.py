@@ -31,10 +31,13 @@ from typing import Protocol
 
 from designrl.errors import UsageError, first_line
 from designrl.sim.controllers import controller_identity
+from designrl.sim.design import DesignSpace
 from designrl.sim.factory import SimulatorSections
 from designrl.sim.simulator import SimulationResult, TrialResult
 
 SIMULATION_REVISION = 3
+# 2: a design whose sides differ also steers by its lateral offset's integral.
+INDEPENDENT_SIDES_REVISION = 2
 BUSY_TIMEOUT_MS = 60_000
 
 _SCHEMA = """
@@ -83,7 +86,12 @@ def simulator_key(config: SimulatorSections) -> str:
         # A learned policy by its file's hash (what drives), not by its path.
         "controller": controller_identity(config.controller),
     }
-    text = json.dumps({"revision": SIMULATION_REVISION, **settings}, sort_keys=True, default=str)
+    revision: dict[str, int] = {"revision": SIMULATION_REVISION}
+    if not DesignSpace.from_config(config.design_space).mirror_invariant():
+        # Designs whose sides differ only exist here: their own revision, so a change to how
+        # they drive leaves the mirrored spaces' results (and keys) as they are.
+        revision["independent_sides_revision"] = INDEPENDENT_SIDES_REVISION
+    text = json.dumps({**revision, **settings}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 

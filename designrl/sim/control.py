@@ -29,6 +29,12 @@ from designrl.sim.robot import ModuleLayout, wheel_leg_reach
 # driven), ``walk`` (with the legs' gait, wheel held still) or ``both`` (the gait, and the
 # wheel driven at the legs' speed).
 WHEEL_LEG_GAITS = ("roll", "walk", "both")
+# A design whose two sides differ pushes harder on one and turns; the proportional heading
+# control then holds it on a line beside the centre, up to a metre out (``designrl bench
+# drift``). For such designs only, the lateral offset's integral also steers (rad of heading
+# per metre-second), so the offset returns to zero; mirror-symmetric designs drive as before.
+HEADING_INTEGRAL_GAIN = 0.3
+INTEGRAL_LIMIT = 3.0  # m s: the integral's bound, so it does not wind up while turning
 WHEEL_LEG_GAIT = "both"  # the fastest of the three on every class: designrl bench wheel-leg
 
 
@@ -154,6 +160,15 @@ def rolling_yaw(module: ModuleLayout, hip_limit: float) -> float:
     return max(-hip_limit, min(hip_limit, wrap_angle(module.side * math.pi / 2 - module.yaw)))
 
 
+def is_lopsided(modules: Sequence[ModuleLayout]) -> bool:
+    """Whether the two sides carry different modules (or the same at other places)."""
+
+    def side(sign: int) -> list[tuple[str, float]]:
+        return sorted((m.kind, round(m.x, 6)) for m in modules if m.side == sign)
+
+    return side(1) != side(-1)
+
+
 class ScriptedController:
     """Heading controller + phase-oscillator gait + differential wheels (see module docstring)."""
 
@@ -176,6 +191,9 @@ class ScriptedController:
         self._walkers: list[ModuleLayout] = []
         self._modules: list[ModuleLayout] = []
         self._rolling_yaw: dict[str, float] = {}
+        self._lopsided = False
+        self._offset_integral = 0.0
+        self._last_time: float | None = None
         self._wheel_speed = config.wheel_speed
         self._stance = leg_ik(
             config.stance_radius, config.stance_depth, leg.femur_length, leg.tibia_length
@@ -225,6 +243,9 @@ class ScriptedController:
             for m in self._modules
             if m.kind == "wheel_leg"
         }
+        self._lopsided = is_lopsided(self._modules)
+        self._offset_integral = 0.0
+        self._last_time = None
         config = self._config
         self._wheel_speed = config.wheel_speed
         if self._legs:
@@ -275,7 +296,8 @@ class ScriptedController:
     def turn_command(self, state: BodyState) -> float:
         """High level: -1 (hard right) .. +1 (hard left) to head along +x toward y = 0."""
         config = self._config
-        desired = max(-config.max_heading, min(config.max_heading, -config.lateral_gain * state.y))
+        offset = -config.lateral_gain * state.y - HEADING_INTEGRAL_GAIN * self._offset_integral
+        desired = max(-config.max_heading, min(config.max_heading, offset))
         error = wrap_angle(desired - state.yaw)
         return max(-1.0, min(1.0, config.yaw_gain * error))
 
@@ -298,8 +320,17 @@ class ScriptedController:
         hip = gait.neutral_yaw - gait.side * amplitude * sweep
         return max(-leg.hip_limit, min(leg.hip_limit, hip)), lift
 
+    def _integrate_offset(self, state: BodyState) -> None:
+        if self._lopsided and self._last_time is not None:
+            step = state.time - self._last_time
+            self._offset_integral = max(
+                -INTEGRAL_LIMIT, min(INTEGRAL_LIMIT, self._offset_integral + state.y * step)
+            )
+        self._last_time = state.time
+
     def act(self, state: BodyState) -> JointCommands:
         config, leg = self._config, self._leg
+        self._integrate_offset(state)
         turn = self.turn_command(state)
         positions: list[float] = []
         velocities: list[float] = []

@@ -235,6 +235,15 @@ SELECT_BAD_INPUTS = [
     (["checkpoint={corrupt}"], "unreadable or truncated"),
     (["checkpoint={evil}"], "refused"),
     (["checkpoint={ckpt}", "design_space=asymmetric"], "trained for design space 'symmetric'"),
+    (
+        ["checkpoint={ckpt}", "design_space=wheel_leg_asymmetric"],
+        "trained for design space 'symmetric' (slots ['front', 'middle', 'back'], modules "
+        "['l', 'w', 'n']), not 'wheel_leg_asymmetric'",
+    ),
+    (
+        ["checkpoint={ckpt}", "design_space.module_kinds.w=leg"],
+        "trained for design space 'symmetric'",
+    ),
     (["checkpoint={ckpt}", "terrain.observation.shape=[40,20]"], "observation grid"),
     (["checkpoint={ckpt}", "k=0"], "k=0: must be at least 1"),
     (["checkpoint={ckpt}", "k=13"], "k=13"),

@@ -8,6 +8,7 @@ from typing import Any
 
 from designrl.apps.bench.controller import bench_controller
 from designrl.apps.bench.curve import bench_curve
+from designrl.apps.bench.drift import bench_drift
 from designrl.apps.bench.explorer import bench_explore
 from designrl.apps.bench.learning import bench_learning
 from designrl.apps.bench.pipeline import bench_pipeline
@@ -35,6 +36,7 @@ BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
     "real": bench_real,
     "controller": bench_controller,
     "wheel-leg": bench_wheel_leg,
+    "drift": bench_drift,
 }
 
 
