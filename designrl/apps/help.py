@@ -157,6 +157,8 @@ BENCHMARK_HELP: dict[str, str] = {
     "beside legs and wheels",
     "drift": "lopsided designs of a space with independent sides on flat ground: distance and "
     "lateral offset",
+    "search": "the selector at 0 simulations against random search and TPE per simulation "
+    "budget, on courses whose every design is simulated twice (truth and search)",
 }
 
 

@@ -70,6 +70,13 @@ curve:                           # designrl bench curve: quality against trainin
   run: [default, authors]        # the variants compared
   output_dir: curves
 
+search:                          # designrl bench search: the selector against per-terrain search
+  budgets: [10, 30, 100, 300]    # simulations per course
+  courses_per_class: 3
+  repeats: 5                     # runs of each search per course
+  trials: 3
+  verify: [3, 10]                # the selector with verify=K
+
 es:                              # designrl train-controller: evolution strategies for the controller
   generations: 300
   population: 16                 # noise vectors; each with both signs, plus the mean: 33 members

@@ -909,6 +909,27 @@ class EvolutionConfig:
 
 
 @dataclass
+class SearchConfig:
+    """``designrl bench search``: the selector against per-terrain search on held-out
+    courses whose every valid design is simulated twice (the truth, and the simulations a
+    search is answered from).
+
+    Attributes:
+        budgets: simulations per course a search may spend.
+        courses_per_class: held-out courses per ``evaluation.classes`` class.
+        repeats: runs of each search per course (other seeds).
+        trials: trials per simulation, of the truth and of a search's simulations alike.
+        verify: the selector with ``verify=K`` for each K here (it simulates K designs).
+    """
+
+    budgets: list[int] = bounded_list(lambda: [10, 30, 100, 300], ge=1, le=100_000, ordered=True)
+    courses_per_class: int = bounded(3, ge=1, le=1000)
+    repeats: int = bounded(5, ge=1, le=1000)
+    trials: int = bounded(3, ge=1, le=1000)
+    verify: list[int] = bounded_list(lambda: [3, 10], ge=1, le=100_000)
+
+
+@dataclass
 class ExploreConfig:
     """``designrl explore``: the interactive explorer (browser app or PyBullet window).
 
@@ -992,6 +1013,7 @@ class AppConfig:
     soak: SoakConfig = field(default_factory=SoakConfig)
     curve: CurveConfig = field(default_factory=CurveConfig)
     es: EvolutionConfig = field(default_factory=EvolutionConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     experiment_name: str = "default"
     resume: str | None = None

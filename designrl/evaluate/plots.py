@@ -285,3 +285,53 @@ def save_drift_plot(paths: dict[str, list[tuple[float, float]]], path: Path) -> 
     axis.legend(fontsize=7, ncol=4)
     axis.grid(alpha=0.3)
     save_figure(figure, path, dpi=100)
+
+
+def save_search_plot(
+    table: dict[str, dict[str, dict[str, float]]],
+    spread: dict[str, dict[str, dict[str, float]]],
+    designs: int,
+    path: Path,
+) -> None:
+    """Regret against simulations per course, a panel per class: random search and TPE
+    (bands: one standard deviation over courses and seeds), the selector at 0 and with
+    verification, and exhaustive simulation at the space's size (the truth's own noise)."""
+    plt = _pyplot()
+    classes = list(table)
+    figure, axes = plt.subplots(1, len(classes), figsize=(4.2 * len(classes), 3.8), squeeze=False)
+    for axis, name in zip(axes[0], classes, strict=True):
+        rows = table[name]
+        for method, colour in (("random", "C0"), ("tpe", "C1")):
+            budgets = [int(b) for b in rows[method]]
+            means = np.array(list(rows[method].values()))
+            stds = np.array(list(spread[name][method].values()))
+            axis.plot(budgets, means, "o-", color=colour, label=method)
+            axis.fill_between(budgets, means - stds, means + stds, color=colour, alpha=0.15)
+        selector = rows["selector"]["0"]
+        axis.axhline(selector, color="C2", ls="--", label="selector, 0 simulations")
+        if "selector+verify" in rows:
+            ks = [int(k) for k in rows["selector+verify"]]
+            axis.plot(
+                ks,
+                list(rows["selector+verify"].values()),
+                "s",
+                color="C2",
+                label="selector + verify=K",
+            )
+        axis.plot(
+            [designs],
+            [rows["exhaustive"][str(designs)]],
+            "k*",
+            ms=10,
+            label="exhaustive (noise floor)",
+        )
+        axis.set_xscale("log")
+        ticks = sorted({*(int(b) for b in rows["random"]), designs})
+        axis.set_xticks(ticks, [str(t) for t in ticks])
+        axis.minorticks_off()
+        axis.set_xlabel("simulations per course")
+        axis.set_ylabel("regret (%)")
+        axis.set_title(name)
+        axis.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    save_figure(figure, path, dpi=100)

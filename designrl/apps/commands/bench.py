@@ -14,6 +14,7 @@ from designrl.apps.bench.learning import bench_learning
 from designrl.apps.bench.pipeline import bench_pipeline
 from designrl.apps.bench.real_terrain import bench_real
 from designrl.apps.bench.replay import bench_replay
+from designrl.apps.bench.search import bench_search
 from designrl.apps.bench.selection import bench_select
 from designrl.apps.bench.simulator import bench_sim
 from designrl.apps.bench.soak import bench_soak
@@ -37,6 +38,7 @@ BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
     "controller": bench_controller,
     "wheel-leg": bench_wheel_leg,
     "drift": bench_drift,
+    "search": bench_search,
 }
 
 
