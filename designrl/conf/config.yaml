@@ -76,6 +76,9 @@ search:                          # designrl bench search: the selector against p
   repeats: 5                     # runs of each search per course
   trials: 3
   verify: [3, 10]                # the selector with verify=K
+  samples: [100, 1000]           # the sampling tree's top design at these M
+  best_known_courses_per_class: 5  # more courses, judged against a 300-simulation TPE search
+  best_known_budget: 300
 
 es:                              # designrl train-controller: evolution strategies for the controller
   generations: 300

@@ -656,7 +656,7 @@ class ReplayConfig:
     """Proportional prioritized replay (``alpha = 0``: uniform).
 
     Attributes:
-        capacity: transitions kept (three per episode).
+        capacity: transitions kept (one per slot and episode: three in the paper's space).
         alpha: priority exponent.
         beta_start: importance-sampling exponent at the start, annealed to 1 at the end.
         epsilon: added to |TD error| so no transition starves.
@@ -920,6 +920,12 @@ class SearchConfig:
         repeats: runs of each search per course (other seeds).
         trials: trials per simulation, of the truth and of a search's simulations alike.
         verify: the selector with ``verify=K`` for each K here (it simulates K designs).
+        samples: the sampling tree's top design at each M here (beside the top estimate
+            over every design), to show how selection quality changes with M.
+        best_known_courses_per_class: further held-out courses per class, too many to
+            simulate whole, where the truth is the best design a TPE search of
+            ``best_known_budget`` simulations finds (the "best known").
+        best_known_budget: that search's simulations per course.
     """
 
     budgets: list[int] = bounded_list(lambda: [10, 30, 100, 300], ge=1, le=100_000, ordered=True)
@@ -927,6 +933,9 @@ class SearchConfig:
     repeats: int = bounded(5, ge=1, le=1000)
     trials: int = bounded(3, ge=1, le=1000)
     verify: list[int] = bounded_list(lambda: [3, 10], ge=1, le=100_000)
+    samples: list[int] = bounded_list(lambda: [100, 1000], ge=1, le=100_000)
+    best_known_courses_per_class: int = bounded(5, ge=0, le=1000)
+    best_known_budget: int = bounded(300, ge=1, le=100_000)
 
 
 @dataclass

@@ -19,6 +19,9 @@ SEARCH = [
     "search.trials=1",
     "search.budgets=[2,12]",
     "search.verify=[3]",
+    "search.samples=[10,100]",
+    "search.best_known_courses_per_class=1",
+    "search.best_known_budget=6",
     "sim.control_steps=20",
     "ray.num_actors=1",
 ]
@@ -48,17 +51,30 @@ def test_bench_search_prints_its_table_and_repeats_it_from_the_cache(tmp_path: P
     first = run_designrl(tmp_path, *SEARCH)
     assert first.returncode == 0, first.stderr[-3000:]
     figures = json.loads(first.stdout)
-    assert figures["designs"] == 12 and figures["simulated"] == 2 * 12
+    assert figures["designs"] == 12
+    # Two exhaustive tables, then at least the 6 designs of the best-known search.
+    assert 2 * 12 + 6 <= figures["simulated"] <= 2 * 12 + 6 + 3
     low = figures["regret_percent"]["low"]
-    assert set(low) == {"selector", "selector+verify", "exhaustive", "random", "tpe"}
+    assert set(low) == {
+        "selector",
+        "sampling_tree_M10",
+        "sampling_tree_M100",
+        "selector+verify",
+        "exhaustive",
+        "random",
+        "tpe",
+    }
     # A budget of the whole space is exhaustive search, whatever the search.
     assert low["random"]["12"] == low["tpe"]["12"] == low["exhaustive"]["12"]
     assert all(0.0 <= r <= 100.0 for curve in low.values() for r in curve.values())
     assert Path(figures["plot"]).stat().st_size > 10_000
+    known = figures["best_known"]["regret_percent"]["low"]
+    assert set(known) == {"selector", "sampling_tree_M10", "sampling_tree_M100"}
+    assert all(-100.0 <= r <= 100.0 for r in known.values())
     again = run_designrl(tmp_path, *SEARCH)
     assert again.returncode == 0, again.stderr[-3000:]
     repeated = json.loads(again.stdout)
-    assert repeated["simulated"] == 0 and repeated["cached"] == 2 * 12
+    assert repeated["simulated"] == 0 and repeated["cached"] == figures["simulated"]
     assert repeated["regret_percent"] == figures["regret_percent"]
 
 

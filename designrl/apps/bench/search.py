@@ -14,8 +14,10 @@ measurement it never saw, and both tables are built once, on the actor pool, thr
   proposed again is answered from what it already saw and costs nothing, and the next
   trial is an unseen design drawn uniformly (TPE near its optimum repeats itself and would
   stall); the share of such draws is reported.
-- The selector: its top estimate (0 simulations), and ``verify=K`` (the K most hopeful
-  designs simulated, the best of them picked).
+- The selector: its top estimate over every valid design (0 simulations), the sampling
+  tree's top design at each ``search.samples`` M (the paper's way, which may sample
+  invalid designs), and ``verify=K`` (the K most hopeful designs simulated, the best of
+  them picked).
 - Exhaustive: the best of seed set 1 over every design, judged by seed set 0: what a
   search with unlimited budget reaches, the noise floor of the truth itself.
 
@@ -30,7 +32,7 @@ import dataclasses
 import logging
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,7 +49,8 @@ from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
 from designrl.rl.uncertainty import terminal_estimates
 from designrl.select.reference import reference_checkpoint
-from designrl.select.selector import check_compatible, load_selector
+from designrl.select.sampling import sampling_tree
+from designrl.select.selector import TrainedSelector, check_compatible, load_selector
 from designrl.select.verify import Candidate, most_hopeful
 from designrl.sim.cache import close_store, open_store, simulator_key
 from designrl.sim.design import DesignSpace
@@ -55,6 +58,9 @@ from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import HeightMap, generate_height_map, observation_grid
 
 TRUTH, SEEN = 0, 1  # seed sets: the ground truth, and what searches simulate
+# Proposals of the best-known search simulated together: fixed, so the best known design
+# does not depend on the machine's actor count.
+BEST_KNOWN_BATCH = 4
 # A held-out course: (class, its terrain config), and its height map.
 Course = tuple[tuple[str, TerrainConfig], HeightMap]
 
@@ -74,13 +80,20 @@ class TpeRun:
 
     best: dict[int, str]
     forced: int
+    seen: dict[str, float]  # every design it simulated, and what the simulation said
 
 
 def tpe_search(
-    space: DesignSpace, seen: dict[str, float], budgets: Sequence[int], seed: int
+    space: DesignSpace,
+    simulate: Callable[[list[str]], list[float]],
+    budgets: Sequence[int],
+    seed: int,
+    batch: int = 1,
 ) -> TpeRun:
-    """Optuna's TPE over the slots, maximizing ``seen``: the best design found within each
-    budget of distinct simulations (one run; a smaller budget is its beginning)."""
+    """Optuna's TPE over the slots, maximizing what ``simulate`` answers for a list of
+    designs: the best design found within each budget of distinct simulations (one run; a
+    smaller budget is its beginning). ``batch`` proposals are simulated together (one per
+    actor); TPE treats the ones still running as unknown."""
     import optuna  # the sweeper's dependency; imported here, it takes a second
 
     optuna.logging.set_verbosity(logging.WARNING)
@@ -91,82 +104,170 @@ def tpe_search(
         [m for m in space.modules if i not in space.required or m != space.empty_module]
         for i in range(space.n_slots)
     ]
-    simulated: list[str] = []
-    known: set[str] = set()
+    valid = [str(d) for d in space.valid_designs()]
+    limit = min(max(budgets), len(valid))
+    seen: dict[str, float] = {}
+    simulated: list[str] = []  # distinct designs, in the order they were simulated
     best: dict[int, str] = {}
     rng = np.random.default_rng(seed)
-    unseen = list(seen)
     forced = 0
-    while len(simulated) < min(max(budgets), len(seen)):
-        trial = study.ask()
-        design = "".join(
-            str(trial.suggest_categorical(space.slots[i].name, choices[i]))
-            for i in range(space.n_slots)
-        )
-        study.tell(trial, seen[design])
-        if design in known:
-            # Answered from memory, for free; TPE near its optimum proposes it again and
-            # again, so the next trial is an unseen design drawn uniformly instead.
-            unseen = [d for d in unseen if d not in known]
+    while len(simulated) < limit:
+        proposals: list[tuple[Any, str]] = []
+        fresh: list[str] = []
+        while len(fresh) < min(batch, limit - len(simulated)):
+            trial = study.ask()
+            design = "".join(
+                str(trial.suggest_categorical(space.slots[i].name, choices[i]))
+                for i in range(space.n_slots)
+            )
+            if design in seen:
+                study.tell(trial, seen[design])  # answered from memory, for free
+            else:
+                proposals.append((trial, design))
+                if design not in fresh:
+                    fresh.append(design)
+                    continue
+            # A repeat (of a design seen or about to be): TPE near its optimum proposes it
+            # again and again, so the next trial is an unseen design drawn uniformly.
+            unseen = [d for d in valid if d not in seen and d not in fresh]
             draw = unseen[int(rng.integers(len(unseen)))]
             study.enqueue_trial({s.name: m for s, m in zip(space.slots, draw, strict=True)})
             forced += 1
-            continue
-        known.add(design)
-        simulated.append(design)
-        for budget in budgets:
-            if len(simulated) == budget:
-                best[budget] = max(simulated, key=lambda d: (seen[d], d))
+        seen.update(zip(fresh, simulate(fresh), strict=True))
+        for trial, design in proposals:
+            study.tell(trial, seen[design])
+        for design in fresh:
+            simulated.append(design)
+            for budget in budgets:
+                if len(simulated) == budget:
+                    best[budget] = max(simulated, key=lambda d: (seen[d], d))
     for budget in budgets:  # a space smaller than the budget: every design was tried
         best.setdefault(budget, max(simulated, key=lambda d: (seen[d], d)))
-    return TpeRun(best, forced)
+    return TpeRun(best, forced, seen)
 
 
-def _tables(
-    config: AppConfig, space: DesignSpace, settings: SearchConfig
-) -> tuple[list[Course], list[dict[str, float]], list[dict[str, float]], JobCounts]:
-    """The held-out courses and, per course, every valid design's mean in each seed set."""
+class _Simulations:
+    """Simulations of designs on held-out courses through the actor pool (started on first
+    use) and ``evaluate``'s cache, with the trials of ``search.trials``."""
+
+    def __init__(self, config: AppConfig) -> None:
+        self.config = config
+        self.store = open_store(
+            config.evaluation.cache,
+            config.evaluation.store_path().resolve(),
+            "evaluation.cache_path",
+        )
+        self.pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
+        self.key = simulator_key(config)
+        self.counts = JobCounts()
+
+    def means(self, jobs: list[SimulationJob], bar: tqdm | None = None) -> list[float]:
+        update = bar.update if bar is not None else None
+        results = simulate_jobs(
+            self.pool, self.store, self.key, jobs, self.config.search.trials, update, self.counts
+        )
+        return [r.mean for r in results]
+
+    def close(self) -> None:
+        self.pool.close()
+        close_store(self.store)
+
+
+def _courses(config: AppConfig, first: int, count: int) -> list[Course]:
+    """Held-out courses ``first`` .. ``first + count - 1`` of every class."""
     presets = class_presets(config)
     courses = [
         (name, dataclasses.replace(presets[name], seed=test_seed(config.seed, name, index)))
         for name in config.evaluation.classes
-        for index in range(1, settings.courses_per_class + 1)
+        for index in range(first, first + count)
     ]
-    maps = [generate_height_map(terrain) for _, terrain in courses]
+    return [(course, generate_height_map(course[1])) for course in courses]
+
+
+def _jobs(course: Course, designs: Sequence[str], seed: int, seed_set: int) -> list[SimulationJob]:
+    (_, terrain), height_map = course
+    trial_seed = truth_seed(seed, terrain.seed, seed_set)
+    return [SimulationJob(terrain, height_map, d, trial_seed) for d in designs]
+
+
+def _tables(
+    config: AppConfig, space: DesignSpace, sims: _Simulations, courses: list[Course]
+) -> tuple[list[dict[str, float]], list[dict[str, float]]]:
+    """Per course, every valid design's mean in each seed set (truth, seen)."""
     designs = [str(d) for d in space.valid_designs()]
     jobs = [
-        SimulationJob(terrain, height_map, design, truth_seed(config.seed, terrain.seed, seed_set))
+        job
         for seed_set in (TRUTH, SEEN)
-        for (_, terrain), height_map in zip(courses, maps, strict=True)
-        for design in designs
+        for course in courses
+        for job in _jobs(course, designs, config.seed, seed_set)
     ]
-    store = open_store(
-        config.evaluation.cache,
-        config.evaluation.store_path().resolve(),
-        "evaluation.cache_path",
-    )
-    pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
-    counts = JobCounts()
-    bar = tqdm(total=len(jobs), desc="simulating every design", unit="eval", mininterval=1.0)
-    try:
-        results = simulate_jobs(
-            pool, store, simulator_key(config), jobs, settings.trials, bar.update, counts
-        )
-    finally:
-        bar.close()
-        pool.close()
-        close_store(store)
+    with tqdm(total=len(jobs), desc="simulating every design", unit="eval", mininterval=1.0) as bar:
+        results = sims.means(jobs, bar)
     n = len(designs)
     means = [
-        {d: r.mean for d, r in zip(designs, results[i * n : (i + 1) * n], strict=True)}
+        dict(zip(designs, results[i * n : (i + 1) * n], strict=True))
         for i in range(2 * len(courses))
     ]
-    return (
-        list(zip(courses, maps, strict=True)),
-        means[: len(courses)],
-        means[len(courses) :],
-        counts,
+    return means[: len(courses)], means[len(courses) :]
+
+
+def _best_known(
+    config: AppConfig,
+    space: DesignSpace,
+    sims: _Simulations,
+    course: Course,
+    picks: dict[str, str | None],
+) -> dict[str, float]:
+    """On a course too costly to simulate whole: a TPE search of ``search.best_known_budget``
+    simulations of the truth's seeds finds the best known design; each pick's regret
+    against it, per cent (negative: the pick beat the search)."""
+    settings = config.search
+
+    def simulate(designs: list[str]) -> list[float]:
+        return sims.means(_jobs(course, designs, config.seed, TRUTH))
+
+    search = tpe_search(
+        space, simulate, [settings.best_known_budget], course[0][1].seed, batch=BEST_KNOWN_BATCH
     )
+    truth = dict(search.seen)
+    missing = sorted({p for p in picks.values() if p is not None and p not in truth})
+    truth.update(zip(missing, simulate(missing), strict=True))
+    best = max(search.seen.values())
+    return {
+        method: 100.0
+        if pick is None
+        else (round(100 * (best - truth[pick]) / best, 3) if best > 0 else 0.0)
+        for method, pick in picks.items()
+    }
+
+
+def _selector_picks(
+    selector: TrainedSelector,
+    space: DesignSpace,
+    grid: np.ndarray,
+    settings: SearchConfig,
+    seed: int,
+) -> tuple[list[Candidate], dict[str, str | None], dict[int, float]]:
+    """Every valid design's estimate; the selector's picks at 0 simulations (its top
+    estimate, the sampling tree's top design per M: None when every sample was invalid);
+    and per M the share of invalid samples."""
+    estimates = terminal_estimates(selector.network, space, grid)
+    candidates = [
+        Candidate(str(d), mean, selector.std(spread))
+        for d, (mean, spread) in estimates.items()
+        if space.is_valid(d)
+    ]
+    picks: dict[str, str | None] = {
+        "selector": max(candidates, key=lambda c: (c.estimate, c.design)).design
+    }
+    invalid: dict[int, float] = {}
+    for m in settings.samples:
+        ranked, bad = sampling_tree(
+            selector.network, space, grid, m, rng=np.random.default_rng(seed)
+        )
+        invalid[m] = bad / m
+        picks[f"sampling_tree_M{m}"] = str(ranked[0].design) if ranked else None
+    return candidates, picks, invalid
 
 
 def _break_even(curve: dict[int, float], target: float) -> int | None:
@@ -183,11 +284,26 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
     space = make_design_space(config)
     check_compatible(selector, space, config.terrain.observation, config.controller)
     budgets = sorted(set(settings.budgets))
-    courses, truth, seen, counts = _tables(config, space, settings)
+    courses = _courses(config, 1, settings.courses_per_class)
+    more = _courses(config, settings.courses_per_class + 1, settings.best_known_courses_per_class)
+    sims = _Simulations(config)
+    try:
+        truth, seen = _tables(config, space, sims, courses)
+        best_known: dict[str, dict[str, list[float]]] = {}
+        for course in tqdm(more, desc="best known (TPE on the truth)", unit="course"):
+            grid = observation_grid(course[1], config.terrain.observation)
+            _, picks, _ = _selector_picks(selector, space, grid, settings, course[0][1].seed)
+            per_method = best_known.setdefault(course[0][0], {})
+            for method, value in _best_known(config, space, sims, course, picks).items():
+                per_method.setdefault(method, []).append(value)
+    finally:
+        sims.close()
+    counts = sims.counts
     designs = list(truth[0])
     # class -> method -> budget -> regrets (per cent) over courses and repeats
     regrets: dict[str, dict[str, dict[int, list[float]]]] = {}
     forced: list[float] = []  # per TPE run: the share of its simulations drawn uniformly
+    invalid_share: dict[int, list[float]] = {}  # per M: the share of invalid samples
     for ((name, terrain), height_map), true, observed in tqdm(
         list(zip(courses, truth, seen, strict=True)), desc="searching", unit="course"
     ):
@@ -197,13 +313,12 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
             rows.setdefault(method, {}).setdefault(budget, []).append(100 * regret(true, pick))  # noqa: B023
 
         grid = observation_grid(height_map, config.terrain.observation)
-        estimates = terminal_estimates(selector.network, space, grid)
-        candidates = [
-            Candidate(str(d), mean, selector.std(spread))
-            for d, (mean, spread) in estimates.items()
-            if space.is_valid(d)
-        ]
-        record("selector", 0, max(candidates, key=lambda c: (c.estimate, c.design)).design)
+        candidates, picks, invalid = _selector_picks(selector, space, grid, settings, terrain.seed)
+        for method, pick in picks.items():
+            # Every sample invalid: nothing to pick, the worst design stands in.
+            record(method, 0, pick or min(designs, key=true.__getitem__))
+        for m, share in invalid.items():
+            invalid_share.setdefault(m, []).append(share)
         for k in settings.verify:
             hopeful = most_hopeful(candidates, k)
             record(
@@ -218,7 +333,7 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
             )
             for budget in budgets:
                 record("random", budget, random_search(designs, observed, budget, seed))
-            run = tpe_search(space, observed, budgets, seed)
+            run = tpe_search(space, lambda ds: [observed[d] for d in ds], budgets, seed)  # noqa: B023
             for budget, pick in run.best.items():
                 record("tpe", budget, pick)
             forced.append(run.forced / min(max(budgets), len(designs)))
@@ -269,11 +384,22 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
         "trials": settings.trials,
         "regret_percent": table,
         "regret_std_percent": spread,
+        "best_known": {
+            "courses_per_class": settings.best_known_courses_per_class,
+            "search_simulations": settings.best_known_budget,
+            "regret_percent": {
+                name: {m: round(float(np.mean(v)), 3) for m, v in rows.items()}
+                for name, rows in best_known.items()
+            },
+        },
         "break_even_simulations": break_even,
         "target_selector_at_most_tpe_at_100": target,
         "training_episodes": training,
         "terrains_until_the_network_is_cheaper": amortized,
         "tpe_uniform_draw_share": round(float(np.mean(forced)), 3),
+        "sampling_tree_invalid_share": {
+            str(m): round(float(np.mean(v)), 3) for m, v in invalid_share.items()
+        },
         "simulated": counts.simulated,
         "cached": counts.cached,
         "plot": str(plot),
