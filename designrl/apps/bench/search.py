@@ -24,6 +24,13 @@ measurement it never saw, and both tables are built once, on the actor pool, thr
 Regret is ``(best true mean - true mean of the pick) / best true mean``, in per cent. Per
 class and method: the mean over courses and search seeds. The break-even is the smallest
 budget at which a search's mean regret is at most the selector's.
+
+On ``search.best_known_courses_per_class`` further courses per class nothing is simulated
+whole: a TPE search of ``search.best_known_budget`` simulations on the truth's seeds finds
+the "best known" design, and the selector's picks are judged against it (simulated with the
+same seeds when the search did not try them). That regret is a different measure from the
+exhaustive one: the best known may miss the best design (regret too low, even negative),
+and as the maximum of noisy means it is biased upward (regret too high).
 """
 
 from __future__ import annotations
