@@ -84,7 +84,7 @@ def bench_drift(config: AppConfig) -> dict[str, Any]:
                 "final_offset": round(float(np.mean(finals)), 3),
                 "largest_offset": round(float(np.max(peaks)), 3),
             }
-    plot = Path(config.evaluation.output_dir) / "drift_paths.png"
+    plot = (Path(config.evaluation.output_dir) / "drift_paths.png").resolve()
     save_drift_plot(paths, plot)
     return {
         "space": space.name,

@@ -370,7 +370,7 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
             "tpe_at_100": tpe_at_100,
             "met": None if tpe_at_100 is None else selector_regret <= tpe_at_100,
         }
-    plot = Path(config.evaluation.output_dir) / "search_regret.png"
+    plot = (Path(config.evaluation.output_dir) / "search_regret.png").resolve()
     save_search_plot(table, spread, len(designs), plot)
     # The network's training cost: an episode simulates its design at most once (an invalid
     # one not at all), with the same trials as a search's simulation.

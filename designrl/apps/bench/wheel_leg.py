@@ -108,7 +108,7 @@ def bench_wheel_leg(config: AppConfig) -> dict[str, Any]:
         )
         for gait in WHEEL_LEG_GAITS
     }
-    plot = Path(config.evaluation.output_dir) / "wheel_leg_gaits.png"
+    plot = (Path(config.evaluation.output_dir) / "wheel_leg_gaits.png").resolve()
     save_wheel_leg_plot(table, plot)
     return {
         "space": SPACE,
