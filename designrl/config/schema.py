@@ -227,7 +227,8 @@ class DesignSpaceConfig:
     Attributes:
         name: label recorded with runs and checkpoints.
         modules: one letter per module type; the action space of the design MDP, in order.
-        module_kinds: letter -> physical module kind (``leg``, ``wheel`` or ``none``).
+        module_kinds: letter -> physical module kind (``leg``, ``wheel``, ``wheel_leg`` or
+            ``none``).
         empty_module: the letter that leaves a slot deliberately unoccupied.
         slots: slots in the order they are filled (front to back).
         required: slots that must hold a module other than ``empty_module``.
@@ -928,7 +929,7 @@ class SearchConfig:
         best_known_budget: that search's simulations per course.
     """
 
-    budgets: list[int] = bounded_list(lambda: [10, 30, 100, 300], ge=1, le=100_000, ordered=True)
+    budgets: list[int] = bounded_list(lambda: [10, 30, 100, 300], ge=1, le=100_000)
     courses_per_class: int = bounded(3, ge=1, le=1000)
     repeats: int = bounded(5, ge=1, le=1000)
     trials: int = bounded(3, ge=1, le=1000)
@@ -1054,6 +1055,11 @@ def cross_field_problems(config: AppConfig) -> list[str]:
         problems.append(
             f"train.learning_starts={train.learning_starts}: must be at most train.episodes="
             f"{train.episodes} (the run would never learn)"
+        )
+    if not config.search.budgets:
+        problems.append(
+            "search.budgets=[]: give at least one budget of simulations per course, "
+            "e.g. [10,30,100,300]"
         )
     unknown = [v for v in config.curve.run if v not in config.curve.variants]
     if unknown:

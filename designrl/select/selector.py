@@ -283,11 +283,18 @@ def check_compatible(
     same_modules = selector.space.module_kinds == space.module_kinds and [
         s.mounts for s in selector.space.slots
     ] == [s.mounts for s in space.slots]
-    if theirs != mine or not same_modules:
+    if theirs != mine:
         raise UsageError(
             f"{selector.source}: trained for design space "
             f"{selector.space.name!r} (slots {theirs[0]}, modules {theirs[1]}), not "
             f"{space.name!r} (slots {mine[0]}, modules {mine[1]})"
+        )
+    if not same_modules:
+        raise UsageError(
+            f"{selector.source}: trained for design space {selector.space.name!r} with "
+            f"modules {selector.space.module_kinds} on mounts "
+            f"{[list(s.mounts) for s in selector.space.slots]}; {space.name!r} has "
+            f"{space.module_kinds} on {[list(s.mounts) for s in space.slots]}"
         )
     if (
         list(selector.observation.shape),

@@ -9,8 +9,8 @@ their gait and wheels at a surface speed matched to it, so neither drags the oth
 wheel-leg (a leg whose ankle carries a driven wheel) walks with the legs while its wheel
 drives at their speed, so in stance the foot rolls forward as the leg sweeps back; it can
 also roll with its leg held out to the side, or walk on a held wheel (``WHEEL_LEG_GAITS``).
-Walking and driving at once is the fastest of the three on flat, low and high courses
-(``designrl bench wheel-leg``; the README has the table).
+Walking and driving at once goes farthest on average over flat, low and high courses
+(``designrl bench wheel-leg``; docs/model.md has the table).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ WHEEL_LEG_GAITS = ("roll", "walk", "both")
 # per metre-second), so the offset returns to zero; mirror-symmetric designs drive as before.
 HEADING_INTEGRAL_GAIN = 0.3
 INTEGRAL_LIMIT = 3.0  # m s: the integral's bound, so it does not wind up while turning
-WHEEL_LEG_GAIT = "both"  # the fastest of the three on every class: designrl bench wheel-leg
+WHEEL_LEG_GAIT = "both"  # the farthest of the three on average: designrl bench wheel-leg
 
 
 @dataclass(frozen=True)
@@ -268,8 +268,9 @@ class ScriptedController:
             if module.kind == "leg":
                 positions.extend((next(legs).neutral_yaw, shoulder, knee))
             elif module.kind == "wheel_leg":
-                hip = next(legs).neutral_yaw if self._walks(module) else None
-                if hip is None:
+                if self._walks(module):
+                    hip = next(legs).neutral_yaw
+                else:
                     hip = self._rolling_yaw[module.mount]
                 positions.extend((hip, *self._wheel_leg_stance))
                 velocities.append(0.0)

@@ -66,11 +66,13 @@ def test_bench_search_prints_its_table_and_repeats_it_from_the_cache(tmp_path: P
     }
     # A budget of the whole space is exhaustive search, whatever the search.
     assert low["random"]["12"] == low["tpe"]["12"] == low["exhaustive"]["12"]
-    assert all(0.0 <= r <= 100.0 for curve in low.values() for r in curve.values())
+    # Regret is never negative against a table the picks come from (it may pass 100 % on
+    # courses this short, where a pick's mean can be negative).
+    assert all(r >= 0.0 for curve in low.values() for r in curve.values())
     assert Path(figures["plot"]).stat().st_size > 10_000
     known = figures["best_known"]["regret_percent"]["low"]
     assert set(known) == {"selector", "sampling_tree_M10", "sampling_tree_M100"}
-    assert all(-100.0 <= r <= 100.0 for r in known.values())
+    assert all(r >= 0.0 for r in known.values())  # the best known includes the picks
     again = run_designrl(tmp_path, *SEARCH)
     assert again.returncode == 0, again.stderr[-3000:]
     repeated = json.loads(again.stdout)

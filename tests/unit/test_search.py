@@ -6,9 +6,12 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import pytest
 
 from designrl.apps.bench.search import random_search, tpe_search
 from designrl.config.loading import load_config
+from designrl.config.validation import validate
+from designrl.errors import UsageError
 from designrl.sim.design import DesignSpace
 
 
@@ -37,25 +40,41 @@ def test_random_search_with_the_whole_space_finds_the_best() -> None:
     assert len({random_search(designs, seen, 1, s) for s in range(30)}) > 3
 
 
-def test_tpe_proposes_valid_designs_and_improves_with_budget() -> None:
+def _structured_table(space: DesignSpace, seed: int) -> dict[str, float]:
+    """A design's value: one random worth per (slot, module), summed, plus a little noise,
+    the kind of structure a model-based search can learn and uniform draws cannot."""
+    rng = np.random.default_rng(seed)
+    worth = rng.normal(0.0, 1.0, size=(space.n_slots, space.n_modules))
+    return {
+        str(d): float(
+            sum(worth[i, space.modules.index(m)] for i, m in enumerate(d.modules))
+            + rng.normal(0.0, 0.1)
+        )
+        for d in space.valid_designs()
+    }
+
+
+def test_tpe_proposes_valid_designs_and_beats_random_search_on_structure() -> None:
     space = _space("wheel_leg_asymmetric")
-    seen = _table(space, 1)
-    ranked = sorted(seen, key=seen.__getitem__, reverse=True)
-    run = tpe_search(space, _lookup(seen), [10, 100, 300], seed=0)
-    best = run.best
-    assert 0 <= run.forced < 300
-    assert set(best) == {10, 100, 300}
-    assert all(space.is_valid(space.parse(d)) for d in best.values())
-    # The best of more distinct simulations is never worse than the best of fewer.
-    assert seen[best[10]] <= seen[best[100]] <= seen[best[300]]
-    # 300 of 1296 designs: the best of them is in the top tenth on this random table.
-    assert ranked.index(best[300]) < len(ranked) // 10
-    assert tpe_search(space, _lookup(seen), [10, 100, 300], seed=0) == run  # deterministic
-    assert len(run.seen) == 300 and all(seen[d] == v for d, v in run.seen.items())
+    designs = [str(d) for d in space.valid_designs()]
+    ranks_tpe, ranks_random = [], []
+    for table_seed in range(3):
+        seen = _structured_table(space, table_seed)
+        ranked = sorted(seen, key=seen.__getitem__, reverse=True)
+        run = tpe_search(space, _lookup(seen), [10, 100], seed=table_seed)
+        assert set(run.best) == {10, 100}
+        assert all(space.is_valid(space.parse(d)) for d in run.seen)
+        assert len(run.seen) == 100  # the budget, spent on distinct designs
+        assert all(seen[d] == v for d, v in run.seen.items())
+        # The best of more distinct simulations is never worse than the best of fewer.
+        assert seen[run.best[10]] <= seen[run.best[100]]
+        ranks_tpe.append(ranked.index(run.best[100]))
+        ranks_random.append(ranked.index(random_search(designs, seen, 100, table_seed)))
+        assert tpe_search(space, _lookup(seen), [10, 100], seed=table_seed) == run
+    assert np.mean(ranks_tpe) < np.mean(ranks_random), (ranks_tpe, ranks_random)
     # In batches (one per actor) it still spends exactly its budget on distinct designs.
-    batched = tpe_search(space, _lookup(seen), [10, 100, 300], seed=0, batch=4)
-    assert len(batched.seen) == 300
-    assert seen[batched.best[300]] >= sorted(seen.values())[-len(seen) // 10]
+    batched = tpe_search(space, _lookup(seen), [10, 100], seed=0, batch=4)
+    assert len(batched.seen) == 100
 
 
 def test_tpe_on_a_space_smaller_than_its_budget_tries_every_design() -> None:
@@ -63,3 +82,8 @@ def test_tpe_on_a_space_smaller_than_its_budget_tries_every_design() -> None:
     seen = _table(space, 2)
     best = tpe_search(space, _lookup(seen), [5, 50], seed=1).best
     assert best[50] == max(seen, key=seen.__getitem__)
+
+
+def test_an_empty_budget_list_is_refused_in_one_line() -> None:
+    with pytest.raises(UsageError, match=r"search\.budgets=\[\]: give at least one budget"):
+        validate(load_config(["search.budgets=[]"]))

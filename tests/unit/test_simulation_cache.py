@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from designrl.config.loading import load_config
 from designrl.evaluate.measures import paired_bootstrap
-from designrl.sim.cache import CacheKey, SimulationCache, simulator_key
+from designrl.sim.cache import CacheKey, SimulationCache, may_be_lopsided, simulator_key
 from designrl.sim.simulator import SimulationResult, TrialResult
 
 
@@ -98,3 +98,11 @@ def test_self_agreement_by_hand() -> None:
     two = self_agreement(truth, replica, 2)
     assert two["regret_top1"] == pytest.approx(1 / 3, abs=1e-4)
     assert two["overlap_top5"] == 2
+
+
+def test_only_spaces_whose_designs_can_be_lopsided_get_the_independent_sides_revision() -> None:
+    assert not may_be_lopsided(load_config([]))
+    assert not may_be_lopsided(load_config(["design_space=wheel_leg_symmetric"]))
+    assert may_be_lopsided(load_config(["design_space=asymmetric"]))
+    # By geometry, not by name: a pair whose mounts are not mirror images can be lopsided.
+    assert may_be_lopsided(load_config(["robot.chassis.mounts.front_right.x=0.10"]))

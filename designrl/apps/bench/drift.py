@@ -106,6 +106,8 @@ def _trace(simulator: Simulator, design: Design, height_map: HeightMap, seed: in
     path: list[tuple[float, float]] = []
 
     def record(body: int, step: int, distance: float) -> None:
+        if step == 0:  # a new attempt (sim.on_failure=retry): its path alone counts
+            path.clear()
         (x, y, _), _ = simulator.client.getBasePositionAndOrientation(body)
         path.append((x, y))
 

@@ -65,6 +65,8 @@ from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import HeightMap, generate_height_map, observation_grid
 
 TRUTH, SEEN = 0, 1  # seed sets: the ground truth, and what searches simulate
+# The regret (per cent) of a selection that gave no answer (every sample invalid).
+NO_PICK = 100.0
 # Proposals of the best-known search simulated together: fixed, so the best known design
 # does not depend on the machine's actor count.
 BEST_KNOWN_BATCH = 4
@@ -101,6 +103,8 @@ def tpe_search(
     designs: the best design found within each budget of distinct simulations (one run; a
     smaller budget is its beginning). ``batch`` proposals are simulated together (one per
     actor); TPE treats the ones still running as unknown."""
+    if batch < 1 or not budgets:
+        raise ValueError(f"tpe_search: batch={batch} and budgets={list(budgets)} must be positive")
     import optuna  # the sweeper's dependency; imported here, it takes a second
 
     optuna.logging.set_verbosity(logging.WARNING)
@@ -119,8 +123,8 @@ def tpe_search(
     rng = np.random.default_rng(seed)
     forced = 0
     while len(simulated) < limit:
-        proposals: list[tuple[Any, str]] = []
-        fresh: list[str] = []
+        proposals: list[tuple[Any, str]] = []  # trials waiting for this batch's simulations
+        fresh: list[str] = []  # the batch: distinct designs never simulated
         while len(fresh) < min(batch, limit - len(simulated)):
             trial = study.ask()
             design = "".join(
@@ -128,14 +132,15 @@ def tpe_search(
                 for i in range(space.n_slots)
             )
             if design in seen:
-                study.tell(trial, seen[design])  # answered from memory, for free
+                study.tell(trial, seen[design])  # a repeat, answered from memory for free
+            elif design in fresh:
+                proposals.append((trial, design))  # a repeat, answered with the batch
             else:
                 proposals.append((trial, design))
-                if design not in fresh:
-                    fresh.append(design)
-                    continue
-            # A repeat (of a design seen or about to be): TPE near its optimum proposes it
-            # again and again, so the next trial is an unseen design drawn uniformly.
+                fresh.append(design)
+                continue
+            # TPE near its optimum proposes the same design again and again: the next
+            # trial is an unseen design drawn uniformly instead.
             unseen = [d for d in valid if d not in seen and d not in fresh]
             draw = unseen[int(rng.integers(len(unseen)))]
             study.enqueue_trial({s.name: m for s, m in zip(space.slots, draw, strict=True)})
@@ -239,11 +244,10 @@ def _best_known(
     truth = dict(search.seen)
     missing = sorted({p for p in picks.values() if p is not None and p not in truth})
     truth.update(zip(missing, simulate(missing), strict=True))
-    best = max(search.seen.values())
+    # Judged as the exhaustive table's picks are, with the search's designs as the table.
+    known = {**truth, **search.seen}
     return {
-        method: 100.0
-        if pick is None
-        else (round(100 * (best - truth[pick]) / best, 3) if best > 0 else 0.0)
+        method: NO_PICK if pick is None else round(100 * regret(known, pick), 3)
         for method, pick in picks.items()
     }
 
@@ -322,8 +326,10 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
         grid = observation_grid(height_map, config.terrain.observation)
         candidates, picks, invalid = _selector_picks(selector, space, grid, settings, terrain.seed)
         for method, pick in picks.items():
-            # Every sample invalid: nothing to pick, the worst design stands in.
-            record(method, 0, pick or min(designs, key=true.__getitem__))
+            if pick is None:  # every sample invalid: no answer
+                rows.setdefault(method, {}).setdefault(0, []).append(NO_PICK)
+            else:
+                record(method, 0, pick)
         for m, share in invalid.items():
             invalid_share.setdefault(m, []).append(share)
         for k in settings.verify:
@@ -372,12 +378,16 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
         }
     plot = (Path(config.evaluation.output_dir) / "search_regret.png").resolve()
     save_search_plot(table, spread, len(designs), plot)
-    # The network's training cost: an episode simulates its design at most once (an invalid
-    # one not at all), with the same trials as a search's simulation.
-    training = selector.episodes
+    # The network's training cost in trials: an episode simulates its design at most once
+    # (an invalid one not at all) with sim.trials trials (this config's: run the bench with
+    # the training's); a search's simulation has search.trials. Unknown (None) for a
+    # checkpoint that does not count its episodes.
+    training_trials = selector.episodes * config.sim.trials
     amortized = {
         name: {
-            m: (None if b is None or b == 0 else math.ceil(training / b))
+            m: None
+            if b is None or b == 0 or training_trials == 0
+            else math.ceil(training_trials / (b * settings.trials))
             for m, b in per_method.items()
         }
         for name, per_method in break_even.items()
@@ -401,7 +411,8 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
         },
         "break_even_simulations": break_even,
         "target_selector_at_most_tpe_at_100": target,
-        "training_episodes": training,
+        "training_episodes": selector.episodes,
+        "training_trials": training_trials,
         "terrains_until_the_network_is_cheaper": amortized,
         "tpe_uniform_draw_share": round(float(np.mean(forced)), 3),
         "sampling_tree_invalid_share": {
