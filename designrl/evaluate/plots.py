@@ -256,7 +256,12 @@ def save_wheel_leg_plot(table: dict[str, dict[str, dict[str, Any]]], path: Path)
     classes = list(table)
     figure, axes = plt.subplots(len(classes), 1, figsize=(11, 2.6 * len(classes)), squeeze=False)
     for axis, terrain_class in zip(axes[:, 0], classes, strict=True):
-        labels = list(table[terrain_class])
+        ways = ["roll", "walk", "both"]
+        # The references (no way to choose) first, then each way's designs together.
+        labels = sorted(
+            table[terrain_class],
+            key=lambda k: (0, "", k) if "/" not in k else (1, ways.index(k.split("/")[1]), k),
+        )
         colours = [
             "tab:gray"
             if "/" not in label
