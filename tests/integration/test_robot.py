@@ -128,3 +128,18 @@ def test_a_wheel_leg_stands_on_its_wheel_with_the_axle_level(
         assert abs(world_axis[2]) < 1e-6
         bottom = centre[2] - simulator.robot_config.wheel.wheel_radius
         assert bottom == pytest.approx(1.0 - standing, abs=1e-6)
+
+
+def test_bench_wheel_leg_measures_every_way_on_every_class(tmp_path: Path) -> None:
+    from designrl.apps.bench.wheel_leg import CLASSES, WITH_WHEEL_LEGS, bench_wheel_leg
+    from designrl.sim.control import WHEEL_LEG_GAITS
+
+    config = load_config(["trials=1", "sim.control_steps=20", f"evaluation.output_dir={tmp_path}"])
+    figures = bench_wheel_leg(config)
+    expected = {"lll", "www"} | {f"{d}/{way}" for d in WITH_WHEEL_LEGS for way in WHEEL_LEG_GAITS}
+    assert set(figures["table"]) == set(CLASSES)
+    for rows in figures["table"].values():
+        assert set(rows) == expected
+    assert figures["best_way"] in WHEEL_LEG_GAITS
+    assert set(figures["mean_over_wheel_leg_designs"]) == set(WHEEL_LEG_GAITS)
+    assert Path(figures["plot"]).stat().st_size > 10_000
