@@ -246,10 +246,7 @@ def _wheel_leg(
     """
     parts, joints = _leg(mount, x, y, yaw, leg, foot=False)
     tibia, ankle, disc = f"{mount}_tibia", f"{mount}_ankle", f"{mount}_wheel"
-    r, width = wheel.wheel_radius, wheel.wheel_width
     actuator = WHEEL_LEG_ACTUATOR
-    wheel_izz = wheel.wheel_mass * r * r / 2
-    wheel_ixx = wheel.wheel_mass * (3 * r * r + width * width) / 12
     parts += [
         _joint(
             f"{mount}_ankle",
@@ -279,18 +276,7 @@ def _wheel_leg(
             _vec(0, side, 0),
             (0.0, 0.0, wheel.drive_effort, wheel.drive_max_velocity),
         ),
-        _link(
-            disc,
-            wheel.wheel_mass,
-            (wheel_ixx, wheel_izz, wheel_ixx),
-            [
-                (
-                    f'<cylinder radius="{_f(r)}" length="{_f(width)}"/>',
-                    "0 0 0",
-                    _vec(math.pi / 2, 0, 0),
-                )
-            ],
-        ),
+        _wheel_disc(disc, wheel),
     ]
     return parts, (*joints, f"{mount}_ankle", f"{mount}_wheel_drive")
 
@@ -301,6 +287,21 @@ def wheel_leg_reach(wheel: WheelConfig) -> float:
     return WHEEL_LEG_ACTUATOR / 2 + wheel.wheel_width / 2 + 0.005
 
 
+def _wheel_disc(name: str, wheel: WheelConfig) -> str:
+    """The kit's wheel, its axle along the link's y (the drive axis, and the axis its
+    anisotropic friction is set along)."""
+    r, width = wheel.wheel_radius, wheel.wheel_width
+    izz = wheel.wheel_mass * r * r / 2
+    ixx = wheel.wheel_mass * (3 * r * r + width * width) / 12
+    # URDF cylinders run along z; roll pi/2 turns the axle onto y.
+    return _link(
+        name,
+        wheel.wheel_mass,
+        (ixx, izz, ixx),
+        [(f'<cylinder radius="{_f(r)}" length="{_f(width)}"/>', "0 0 0", _vec(math.pi / 2, 0, 0))],
+    )
+
+
 def _wheel(
     mount: str, x: float, y: float, yaw: float, side: int, wheel: WheelConfig
 ) -> tuple[list[str], tuple[str, ...]]:
@@ -309,9 +310,6 @@ def _wheel(
     arm, disc = f"{mount}_wheel_arm", f"{mount}_wheel"
     px = x + wheel.mount_offset * math.cos(yaw)
     py = y + wheel.mount_offset * math.sin(yaw)
-    r, width = wheel.wheel_radius, wheel.wheel_width
-    wheel_izz = wheel.wheel_mass * r * r / 2
-    wheel_ixx = wheel.wheel_mass * (3 * r * r + width * width) / 12
     parts = [
         _joint(
             f"{mount}_wheel_pitch",
@@ -346,19 +344,7 @@ def _wheel(
             "0 1 0",
             (0.0, 0.0, wheel.drive_effort, wheel.drive_max_velocity),
         ),
-        # URDF cylinders run along z; roll pi/2 turns the axle onto the drive axis (y).
-        _link(
-            disc,
-            wheel.wheel_mass,
-            (wheel_ixx, wheel_izz, wheel_ixx),
-            [
-                (
-                    f'<cylinder radius="{_f(r)}" length="{_f(width)}"/>',
-                    "0 0 0",
-                    _vec(math.pi / 2, 0, 0),
-                )
-            ],
-        ),
+        _wheel_disc(disc, wheel),
     ]
     return parts, (f"{mount}_wheel_pitch", f"{mount}_wheel_drive")
 
