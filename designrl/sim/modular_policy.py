@@ -38,8 +38,6 @@ LEG_OUTPUTS = 3  # hip, shoulder, knee corrections
 WHEEL_OUTPUTS = 1  # wheel speed factor
 # The gait constants the policy may stretch, each by a factor exp(s), s in [-1, 1].
 SCALED_GAIT = ("gait_frequency", "stride_amplitude", "lift_height", "wheel_speed")
-# Position joints per module kind, in the order the command lists hold them.
-POSITION_JOINTS = {"leg": 3, "wheel": 1, "wheel_leg": 4}
 # Largest joint correction (rad) and wheel speed change (fraction).
 JOINT_CORRECTION = 0.5
 WHEEL_CORRECTION = 0.5
@@ -135,15 +133,13 @@ class ModularPolicy:
         legs = [m for m in modules if m.kind == "leg"]
         # Every driven wheel takes the wheel's reflexes, a wheel-leg's included; a wheel-leg's
         # joints follow the gait (its ankle keeps the axle level whatever it does).
-        wheels = [m for m in modules if m.kind in ("wheel", "wheel_leg")]
-        # Where each module's joints sit in the command lists: a leg has three position
-        # joints, a wheel one position joint (its pitch, held) and one velocity joint, a
-        # wheel-leg four position joints and one velocity joint.
+        wheels = [m for m in modules if m.velocity_joints]
+        # Where each leg's joints start in the position command list.
         leg_slots, at = [], 0
         for module in modules:
             if module.kind == "leg":
                 leg_slots.append(at)
-            at += POSITION_JOINTS[module.kind]
+            at += len(module.position_joints)
         # The gait's phases cover every walking module; the reflexes take the legs'.
         walking = [m.kind for m in self._gait.walking_modules()]
         self._leg_phase_rows = np.array(

@@ -14,6 +14,8 @@ from pathlib import Path
 from designrl.config.schema import LegConfig, RobotConfig, WheelConfig
 from designrl.sim.design import Design, DesignSpace
 
+# A wheel's drive joint is named <mount> + this; the simulator drives it by speed.
+DRIVE_SUFFIX = "_wheel_drive"
 # The edge of the cube that stands for a wheel-leg's ankle actuator (m), as wide as the
 # wheel module's arm.
 WHEEL_LEG_ACTUATOR = 0.05
@@ -42,6 +44,16 @@ class ModuleLayout:
     joints: tuple[str, ...]
     y: float = 0.0
 
+    @property
+    def position_joints(self) -> tuple[str, ...]:
+        """Joints held at a target angle (every joint but a wheel drive)."""
+        return tuple(n for n in self.joints if not n.endswith(DRIVE_SUFFIX))
+
+    @property
+    def velocity_joints(self) -> tuple[str, ...]:
+        """The wheel drive, driven at a target speed (none on a leg)."""
+        return tuple(n for n in self.joints if n.endswith(DRIVE_SUFFIX))
+
 
 @dataclass(frozen=True)
 class RobotDescription:
@@ -58,12 +70,12 @@ class RobotDescription:
     @property
     def position_joints(self) -> tuple[str, ...]:
         """Joints held at a target angle, in module order (every joint but wheel drives)."""
-        return tuple(n for n in self.joint_names if not n.endswith("_wheel_drive"))
+        return tuple(n for module in self.modules for n in module.position_joints)
 
     @property
     def velocity_joints(self) -> tuple[str, ...]:
         """Wheel drives, driven at a target speed, in module order."""
-        return tuple(n for n in self.joint_names if n.endswith("_wheel_drive"))
+        return tuple(n for module in self.modules for n in module.velocity_joints)
 
 
 def _f(value: float) -> str:

@@ -28,7 +28,7 @@ from designrl.config.schema import Collision, FailurePolicy, RobotConfig, SimCon
 from designrl.config.validation import field_problems
 from designrl.sim.control import ActuatorLimits, BodyState, Controller, JointCommands
 from designrl.sim.design import Design, DesignSpace
-from designrl.sim.robot import RobotDescription, describe_robot
+from designrl.sim.robot import DRIVE_SUFFIX, RobotDescription, describe_robot
 from designrl.sim.sensors import TrialSensors
 from designrl.sim.terrain import Box, HeightMap, height_map_to_boxes
 
@@ -289,7 +289,7 @@ class Simulator:
         for name, j in index.items():
             if name.endswith("_knee"):
                 self.client.changeDynamics(body, j, lateralFriction=leg.foot_friction)
-            elif name.endswith("_wheel_drive"):
+            elif name.endswith(DRIVE_SUFFIX):
                 self.client.changeDynamics(
                     body,
                     j,
