@@ -6,13 +6,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 from tqdm import tqdm
 
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig, EvaluationConfig, LoggerName, TerrainConfig
-from designrl.evaluate.comparison import Evaluation, EvaluationReport
+from designrl.evaluate.comparison import Evaluation, EvaluationReport, test_seed
 from designrl.evaluate.plots import plot_course, plot_learning_curves
 from designrl.evaluate.report import write_reports
 from designrl.rl.episodes import EpisodePool
@@ -36,15 +37,32 @@ from designrl.sim.terrain import generate_height_map
 HISTORY_KEYS = ("train/episode_reward", "train/td_loss", "train/q_mean", "eval/greedy_distance")
 
 
-def class_presets(config: AppConfig) -> dict[str, TerrainConfig]:
-    """Each evaluation class's terrain preset, as ``terrain=<class>`` composes it, on the
-    configured observation grid."""
+def class_presets(
+    config: AppConfig, classes: Sequence[str] | None = None
+) -> dict[str, TerrainConfig]:
+    """Each evaluation class's terrain preset (or each of ``classes``), as
+    ``terrain=<class>`` composes it, on the configured observation grid."""
+    names = config.evaluation.classes if classes is None else classes
     return {
         name: dataclasses.replace(
             load_config([f"terrain={name}"]).terrain, observation=config.terrain.observation
         )
-        for name in config.evaluation.classes
+        for name in names
     }
+
+
+def held_out_courses(
+    config: AppConfig, count: int, first: int = 1, classes: Sequence[str] | None = None
+) -> list[tuple[str, TerrainConfig]]:
+    """``evaluate``'s held-out courses ``first`` .. ``first + count - 1`` of every class
+    (``evaluation.classes``, or ``classes``), as (class, terrain), class by class."""
+    names = list(config.evaluation.classes if classes is None else classes)
+    presets = class_presets(config, names)
+    return [
+        (name, dataclasses.replace(presets[name], seed=test_seed(config.seed, name, index)))
+        for name in names
+        for index in range(first, first + count)
+    ]
 
 
 def _record_selected(

@@ -20,9 +20,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from designrl.apps.evaluation_run import class_presets
+from designrl.apps.evaluation_run import held_out_courses
 from designrl.config.schema import AppConfig
-from designrl.evaluate.comparison import test_seed
 from designrl.evaluate.measures import spearman
 from designrl.evaluate.plots import save_controller_plot
 from designrl.evaluate.report import write_text_atomically
@@ -93,17 +92,7 @@ def bench_controller(config: AppConfig) -> dict[str, Any]:
     space = make_design_space(config)
     designs = [str(d) for d in space.valid_designs()]
     settings = config.evaluation
-    presets = class_presets(config)
-    courses = [
-        (
-            terrain_class,
-            dataclasses.replace(
-                presets[terrain_class], seed=test_seed(config.seed, terrain_class, index)
-            ),
-        )
-        for terrain_class in settings.classes
-        for index in range(1, settings.terrains_per_class + 1)
-    ]
+    courses = held_out_courses(config, settings.terrains_per_class)
     maps = [generate_height_map(terrain) for _, terrain in courses]
 
     def jobs(seed_set: int) -> list[SimulationJob]:

@@ -64,7 +64,7 @@ def bench_drift(config: AppConfig) -> dict[str, Any]:
     """Distance and lateral offsets per lopsided design on flat ground, with a path plot."""
     space = make_design_space(config)
     designs = lopsided_designs(space)
-    trials = config.trials or config.sim.trials
+    trials = config.trials_per_design()
     # The configured course's size and floor with no blocks on it.
     flat = dataclasses.replace(config.terrain, name="flat", max_block_height=[0.0, 0.0])
     height_map = generate_height_map(flat)

@@ -35,7 +35,6 @@ and as the maximum of noisy means it is biased upward (regret too high).
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import warnings
@@ -47,9 +46,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from designrl.apps.evaluation_run import class_presets
+from designrl.apps.evaluation_run import held_out_courses
 from designrl.config.schema import AppConfig, SearchConfig, TerrainConfig
-from designrl.evaluate.comparison import test_seed
 from designrl.evaluate.measures import regret
 from designrl.evaluate.plots import save_search_plot
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
@@ -187,12 +185,7 @@ class _Simulations:
 
 def _courses(config: AppConfig, first: int, count: int) -> list[Course]:
     """Held-out courses ``first`` .. ``first + count - 1`` of every class."""
-    presets = class_presets(config)
-    courses = [
-        (name, dataclasses.replace(presets[name], seed=test_seed(config.seed, name, index)))
-        for name in config.evaluation.classes
-        for index in range(first, first + count)
-    ]
+    courses = held_out_courses(config, count, first)
     return [(course, generate_height_map(course[1])) for course in courses]
 
 

@@ -10,17 +10,15 @@ only in how the wheel-legs are driven.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from designrl.apps.evaluation_run import class_presets
+from designrl.apps.evaluation_run import held_out_courses
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
-from designrl.evaluate.comparison import test_seed
 from designrl.evaluate.plots import save_wheel_leg_plot
 from designrl.sim.control import WHEEL_LEG_GAIT, WHEEL_LEG_GAITS, ScriptedController
 from designrl.sim.design import DesignSpace
@@ -38,21 +36,10 @@ def bench_wheel_leg(config: AppConfig) -> dict[str, Any]:
     """Per class and design, the mean distance under each way of driving the wheel-legs,
     and the way chosen (see the module docstring); a plot in ``evaluation.output_dir``."""
     space = DesignSpace.from_config(load_config([f"design_space={SPACE}"]).design_space)
-    trials = config.trials or config.sim.trials
-    presets = class_presets(
-        dataclasses.replace(
-            config, evaluation=dataclasses.replace(config.evaluation, classes=list(CLASSES))
-        )
-    )
+    trials = config.trials_per_design()
     courses = [
-        (
-            name,
-            generate_height_map(
-                dataclasses.replace(presets[name], seed=test_seed(config.seed, name, i))
-            ),
-        )
-        for name in CLASSES
-        for i in range(1, COURSES_PER_CLASS + 1)
+        (name, generate_height_map(terrain))
+        for name, terrain in held_out_courses(config, COURSES_PER_CLASS, classes=CLASSES)
     ]
     runs = [(design, WHEEL_LEG_GAIT) for design in REFERENCES] + [
         (design, gait) for gait in WHEEL_LEG_GAITS for design in WITH_WHEEL_LEGS
