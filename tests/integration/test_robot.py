@@ -10,13 +10,29 @@ import pytest
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
 from designrl.sim.control import ScriptedController
-from designrl.sim.design import DesignSpace
+from designrl.sim.design import Design, DesignSpace
 from designrl.sim.factory import make_design_space, make_simulator
 from designrl.sim.robot import describe_robot, write_urdfs
 from designrl.sim.simulator import Simulator
 
 REPO = Path(__file__).resolve().parents[2]
 JOINTS_PER_MODULE = {"leg": 3, "wheel": 2, "wheel_leg": 5, "none": 0}
+
+
+def _implied_joints(space: DesignSpace, design: Design) -> int:
+    """The movable joints a design's modules imply, over every mount each slot fills."""
+    return sum(
+        JOINTS_PER_MODULE[space.module_kinds[letter]] * len(slot.mounts)
+        for slot, letter in zip(space.slots, design.modules, strict=True)
+    )
+
+
+def _movable_joints(simulator: Simulator, body: int) -> int:
+    client = simulator.client
+    return sum(
+        client.getJointInfo(body, j)[2] != pybullet.JOINT_FIXED
+        for j in range(client.getNumJoints(body))
+    )
 
 
 def test_urdf_generation_is_deterministic(space: DesignSpace, app_config: AppConfig) -> None:
@@ -48,18 +64,10 @@ def test_every_design_loads_with_the_joint_count_its_modules_imply(
     design_text: str, space: DesignSpace, simulator: Simulator
 ) -> None:
     design = space.parse(design_text)
-    expected = sum(
-        JOINTS_PER_MODULE[space.module_kinds[letter]] * len(slot.mounts)
-        for slot, letter in zip(space.slots, design.modules, strict=True)
-    )
+    expected = _implied_joints(space, design)
     robot = simulator.load_robot(design)
     client = simulator.client
-    movable = [
-        j
-        for j in range(client.getNumJoints(robot.body))
-        if client.getJointInfo(robot.body, j)[2] != pybullet.JOINT_FIXED
-    ]
-    assert len(movable) == expected
+    assert _movable_joints(simulator, robot.body) == expected
     assert len(robot.position_joints) + len(robot.velocity_joints) == expected
     total_mass = sum(
         client.getDynamicsInfo(robot.body, link)[0]
@@ -85,15 +93,9 @@ def test_wheel_leg_designs_load_with_the_joint_count_their_modules_imply(
     urdf = describe_robot(design, space, simulator.robot_config).urdf
     assert urdf == describe_robot(design, space, simulator.robot_config).urdf  # deterministic
     assert "<mesh" not in urdf
-    expected = sum(JOINTS_PER_MODULE[space.module_kinds[letter]] for letter in design.modules)
+    expected = _implied_joints(space, design)
     robot = simulator.load_robot(design)
-    client = simulator.client
-    movable = [
-        j
-        for j in range(client.getNumJoints(robot.body))
-        if client.getJointInfo(robot.body, j)[2] != pybullet.JOINT_FIXED
-    ]
-    assert len(movable) == expected
+    assert _movable_joints(simulator, robot.body) == expected
     # One driven wheel per wheel and per wheel-leg; every other joint holds a position.
     wheels = sum(space.module_kinds[m] in ("wheel", "wheel_leg") for m in design.modules)
     assert len(robot.velocity_joints) == wheels
