@@ -129,7 +129,7 @@ def train(
     MLflow run, so a second ``train resume=`` of the same checkpoint or run is refused in
     one line while the first runs."""
     space = make_design_space(config)
-    check_mirror(config.train, space)  # refused before any run or folder exists
+    check_mirror(config.train, space, config.robot)  # refused before any run or folder exists
     name = run_name(config, sweep)
     with (
         tempfile.TemporaryDirectory(prefix="designrl-resume-") as workdir,

@@ -13,7 +13,7 @@ from designrl.config.schema import AppConfig
 from designrl.rl.episodes import EpisodePool
 from designrl.rl.network import QNetwork
 from designrl.rl.resume_checks import CONTROLLER_IDENTITY, SIMULATION_REVISION_KEY
-from designrl.rl.trainer import Trainer, make_network
+from designrl.rl.trainer import Trainer, check_mirror, make_network
 from designrl.rl.validation import Validator
 from designrl.runtime.tracking import NullTracker, Tracker
 from designrl.sim.cache import SIMULATION_REVISION
@@ -45,6 +45,7 @@ def make_trainer(
     on_first_episode: Callable[[], None] | None = None,
 ) -> Trainer:
     """A trainer (with its validator, unless ``train.eval_terrains`` is 0) for ``config``."""
+    check_mirror(config.train, space, config.robot)
     tracker = tracker or NullTracker()
     trials = config.trials_per_design()
     validator = (

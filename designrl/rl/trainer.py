@@ -36,6 +36,7 @@ from designrl.config.schema import (
     Exploration,
     ObservationConfig,
     ReplayConfig,
+    RobotConfig,
     TerrainConfig,
     TrainConfig,
 )
@@ -69,7 +70,7 @@ from designrl.rl.resume_checks import (
 from designrl.rl.schedule import Episode, EpisodeSchedule
 from designrl.rl.validation import INVALID_REWARD, Validator
 from designrl.runtime.tracking import NullTracker, Tracker
-from designrl.sim.design import DesignSpace
+from designrl.sim.design import DesignSpace, sides_alike
 from designrl.sim.terrain import generate_height_map, observation_grid
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -98,13 +99,13 @@ def make_network(dqn: DQNConfig, observation: ObservationConfig, space: DesignSp
     )
 
 
-def check_mirror(train: TrainConfig, space: DesignSpace) -> None:
+def check_mirror(train: TrainConfig, space: DesignSpace, robot: RobotConfig) -> None:
     """``train.mirror`` only for a space whose designs mirroring leaves as they are."""
-    if train.mirror and not space.mirror_invariant():
+    if train.mirror and not sides_alike(space.slots, robot.chassis.mounts):
         raise UsageError(
-            f"train.mirror=true: design space {space.name!r} is not mirror-invariant (its "
-            "left and right sides are chosen apart), so a mirrored course would need a "
-            "mirrored design"
+            f"train.mirror=true: design space {space.name!r} is not mirror-invariant (not "
+            "every slot puts its module at mirrored places on both sides), so a mirrored "
+            "course would need a mirrored design"
         )
 
 
@@ -164,7 +165,6 @@ class Trainer:
         self.train = train
         self.dqn = dqn
         self.space = space
-        check_mirror(train, space)
         self.pool = pool
         self.seed = seed
         self.trials = trials

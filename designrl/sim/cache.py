@@ -31,6 +31,7 @@ from typing import Protocol
 
 from designrl.errors import UsageError, first_line
 from designrl.sim.controllers import controller_identity
+from designrl.sim.design import sides_alike
 from designrl.sim.factory import SimulatorSections
 from designrl.sim.simulator import SimulationResult, TrialResult
 
@@ -86,26 +87,12 @@ def simulator_key(config: SimulatorSections) -> str:
         "controller": controller_identity(config.controller),
     }
     revision: dict[str, int] = {"revision": SIMULATION_REVISION}
-    if may_be_lopsided(config):
+    if not sides_alike(config.design_space.slots, config.robot.chassis.mounts):
         # Designs whose sides differ only exist here: their own revision, so a change to how
         # they drive leaves the mirrored spaces' results (and keys) as they are.
         revision["independent_sides_revision"] = INDEPENDENT_SIDES_REVISION
     text = json.dumps({**revision, **settings}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
-
-
-def may_be_lopsided(config: SimulatorSections) -> bool:
-    """Whether a design of the space can carry different modules on its two sides: unless
-    every slot's mounts are mirror images of each other across the body (by position, not
-    by name), so each slot puts one module on both sides alike."""
-    mounts = config.robot.chassis.mounts
-    for slot in config.design_space.slots:
-        places = {
-            (round(mounts[m].x, 6), round(mounts[m].y, 6)) for m in slot.mounts if m in mounts
-        }
-        if places != {(x, -y) for x, y in places}:
-            return True
-    return False
 
 
 @dataclass(frozen=True)

@@ -9,15 +9,18 @@ independent sides are the same code.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from designrl.config.schema import DesignSpaceConfig
+from designrl.config.schema import DesignSpaceConfig, MountConfig
 from designrl.errors import UsageError
 
 MODULE_KINDS = ("leg", "wheel", "wheel_leg", "none")
+# Where a slot puts its module (``slot_sides``).
+BOTH_SIDES, LEFT_SIDE, RIGHT_SIDE, MIXED_SIDES = "both", "left", "right", "mixed"
 
 
 @dataclass(frozen=True)
@@ -122,15 +125,6 @@ class DesignSpace:
                 )
         return None
 
-    def mirror_invariant(self) -> bool:
-        """Whether mirroring left and right leaves every design as it is: each slot mounts
-        its modules on both sides alike (the paper's symmetric space)."""
-
-        def mirrored(mount: str) -> str:
-            return mount.replace("left", "\0").replace("right", "left").replace("\0", "right")
-
-        return all(set(map(mirrored, slot.mounts)) == set(slot.mounts) for slot in self.slots)
-
     def is_valid(self, design: Design) -> bool:
         return self.why_invalid(design) is None
 
@@ -175,3 +169,35 @@ class DesignSpace:
                 for mount in slot.mounts:
                     kinds[mount] = kind
         return kinds
+
+
+class _HasMounts(Protocol):
+    @property
+    def mounts(self) -> Sequence[str]: ...
+
+
+def slot_sides(slots: Iterable[_HasMounts], mounts: Mapping[str, MountConfig]) -> list[str]:
+    """Where each slot puts its module, judged by the mounts' positions, not their names:
+    ``both`` when its mounts are mirror images of each other across the body (one module on
+    both sides alike), ``left`` (y > 0) or ``right`` (y < 0) when all sit on one side, else
+    ``mixed``. Mounts the chassis does not have are left out (the config's check names them)."""
+    sides = []
+    for slot in slots:
+        places = {
+            (round(mounts[m].x, 6), round(mounts[m].y, 6)) for m in slot.mounts if m in mounts
+        }
+        if places == {(x, -y) for x, y in places}:
+            sides.append(BOTH_SIDES)
+        elif all(y > 0 for _, y in places):
+            sides.append(LEFT_SIDE)
+        elif all(y < 0 for _, y in places):
+            sides.append(RIGHT_SIDE)
+        else:
+            sides.append(MIXED_SIDES)
+    return sides
+
+
+def sides_alike(slots: Iterable[_HasMounts], mounts: Mapping[str, MountConfig]) -> bool:
+    """Whether every design carries the same modules at mirrored places on its two sides, so
+    mirroring a course leaves each design's value as it is (the paper's symmetric space)."""
+    return all(side == BOTH_SIDES for side in slot_sides(slots, mounts))

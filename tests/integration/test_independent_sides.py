@@ -34,7 +34,7 @@ def test_only_designs_whose_sides_differ_are_lopsided() -> None:
     lopsided = {d for d, modules in layout.items() if is_lopsided(modules)}
     # Left letters first, right letters second: a design is lopsided when the halves differ.
     assert lopsided == {d for d in layout if d[:3] != d[3:]}
-    assert {str(d) for d in lopsided_designs(space)} >= {"lllhhh", "hhhwww", "wwwlll"}
+    assert {str(d) for d in lopsided_designs(config, space)} >= {"lllhhh", "hhhwww", "wwwlll"}
     symmetric = load_config([])
     symmetric_space = make_design_space(symmetric)
     assert not any(

@@ -5,7 +5,8 @@ import pytest
 
 from designrl.config.loading import load_config
 from designrl.errors import UsageError
-from designrl.sim.design import Design, DesignSpace
+from designrl.rl.trainer import check_mirror
+from designrl.sim.design import Design, DesignSpace, slot_sides
 
 PAPER_VALID = "lll llw lwl lww wll wlw wwl www lnl lnw wnl wnw".split()
 
@@ -57,6 +58,21 @@ def test_the_wheel_leg_is_letter_h() -> None:
     # The paper's space does not know the letter.
     with pytest.raises(UsageError, match="unknown module 'h'"):
         DesignSpace.from_config(load_config([]).design_space).parse("hwh")
+
+
+def test_a_slots_side_is_read_from_its_mounts_positions() -> None:
+    paper = load_config([])
+    assert slot_sides(paper.design_space.slots, paper.robot.chassis.mounts) == ["both"] * 3
+    independent = load_config(["design_space=wheel_leg_asymmetric"])
+    sides = slot_sides(independent.design_space.slots, independent.robot.chassis.mounts)
+    assert sides == ["left"] * 3 + ["right"] * 3
+    # A pair whose mounts are not mirror images (one moved forward) mounts both sides unlike.
+    moved = load_config(["robot.chassis.mounts.front_right.x=0.10", "train.mirror=true"])
+    assert slot_sides(moved.design_space.slots, moved.robot.chassis.mounts)[0] == "mixed"
+    with pytest.raises(UsageError, match=r"train\.mirror=true: design space 'symmetric'"):
+        check_mirror(moved.train, DesignSpace.from_config(moved.design_space), moved.robot)
+    mirrored = load_config(["train.mirror=true"])
+    check_mirror(mirrored.train, DesignSpace.from_config(mirrored.design_space), mirrored.robot)
 
 
 def test_parse_round_trips_and_maps_mounts(space: DesignSpace) -> None:

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 
 from designrl.config.loading import load_config
 from designrl.evaluate.measures import paired_bootstrap
-from designrl.sim.cache import CacheKey, SimulationCache, may_be_lopsided, simulator_key
+from designrl.sim.cache import CacheKey, SimulationCache, simulator_key
+from designrl.sim.design import sides_alike
 from designrl.sim.simulator import SimulationResult, TrialResult
 
 
@@ -101,8 +102,13 @@ def test_self_agreement_by_hand() -> None:
 
 
 def test_only_spaces_whose_designs_can_be_lopsided_get_the_independent_sides_revision() -> None:
-    assert not may_be_lopsided(load_config([]))
-    assert not may_be_lopsided(load_config(["design_space=wheel_leg_symmetric"]))
-    assert may_be_lopsided(load_config(["design_space=asymmetric"]))
+    # The mirrored spaces' keys are pinned elsewhere; here the rule that splits them off.
+    def alike(overrides: list[str]) -> bool:
+        config = load_config(overrides)
+        return sides_alike(config.design_space.slots, config.robot.chassis.mounts)
+
+    assert alike([])
+    assert alike(["design_space=wheel_leg_symmetric"])
+    assert not alike(["design_space=asymmetric"])
     # By geometry, not by name: a pair whose mounts are not mirror images can be lopsided.
-    assert may_be_lopsided(load_config(["robot.chassis.mounts.front_right.x=0.10"]))
+    assert not alike(["robot.chassis.mounts.front_right.x=0.10"])

@@ -22,17 +22,18 @@ from tqdm import tqdm
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
 from designrl.evaluate.plots import save_drift_plot
-from designrl.sim.design import Design, DesignSpace
+from designrl.sim.design import LEFT_SIDE, RIGHT_SIDE, Design, DesignSpace, slot_sides
 from designrl.sim.factory import make_design_space, make_simulator
 from designrl.sim.simulator import Simulator
 from designrl.sim.terrain import HeightMap, generate_height_map
 
 
-def side_slots(space: DesignSpace) -> tuple[list[int], list[int]]:
+def side_slots(config: AppConfig, space: DesignSpace) -> tuple[list[int], list[int]]:
     """The slots of the left and of the right side, front to back (refused for a space
     whose slots mount both sides at once)."""
-    left = [i for i, s in enumerate(space.slots) if all("left" in m for m in s.mounts)]
-    right = [i for i, s in enumerate(space.slots) if all("right" in m for m in s.mounts)]
+    sides = slot_sides(space.slots, config.robot.chassis.mounts)
+    left = [i for i, side in enumerate(sides) if side == LEFT_SIDE]
+    right = [i for i, side in enumerate(sides) if side == RIGHT_SIDE]
     if not left or len(left) != len(right) or len(left) + len(right) != space.n_slots:
         raise UsageError(
             f"bench drift: design space {space.name!r} does not choose left and right "
@@ -42,10 +43,10 @@ def side_slots(space: DesignSpace) -> tuple[list[int], list[int]]:
     return left, right
 
 
-def lopsided_designs(space: DesignSpace) -> list[Design]:
+def lopsided_designs(config: AppConfig, space: DesignSpace) -> list[Design]:
     """One module type down the whole left side and another down the right, for every
     ordered pair of types, then each type on both sides (the references)."""
-    left, right = side_slots(space)
+    left, right = side_slots(config, space)
     letters = [m for m in space.modules if m != space.empty_module]
 
     def design(a: str, b: str) -> Design:
@@ -63,7 +64,7 @@ def lopsided_designs(space: DesignSpace) -> list[Design]:
 def bench_drift(config: AppConfig) -> dict[str, Any]:
     """Distance and lateral offsets per lopsided design on flat ground, with a path plot."""
     space = make_design_space(config)
-    designs = lopsided_designs(space)
+    designs = lopsided_designs(config, space)
     trials = config.trials_per_design()
     # The configured course's size and floor with no blocks on it.
     flat = dataclasses.replace(config.terrain, name="flat", max_block_height=[0.0, 0.0])
