@@ -5,15 +5,13 @@ from __future__ import annotations
 
 import statistics
 import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import torch
 
-from designrl.apps.evaluation_run import class_presets
+from designrl.apps.evaluation_run import held_out_courses
 from designrl.config.schema import AppConfig, TerrainConfig
-from designrl.evaluate.comparison import test_seed
 from designrl.evaluate.measures import regret
 from designrl.rl.episodes import LocalPool
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
@@ -86,7 +84,6 @@ def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]
     trials = cfg.truth_trials
     space = selector.space
     valid = [str(d) for d in space.valid_designs()]
-    presets = class_presets(config)
     store = open_store(cfg.cache, cfg.store_path().resolve(), "evaluation.cache_path")
     key = simulator_key(config)
     pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
@@ -96,10 +93,8 @@ def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]
     try:
         for terrain_class in cfg.classes:
             regrets: dict[int, list[float]] = {k: [] for k in ks}
-            for index in range(1, cfg.terrains_per_class + 1):
-                terrain = replace(
-                    presets[terrain_class], seed=test_seed(config.seed, terrain_class, index)
-                )
+            courses = held_out_courses(config, cfg.terrains_per_class, 1, [terrain_class])
+            for index, (_, terrain) in enumerate(courses, start=1):
                 height_map = generate_height_map(terrain)
                 grid = observation_grid(height_map, terrain.observation)
                 both = terminal_estimates(selector.network, space, grid)

@@ -11,15 +11,14 @@ longer run are exactly a T-trial run: one simulation answers every candidate.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from designrl.apps.evaluation_run import class_presets
-from designrl.config.schema import AppConfig
-from designrl.evaluate.comparison import TOP, test_seed
+from designrl.apps.evaluation_run import held_out_courses
+from designrl.config.schema import AppConfig, TerrainConfig
+from designrl.evaluate.comparison import TOP
 from designrl.evaluate.measures import overlap, regret, top_k
 from designrl.rl.rollouts import make_rollout_pool
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
@@ -60,14 +59,9 @@ def bench_truth(config: AppConfig) -> dict[str, Any]:
     candidates = [t for t in CANDIDATES if t < most] + [most]
     space = make_design_space(config)
     designs = [str(d) for d in space.valid_designs()]
-    presets = class_presets(config)
-    courses = {
-        c: [
-            replace(presets[c], seed=test_seed(config.seed, c, i))
-            for i in range(1, cfg.terrains_per_class + 1)
-        ]
-        for c in cfg.classes
-    }
+    courses: dict[str, list[TerrainConfig]] = {c: [] for c in cfg.classes}
+    for terrain_class, terrain in held_out_courses(config, cfg.terrains_per_class):
+        courses[terrain_class].append(terrain)
     store = open_store(cfg.cache, cfg.store_path().resolve(), "evaluation.cache_path")
     key = simulator_key(config)
     pool, _ = make_rollout_pool(config)
