@@ -135,6 +135,9 @@ def test_a_plug_in_controller_drives_through_the_config() -> None:
     assert max(abs(d) for d in distances.distances) < 0.1  # it stands still
     scripted = load_config([*SHORT, "terrain=low"])
     assert simulator_key(config) != simulator_key(scripted)
+    # The docs page includes this very file (a formatter once broke the include line).
+    page = (Path(__file__).parents[2] / "docs" / "controllers.md").read_text()
+    assert '--8<-- "tests/plugins/still_controller.py"' in page
 
 
 def _trainer(tmp_path: Path, generations: int, name: str = "run") -> ControllerTrainer:
