@@ -29,6 +29,7 @@ from designrl.runtime.tracking import (
 from designrl.select.reference import reference_checkpoint
 from designrl.select.selector import TrainedSelector, check_compatible, load_selector
 from designrl.sim.cache import ResultStore, close_store, open_store, simulator_key
+from designrl.sim.controllers import controller_identity
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import make_design_space, make_simulator
 from designrl.sim.render import record_rollout
@@ -166,6 +167,9 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
             name,
             params={
                 **flatten({"evaluation": dataclasses.asdict(config.evaluation)}),
+                # Which controller's distances the truth is: runs on two controllers compare.
+                **flatten({"controller": controller_identity(config.controller)}),
+                "simulator_key": simulator_key(config),
                 "checkpoint": selector.source,
                 "samples": str(config.samples),
             },

@@ -376,6 +376,13 @@ def existing_store(config: LoggerConfig, key: str, value: str) -> str:
     return uri
 
 
+def _quiet_downloads() -> None:
+    """No MLflow progress bar for an artifact read as input: a checkpoint downloads in a
+    moment, and its bar on stderr would turn a one-line refusal into several lines (a user
+    may still turn it on with the variable)."""
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+
+
 def download_checkpoint(
     config: LoggerConfig, run_id: str, destination: Path, key: str = "resume"
 ) -> Path:
@@ -384,6 +391,7 @@ def download_checkpoint(
     from mlflow.exceptions import MlflowException
     from mlflow.tracking import MlflowClient
 
+    _quiet_downloads()
     client = MlflowClient(tracking_uri=existing_store(config, key, run_id))
     try:
         client.get_run(run_id)
@@ -412,6 +420,7 @@ def load_logged_model(uri: str, config: LoggerConfig) -> LoggedModel:
     import yaml
     from mlflow.exceptions import MlflowException
 
+    _quiet_downloads()
     mlflow.set_tracking_uri(existing_store(config, "checkpoint", uri))
     try:
         info = mlflow.models.get_model_info(uri)

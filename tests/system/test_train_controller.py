@@ -143,3 +143,54 @@ def test_bench_controller_tables_both_controllers_per_design(
     assert figures["simulated"]["learned"]["simulated"] == 36
     assert (cwd / "bench" / "controller_comparison.png").stat().st_size > 10_000
     assert figures["policy"]["sha256"] == read_policy(policy).sha256
+
+
+def test_a_network_trained_on_the_learned_controller_selects_ranks_evaluates_and_explores(
+    evolved: tuple[Path, str, Path],
+) -> None:
+    """Every command that simulates or selects takes ``controller=learned``, and a network
+    trained on its distances is refused where another controller drives."""
+    cwd, _, policy = evolved
+    learned = ["controller=learned", f"controller.checkpoint={policy}"]
+    trained = run_designrl(
+        cwd, "train", "experiment=quick", "train.episodes=20", "train.eval_terrains=0", *learned
+    )
+    assert trained.returncode == 0, trained.stderr[-3000:]
+    run_id = trained.stdout.split("MLflow run: ")[1].split()[0]
+    network = [f"checkpoint={run_id}", *learned]
+    selected = run_designrl(cwd, "select", "terrain=high", "output=json", *network)
+    assert selected.returncode == 0, selected.stderr[-3000:]
+    assert len(json.loads(selected.stdout)["designs"]) == 5
+    scripted = run_designrl(cwd, "select", "terrain=high", f"checkpoint={run_id}")
+    assert scripted.returncode == 2 and scripted.stderr.count("\n") == 1, scripted.stderr
+    assert "trained with controller learned (policy " in scripted.stderr
+    assert "this config drives with scripted" in scripted.stderr
+    ranked = run_designrl(
+        cwd, "rank", "terrain=low", "trials=1", "sim.control_steps=40", "output=json", *learned
+    )
+    assert ranked.returncode == 0, ranked.stderr[-3000:]
+    assert len(json.loads(ranked.stdout)["designs"]) == 12
+    evaluated = run_designrl(
+        cwd,
+        "evaluate",
+        *network,
+        "evaluation=small",
+        "evaluation.terrains_per_class=1",
+        "sim.control_steps=20",
+        "evaluation.output_dir=learned_evaluation",
+    )
+    assert evaluated.returncode == 0, evaluated.stderr[-3000:]
+    eval_run = evaluated.stdout.split("MLflow run: ")[1].split()[0]
+    params = _client(cwd).get_run(eval_run).data.params
+    assert params["controller.name"] == "learned"
+    assert params["controller.policy_sha256"] == read_policy(policy).sha256
+
+    from tests.system.servers import explorer
+    from tests.system.test_explorer import call, select
+
+    with explorer(cwd, *network) as app:
+        assert call(app, "api/info")[1]["network"]["run_id"] == run_id
+        assert select(app, 0.05, release=False)["designs"]
+    refused = run_designrl(cwd, "explore", *learned, timeout=120)  # the scripted reference
+    assert refused.returncode == 2 and refused.stderr.count("\n") == 1, refused.stderr
+    assert "trained with controller scripted; this config drives with learned" in refused.stderr
