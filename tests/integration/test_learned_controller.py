@@ -255,6 +255,22 @@ def test_a_policy_path_of_an_unknown_user_is_refused_in_one_line() -> None:
         SimulatorSettings.of(config)
 
 
+def test_the_shipped_policy_drives_with_no_checkpoint_and_says_where_it_came_from() -> None:
+    from designrl.sim.controllers import SHIPPED_POLICY
+    from designrl.sim.policy_file import read_policy
+
+    shipped = read_policy(SHIPPED_POLICY)
+    assert shipped.provenance["generations"] == 300 and shipped.provenance["run_id"]
+    assert shipped.provenance["train_command"].startswith("designrl train-controller")
+    assert len(shipped.parameters) == shipped.shape.size  # linear reflexes: 73
+    config = load_config([*SHORT, "controller=learned", "terrain=low"])
+    space = make_design_space(config)
+    with make_simulator(config, space) as simulator:
+        assert type(simulator.controller).__name__ == "ModularPolicy"
+        result = simulator.simulate(space.parse("lwl"), make_height_map(config.terrain), 1, 0)
+    assert result.mean > 0
+
+
 def test_without_a_shipped_policy_the_refusal_says_how_to_get_one(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -62,6 +62,7 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     names = zipfile.ZipFile(wheel).namelist()
     assert "designrl/conf/config.yaml" in names and "designrl/conf/terrain/high.yaml" in names
     assert "designrl/select/reference_network/q_network.pt" in names
+    assert "designrl/sim/learned_controller/policy.json" in names
     assert "designrl/apps/explorer/static/index.html" in names
     env_dir = root / "venv"
     venv.EnvBuilder(with_pip=False).create(env_dir)
@@ -104,6 +105,19 @@ def test_installed_select_and_simulate_from_an_empty_folder(
     assert simulate.returncode == 0, simulate.stderr
     result = json.loads(simulate.stdout)
     assert result["design"] == "lwl" and len(result["trials"]) == 3 and result["mean"] > 0
+    # The shipped learned policy drives with no checkpoint named.
+    learned = _run(
+        [
+            str(installed / "designrl"),
+            "simulate",
+            "design=lwl",
+            "controller=learned",
+            "output=json",
+        ],
+        tmp_path,
+    )
+    assert learned.returncode == 0, learned.stderr
+    assert json.loads(learned.stdout)["mean"] > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
