@@ -17,16 +17,20 @@ from designrl.apps.training_run import (
     start_pool_and_tracker,
 )
 from designrl.config.loading import to_yaml
-from designrl.config.schema import AppConfig
+from designrl.config.schema import AppConfig, LoggerName
 from designrl.errors import UsageError
+from designrl.evaluate.plots import plot_controller_training
 from designrl.rl.controller_training import (
     CHECKPOINT_NAME,
     ControllerTrainer,
     ControllerTrainingSummary,
 )
 from designrl.runtime.files import exclusive_lock
-from designrl.runtime.tracking import git_commit
+from designrl.runtime.tracking import git_commit, training_history
 from designrl.sim.factory import make_design_space
+
+# What the training curve plots (train-controller logs them once per generation).
+CURVE_KEYS = ("fitness/mean", "fitness/max", "fitness/mean_policy", "eval/mean_distance")
 
 
 def _run_name(config: AppConfig) -> str:
@@ -82,4 +86,20 @@ def train_controller(config: AppConfig, progress: bool = True) -> ControllerTrai
             tracker.wait_for_store("logging the policy", checkpoint_path)
             tracker.log_artifact(summary.policy, "controller")
             tracker.log_artifact(summary.checkpoint, "controller")
+            curve = _plot_curve(config, summary.run_id, checkpoint_path.parent)
+            if curve is not None:
+                tracker.log_artifact(curve, "controller")
     return summary
+
+
+def _plot_curve(config: AppConfig, run_id: str | None, folder: Path) -> Path | None:
+    """The run's fitness and evaluation curve over all its generations (resumes included,
+    read back from the store), beside the policy; none without an MLflow run."""
+    if not run_id or config.logger.name is not LoggerName.mlflow:
+        return None
+    history = training_history(config.logger, run_id, CURVE_KEYS)
+    if not any(history.values()):
+        return None
+    path = folder / "training_curve.png"
+    plot_controller_training(history, path)
+    return path

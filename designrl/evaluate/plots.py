@@ -187,6 +187,34 @@ def plot_learning_curves(history: dict[str, list[tuple[int, float]]], path: Path
     save_figure(figure, path, dpi=100)
 
 
+def plot_controller_training(history: dict[str, list[tuple[int, float]]], path: Path) -> None:
+    """``train-controller``'s curve: the population's fitness per generation, and the mean
+    policy's distance on the fixed evaluation courses against the scripted gait's
+    (generation 0)."""
+    plt = _pyplot()
+    figure, (fitness, evaluation) = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
+    for key, label in (
+        ("fitness/mean", "population mean"),
+        ("fitness/max", "population best"),
+        ("fitness/mean_policy", "mean policy"),
+    ):
+        if history.get(key):
+            steps, values = zip(*history[key], strict=True)
+            fitness.plot(steps, values, label=label, linewidth=1)
+    fitness.set_ylabel("distance on the\ngeneration's pairs (m)")
+    fitness.legend(fontsize=8)
+    fitness.grid(alpha=0.3)
+    if history.get("eval/mean_distance"):
+        steps, values = zip(*history["eval/mean_distance"], strict=True)
+        evaluation.plot(steps, values, marker="o", markersize=3, label="mean policy")
+        evaluation.axhline(values[0], color="grey", linestyle="--", label="scripted gait")
+        evaluation.legend(fontsize=8)
+    evaluation.set_ylabel("mean distance on the\nevaluation courses (m)")
+    evaluation.set_xlabel("generation")
+    evaluation.grid(alpha=0.3)
+    save_figure(figure, path, dpi=100)
+
+
 def plot_quality_curves(
     table: dict[str, dict[str, dict[str, Any]]],
     noise_floor: dict[str, float] | None,

@@ -52,7 +52,7 @@ def evolved(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, Path]:
 def test_the_run_logs_fitness_and_evaluations_once_per_generation(
     evolved: tuple[Path, str, Path],
 ) -> None:
-    cwd, run_id, _ = evolved
+    cwd, run_id, policy = evolved
     client = _client(cwd)
     run = client.get_run(run_id)
     assert run.info.status == "FINISHED" and run.data.tags["kind"] == "controller"
@@ -61,7 +61,13 @@ def test_the_run_logs_fitness_and_evaluations_once_per_generation(
     steps = [m.step for m in client.get_metric_history(run_id, "eval/distance/lwl")]
     assert steps == [0, 2, 3]  # the scripted gait first, then every 2nd and the last
     logged = {a.path for a in client.list_artifacts(run_id, "controller")}
-    assert logged == {"controller/policy.json", "controller/controller_checkpoint.json"}
+    assert logged == {
+        "controller/policy.json",
+        "controller/controller_checkpoint.json",
+        "controller/training_curve.png",
+    }
+    # The curve covers the resumed run's three generations, beside the policy.
+    assert (policy.parent / "training_curve.png").stat().st_size > 10_000
 
 
 def test_the_policy_drives_simulate_and_is_refused_by_a_scripted_network(
