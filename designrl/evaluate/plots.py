@@ -251,10 +251,14 @@ def plot_quality_curves(
 
 
 def save_controller_plot(
-    table: dict[str, dict[str, dict[str, Any]]], designs: Sequence[str], path: Path
+    table: dict[str, dict[str, dict[str, Any]]],
+    designs: Sequence[str],
+    path: Path,
+    course_end: float | None = None,
 ) -> None:
     """Mean distance of every design under the scripted and the learned controller, one
-    panel per class, bars with the spread over perturbed starts."""
+    panel per class, bars with the spread over perturbed starts; a dashed line at the
+    course's far edge (no trial can go farther)."""
     plt = _pyplot()
     classes = list(table)
     figure, axes = plt.subplots(len(classes), 1, figsize=(10, 2.8 * len(classes)), squeeze=False)
@@ -270,6 +274,8 @@ def save_controller_plot(
                 capsize=2,
                 label=name,
             )
+        if course_end is not None:
+            axis.axhline(course_end, color="grey", linestyle="--", linewidth=1, label="course end")
         axis.set_xticks(x, list(designs))
         axis.set_ylabel("distance (m)")
         axis.set_title(f"{terrain_class}: mean over courses, error bar: spread over starts")

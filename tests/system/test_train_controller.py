@@ -138,7 +138,9 @@ def test_bench_controller_tables_both_controllers_per_design(
     assert set(figures["table"]) == {"low", "mid", "high"}
     row = figures["table"]["high"]["lwl"]
     assert set(row) == {"scripted", "learned", "ratio"}
-    assert set(row["learned"]) == {"mean", "spread", "flipped", "off_course"}
+    assert set(row["learned"]) == {"mean", "spread", "flipped", "off_course", "reached_end"}
+    assert figures["course_end_m"] == 15.0  # the 16 m course from x = -1
+    assert 0 <= figures["reached_end"]["learned"]["low"] <= 1
     assert len(figures["per_design_ratio"]) == 12
     for terrain_class in ("low", "mid", "high"):
         change = figures["ranking_change"][terrain_class]

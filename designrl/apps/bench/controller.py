@@ -35,6 +35,9 @@ from designrl.sim.simulator import FAIL_FLIPPED, FAIL_OFF_COURSE, SimulationResu
 from designrl.sim.terrain import generate_height_map
 
 SCRIPTED, LEARNED, REPLICA = "scripted", "learned", "scripted_replica"
+# A trial this close to the course's far edge reached it (the robot starts near x = 0, give
+# or take its perturbed start): its distance is the course's, not its own.
+END_TOLERANCE_M = 0.5
 
 
 def _simulate(
@@ -54,13 +57,15 @@ def _simulate(
         close_store(store)
 
 
-def _design_row(results: Sequence[SimulationResult]) -> dict[str, float]:
+def _design_row(results: Sequence[SimulationResult], course_end: float) -> dict[str, float]:
     trials = [t for r in results for t in r.trials]
+    reached = sum(t.distance >= course_end - END_TOLERANCE_M for t in trials)
     return {
         "mean": round(float(np.mean([r.mean for r in results])), 4),
         "spread": round(float(np.mean([np.std(r.distances) for r in results])), 4),
         "flipped": round(sum(t.failure == FAIL_FLIPPED for t in trials) / len(trials), 4),
         "off_course": round(sum(t.failure == FAIL_OFF_COURSE for t in trials) / len(trials), 4),
+        "reached_end": round(reached / len(trials), 4),
     }
 
 
@@ -94,6 +99,8 @@ def bench_controller(config: AppConfig) -> dict[str, Any]:
     settings = config.evaluation
     courses = held_out_courses(config, settings.terrains_per_class)
     maps = [generate_height_map(terrain) for _, terrain in courses]
+    # How far a trial can go: to the course's far edge, whatever the controller.
+    course_end = min(terrain.x_start + terrain.length for _, terrain in courses)
 
     def jobs(seed_set: int) -> list[SimulationJob]:
         return [
@@ -129,7 +136,7 @@ def bench_controller(config: AppConfig) -> dict[str, Any]:
         table[terrain_class] = {}
         for j, design in enumerate(designs):
             table[terrain_class][design] = {
-                name: _design_row([results[name][i * n + j] for i in rows])
+                name: _design_row([results[name][i * n + j] for i in rows], course_end)
                 for name in (SCRIPTED, LEARNED)
             }
             row = table[terrain_class][design]
@@ -166,7 +173,7 @@ def bench_controller(config: AppConfig) -> dict[str, Any]:
     output = Path(settings.output_dir)
     output.mkdir(parents=True, exist_ok=True)
     plot = output / "controller_comparison.png"
-    save_controller_plot(table, designs, plot)
+    save_controller_plot(table, designs, plot, course_end)
     figures = {
         "policy": {
             "path": str(policy_path(learned_controller)),
@@ -188,6 +195,16 @@ def bench_controller(config: AppConfig) -> dict[str, Any]:
         },
         "best_design": trend,
         "trend_kept": {name: trend_kept(name) for name in (SCRIPTED, LEARNED)},
+        # Trials that reached the course's far edge: there the distance saturates, and the
+        # designs that reach it tie whatever their speed.
+        "course_end_m": course_end,
+        "reached_end": {
+            name: {
+                c: round(float(np.mean([table[c][d][name]["reached_end"] for d in designs])), 4)
+                for c in settings.classes
+            }
+            for name in (SCRIPTED, LEARNED)
+        },
         "ranking_change": agreement,
         "table": table,
         "simulated": {k: dataclasses.asdict(v) for k, v in counts.items()},
