@@ -99,8 +99,8 @@ def bench_controller(config: AppConfig) -> dict[str, Any]:
     settings = config.evaluation
     courses = held_out_courses(config, settings.terrains_per_class)
     maps = [generate_height_map(terrain) for _, terrain in courses]
-    # How far a trial can go: to the course's far edge, whatever the controller.
-    course_end = min(terrain.x_start + terrain.length for _, terrain in courses)
+    # How far a trial can go: to the map's far edge, where the simulator ends a trial.
+    course_end = min(height_map.x_range[1] for height_map in maps)
 
     def jobs(seed_set: int) -> list[SimulationJob]:
         return [
