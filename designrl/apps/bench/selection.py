@@ -91,10 +91,11 @@ def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]
     table: dict[str, Any] = {}
     seconds: dict[int, list[float]] = {k: [] for k in ks}
     try:
+        courses = held_out_courses(config, cfg.terrains_per_class)
         for terrain_class in cfg.classes:
             regrets: dict[int, list[float]] = {k: [] for k in ks}
-            courses = held_out_courses(config, cfg.terrains_per_class, 1, [terrain_class])
-            for index, (_, terrain) in enumerate(courses, start=1):
+            of_class = [terrain for name, terrain in courses if name == terrain_class]
+            for index, terrain in enumerate(of_class, start=1):
                 height_map = generate_height_map(terrain)
                 grid = observation_grid(height_map, terrain.observation)
                 both = terminal_estimates(selector.network, space, grid)
