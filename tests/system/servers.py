@@ -5,6 +5,7 @@ process tree is listening on, read from /proc (no ss or psutil needed)."""
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import secrets
 import shutil
@@ -14,11 +15,12 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.error
 import urllib.request
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 BIN = Path(sys.executable).parent
 # Ray treats the literal 127.0.0.1 as "this machine" and swaps in the external IP when a
@@ -92,6 +94,40 @@ def explorer(cwd: Path, *args: str, timeout: float = 120) -> Iterator[Explorer]:
             yield app
         finally:
             app.stop()
+
+
+def call(
+    app: Explorer,
+    path: str,
+    body: Any = None,
+    raw: bytes | None = None,
+    headers: dict[str, str] | None = None,
+) -> tuple[int, Any]:
+    """POST (with a body) or GET ``path``, as the page sends it (JSON, or for raw bodies the
+    upload header); returns the status and the decoded JSON."""
+    data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
+    request = urllib.request.Request(app.url + path.lstrip("/"), data=data)
+    if body is not None:
+        request.add_header("Content-Type", "application/json")
+    elif raw is not None:
+        request.add_header("X-Designrl", "1")
+    for key, value in (headers or {}).items():
+        request.add_header(key, value)
+    try:
+        with urllib.request.urlopen(request, timeout=60) as response:
+            return response.status, json.loads(response.read())
+    except urllib.error.HTTPError as error:
+        return error.code, json.loads(error.read())
+
+
+def select(app: Explorer, height: float, release: bool = True, **extra: Any) -> dict[str, Any]:
+    status, view = call(
+        app,
+        "api/select",
+        {"height": height, "density": 2.0, "seed": 0, "release": release, **extra},
+    )
+    assert status == 200, view
+    return view
 
 
 def _wait_for(check, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]

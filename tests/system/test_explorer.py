@@ -27,40 +27,18 @@ from PIL import Image
 
 from tests.system.servers import (
     Explorer,
+    call,
     clean_env,
     explorer,
     is_loopback,
     listening_addresses,
     process_tree,
     run_designrl,
+    select,
 )
 
 pytestmark = pytest.mark.slow
 REQUIRE_SYSTEM_TOOLS = os.environ.get("DESIGNRL_REQUIRE_SYSTEM_TOOLS") == "1"
-
-
-def call(
-    app: Explorer,
-    path: str,
-    body: Any = None,
-    raw: bytes | None = None,
-    headers: dict[str, str] | None = None,
-) -> tuple[int, Any]:
-    """POST (with a body) or GET ``path``, as the page sends it (JSON, or for raw bodies the
-    upload header); returns the status and the decoded JSON."""
-    data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
-    request = urllib.request.Request(app.url + path.lstrip("/"), data=data)
-    if body is not None:
-        request.add_header("Content-Type", "application/json")
-    elif raw is not None:
-        request.add_header("X-Designrl", "1")
-    for key, value in (headers or {}).items():
-        request.add_header(key, value)
-    try:
-        with urllib.request.urlopen(request, timeout=60) as response:
-            return response.status, json.loads(response.read())
-    except urllib.error.HTTPError as error:
-        return error.code, json.loads(error.read())
 
 
 def events(app: Explorer, within_s: float = 90) -> Iterator[dict[str, Any]]:
@@ -83,16 +61,6 @@ def wait_for_health(app: Explorer, key: str, above: int, timeout_s: float) -> di
         if health[key] > above or time.monotonic() > deadline:
             return dict(health)
         time.sleep(0.1)
-
-
-def select(app: Explorer, height: float, release: bool = True, **extra: Any) -> dict[str, Any]:
-    status, view = call(
-        app,
-        "api/select",
-        {"height": height, "density": 2.0, "seed": 0, "release": release, **extra},
-    )
-    assert status == 200, view
-    return view
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ import pytest
 
 from designrl.sim.policy_file import read_policy
 from tests.conftest import REPO
-from tests.system.servers import clean_env, run_designrl
+from tests.system.servers import call, clean_env, explorer, run_designrl, select
 
 TINY = [
     "sim.control_steps=40",
@@ -192,9 +192,6 @@ def test_a_network_trained_on_the_learned_controller_selects_ranks_evaluates_and
     params = _client(cwd).get_run(eval_run).data.params
     assert params["controller.name"] == "learned"
     assert params["controller.policy_sha256"] == read_policy(policy).sha256
-
-    from tests.system.servers import explorer
-    from tests.system.test_explorer import call, select
 
     with explorer(cwd, *network) as app:
         assert call(app, "api/info")[1]["network"]["run_id"] == run_id
