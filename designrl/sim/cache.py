@@ -35,7 +35,9 @@ from designrl.sim.design import sides_alike
 from designrl.sim.factory import SimulatorSections
 from designrl.sim.simulator import SimulationResult, TrialResult
 
-SIMULATION_REVISION = 3
+SIMULATION_REVISION = 4
+# 4: a robot that has run trials is loaded afresh for the next call (results no longer
+#    depend on what the worker simulated before; a call in a fresh world is unchanged).
 # 2: a design whose sides differ also steers by its lateral offset's integral.
 INDEPENDENT_SIDES_REVISION = 2
 BUSY_TIMEOUT_MS = 60_000

@@ -126,6 +126,8 @@ class _LoadedRobot:
     # does not enforce: ``ActuatorLimits`` holds every command to them.
     position_speeds: np.ndarray
     velocity_speeds: np.ndarray
+    # Whether ``simulate`` has run trials with it: such a robot is loaded again (see there).
+    has_run: bool = False
 
 
 class Simulator:
@@ -270,9 +272,10 @@ class Simulator:
 
     # -- robot ---------------------------------------------------------------------------
     def load_robot(self, design: Design) -> _LoadedRobot:
-        """Load a design, unless it is the one already loaded."""
-        if self._robot is not None and self._robot.description.design == design:
-            return self._robot
+        """Load a design, unless it is the one already loaded and has run no trial since."""
+        robot = self._robot
+        if robot is not None and robot.description.design == design and not robot.has_run:
+            return robot
         # A saved state pins the bodies it holds: drop it before removing any of them.
         self._forget_world_state()
         self._unload_robot()
@@ -362,9 +365,14 @@ class Simulator:
         if trials < 1:
             raise ValueError(f"trials={trials}: must be at least 1")
         self.set_terrain(height_map)
+        # A robot that has run trials is loaded afresh: restoring the saved world does not
+        # undo everything a trial left behind (a trial after another member's full run on one
+        # course went 0.58 m farther than after a flip or in a fresh world), so a kept robot
+        # made a result depend on what this client ran before, and two Ray runs of one seed
+        # parted. Trials within this call still start from its saved world; what each leaves
+        # for the next is fixed by (design, terrain, seed).
         robot = self.load_robot(design)
-        # Every trial starts from the same saved world (contact caches included), so a result
-        # depends only on (design, terrain, seed), never on what this client ran before.
+        robot.has_run = True
         if self._world_state is None:
             self._world_state = self.client.saveState()
         rng = np.random.default_rng(seed)

@@ -220,7 +220,7 @@ def test_the_policy_travels_to_the_actors_with_their_settings(tmp_path: Path) ->
 def test_the_scripted_gaits_cache_key_is_what_it_was() -> None:
     """Every stored ground truth is keyed by this: a change that moves it must be meant
     (bump SIMULATION_REVISION and update the pin), never a side effect of a refactor."""
-    assert simulator_key(load_config([])) == "275e874dcd24f8953dd0950bec3b5a13"
+    assert simulator_key(load_config([])) == "4a924ee7648d28f9d219accb5a8284f1"
 
 
 @pytest.mark.parametrize(

@@ -1,12 +1,15 @@
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from designrl.config.loading import load_config
 from designrl.sim.factory import make_design_space, make_simulator
+from designrl.sim.modular_policy import ModularPolicy, PolicyShape
 from designrl.sim.simulator import FAIL_FLIPPED, FAIL_LAUNCHED, FAIL_OFF_COURSE, Simulator
 from designrl.sim.terrain import HeightMap, generate_height_map
 
@@ -55,6 +58,32 @@ def test_results_are_deterministic_in_the_seed(short_simulator: Simulator) -> No
     assert first.distances != other.distances
     # Trials within one evaluation start from different perturbations.
     assert first.distances[0] != first.distances[1]
+
+
+def test_a_result_does_not_depend_on_what_the_simulator_ran_before() -> None:
+    """Two evolved policies on one course, found by train-controller: before the robot was
+    loaded afresh for every call, the second went 5.84 m after the first and 5.27 m in a
+    fresh world, so Ray workers with other histories evolved other policies from one seed."""
+    pair = json.loads((Path(__file__).parent.parent / "data" / "history_pair.json").read_text())
+    config = load_config(
+        [f"terrain={pair['terrain']['name']}", f"terrain.seed={pair['terrain']['seed']}"]
+    )
+    space = make_design_space(config)
+    design, course = space.parse(pair["design"]), generate_height_map(config.terrain)
+
+    def policy(name: str) -> ModularPolicy:
+        leg, wheel = config.robot.leg, config.robot.wheel
+        return ModularPolicy(config.controller, leg, wheel, PolicyShape(0), np.array(pair[name]))
+
+    with make_simulator(config, space) as simulator:
+        simulator.controller = policy("after")
+        fresh = simulator.simulate(design, course, 1, pair["trial_seed"]).distances
+    with make_simulator(config, space) as simulator:
+        simulator.controller = policy("before")
+        simulator.simulate(design, course, 1, pair["trial_seed"])
+        simulator.controller = policy("after")
+        after = simulator.simulate(design, course, 1, pair["trial_seed"]).distances
+    assert after == fresh
 
 
 def test_terrain_and_robot_are_reused_until_they_change(short_simulator: Simulator) -> None:
