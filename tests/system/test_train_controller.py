@@ -70,6 +70,16 @@ def test_the_run_logs_fitness_and_evaluations_once_per_generation(
     assert (policy.parent / "training_curve.png").stat().st_size > 10_000
 
 
+def test_a_straight_run_evolves_the_stopped_and_resumed_runs_policy(
+    evolved: tuple[Path, str, Path], tmp_path: Path
+) -> None:
+    """Deterministic from the seed on Ray: other actors, other timing, no stop, same policy."""
+    straight = run_designrl(tmp_path, "train-controller", *TINY, "es.generations=3", "logger=none")
+    assert straight.returncode == 0, straight.stderr[-3000:]
+    policy = Path(straight.stdout.split("policy: ")[1].split()[0])
+    assert read_policy(policy).parameters.tolist() == read_policy(evolved[2]).parameters.tolist()
+
+
 def test_the_policy_drives_simulate_and_is_refused_by_a_scripted_network(
     evolved: tuple[Path, str, Path],
 ) -> None:
