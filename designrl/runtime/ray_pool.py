@@ -140,6 +140,9 @@ class RayActorPool(Generic[Request, Result]):
         self._queue: deque[Request] = deque()  # for any actor
         self._queues: list[deque[Request]] = [deque() for _ in range(num_actors)]  # for one
         self._restarts = 0
+        # After a failed request: a where() call to that actor, answered by its next process.
+        self._probes: dict[Any, int] = {}
+        self._places: list[str | None] = [None] * num_actors
         self._resubmitted = 0
         # Restarts are counted from failed requests. Per actor: dispatches up to this
         # number are accounted for, having run on an incarnation seen alive (a success) or
@@ -156,7 +159,32 @@ class RayActorPool(Generic[Request, Result]):
 
     @property
     def restarts(self) -> int:
+        # Idle (a run's end): wait for the last restarted actor to answer; busy: count only
+        # the answers already in, so training never waits here.
+        self._settle_probes(timeout=0.0 if self._in_flight else RESTART_WAIT_S)
         return self._restarts
+
+    def _probe(self, index: int) -> None:
+        self._probes[self._actors[index].where.remote()] = index
+
+    def _settle_probes(self, timeout: float) -> None:
+        """Count a restart when an actor answers from a process it did not answer from
+        before. One death can fail several requests (those in flight, and any sent before
+        Ray notices it), and a slow restart widens that window: counting failures counted
+        one SIGKILL two or three times."""
+        if not self._probes:
+            return
+        ready, _ = ray.wait(list(self._probes), num_returns=len(self._probes), timeout=timeout)
+        for ref in ready:
+            index = self._probes.pop(ref)
+            try:
+                place = str(ray.get(ref))
+            except (RayActorError, ActorUnavailableError):
+                self._probe(index)  # died again before answering: ask its next process
+                continue
+            if place != self._places[index]:
+                self._places[index] = place
+                self._restarts += 1
 
     @property
     def resubmitted(self) -> int:
@@ -209,7 +237,7 @@ class RayActorPool(Generic[Request, Result]):
             except (RayActorError, ActorUnavailableError):
                 # The actor died with this request; Ray restarts it. Run it again.
                 if number > self._accounted_through[index]:
-                    self._restarts += 1
+                    self._probe(index)
                     # Everything sent to it so far may have died with it: the same death.
                     self._accounted_through[index] = self._last_dispatch[index]
                 self._resubmitted += 1
@@ -217,6 +245,7 @@ class RayActorPool(Generic[Request, Result]):
                 # goes to whichever actor is free first.
                 (self._queues[index] if targeted else self._queue).appendleft(request)
         self._dispatch()
+        self._settle_probes(timeout=0.0)
         return results
 
     def workers(self, timeout_s: float = RESTART_WAIT_S) -> list[str]:
