@@ -144,11 +144,10 @@ class RayActorPool(Generic[Request, Result]):
         self._probes: dict[Any, int] = {}
         self._places: list[str | None] = [None] * num_actors
         self._resubmitted = 0
-        # Restarts are counted from failed requests. Per actor: dispatches up to this
-        # number are accounted for, having run on an incarnation seen alive (a success) or
-        # seen dying (a counted restart). A failure above it is a new death. A bare "failed
-        # since the last success" flag counted one death twice when the old incarnation's
-        # late failure arrived after the new incarnation's first success.
+        # Which failures send a probe. Per actor: dispatches up to this number are accounted
+        # for, having run on an incarnation seen alive (a success) or seen dying (a probe
+        # sent). A failure above it may be a new death. The probe's answer, not this, decides
+        # whether a restart is counted.
         self._dispatched = 0
         self._last_dispatch = [0] * num_actors
         self._accounted_through = [0] * num_actors
