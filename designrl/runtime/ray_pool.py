@@ -134,23 +134,18 @@ class RayActorPool(Generic[Request, Result]):
         # The factory goes by value: a restarted actor must not depend on an object-store copy.
         self._actors: list[Any] = [remote.remote(make_worker, i) for i in range(num_actors)]
         self._limit = in_flight_per_actor
-        # ref -> (request, actor index, dispatch number, whether it was for that actor only)
-        self._in_flight: dict[Any, tuple[Request, int, int, bool]] = {}
+        # ref -> (request, actor index, whether it was for that actor only)
+        self._in_flight: dict[Any, tuple[Request, int, bool]] = {}
         self._load = [0] * num_actors
         self._queue: deque[Request] = deque()  # for any actor
         self._queues: list[deque[Request]] = [deque() for _ in range(num_actors)]  # for one
         self._restarts = 0
-        # After a failed request: a where() call to that actor, answered by its next process.
+        # After each failed request: a where() call to that actor, answered by its next
+        # process. Several failures of one death send several probes; all of them answer
+        # from the same new place, so the restart is counted once.
         self._probes: dict[Any, int] = {}
         self._places: list[str | None] = [None] * num_actors
         self._resubmitted = 0
-        # Which failures send a probe. Per actor: dispatches up to this number are accounted
-        # for, having run on an incarnation seen alive (a success) or seen dying (a probe
-        # sent). A failure above it may be a new death. The probe's answer, not this, decides
-        # whether a restart is counted.
-        self._dispatched = 0
-        self._last_dispatch = [0] * num_actors
-        self._accounted_through = [0] * num_actors
 
     @property
     def num_workers(self) -> int:
@@ -201,9 +196,7 @@ class RayActorPool(Generic[Request, Result]):
 
     def _send(self, index: int, request: Request, targeted: bool) -> None:
         ref = self._actors[index].run.remote(request)
-        self._dispatched += 1
-        self._last_dispatch[index] = self._dispatched
-        self._in_flight[ref] = (request, index, self._dispatched, targeted)
+        self._in_flight[ref] = (request, index, targeted)
         self._load[index] += 1
 
     def _dispatch(self) -> None:
@@ -228,17 +221,13 @@ class RayActorPool(Generic[Request, Result]):
             ready = list(dict.fromkeys([*ready, *more]))
         results: list[Result] = []
         for ref in ready:
-            request, index, number, targeted = self._in_flight.pop(ref)
+            request, index, targeted = self._in_flight.pop(ref)
             self._load[index] -= 1
             try:
                 results.append(ray.get(ref))
-                self._accounted_through[index] = max(self._accounted_through[index], number)
             except (RayActorError, ActorUnavailableError):
                 # The actor died with this request; Ray restarts it. Run it again.
-                if number > self._accounted_through[index]:
-                    self._probe(index)
-                    # Everything sent to it so far may have died with it: the same death.
-                    self._accounted_through[index] = self._last_dispatch[index]
+                self._probe(index)
                 self._resubmitted += 1
                 # A request for this actor waits for its restart (same index); any other
                 # goes to whichever actor is free first.
