@@ -7,7 +7,7 @@ PYTHON ?= python3
 # Elsewhere, point pip at a CPU wheel index (PIP_INDEX_URL) or set TORCH_SPEC.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: install system-deps run test test-fast fuzz lint bench clean
+.PHONY: install system-deps run test test-fast test-long fuzz lint bench clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -59,6 +59,12 @@ test: lint system-deps
 # The developer loop: the unit tier only (no simulator, Ray, MLflow or subprocess), < 1 min.
 test-fast: install
 	$(BIN)/pytest -q -m "unit and not fuzz" tests/unit
+
+# The tests marked long (a minute or more each: the coarse-vs-fine physics, the soak, node
+# loss, a tracking server going away, scale, pipeline and sweep runs), about 18 minutes on 2 cores.
+# make test covers each of their paths with a shorter test; run these before a release.
+test-long: install system-deps
+	$(BIN)/pytest -m long
 
 # The long fuzz run: at least 10,000 generated inputs over every input surface.
 fuzz: install

@@ -10,6 +10,7 @@ from designrl.config.loading import load_config
 pytest.importorskip("ray")
 
 
+@pytest.mark.long
 def test_bench_pipeline_measures_training_against_the_limit_of_the_same_episodes() -> None:
     from designrl.apps.bench.pipeline import TARGETS, bench_pipeline
     from designrl.runtime.ray_pool import disconnect

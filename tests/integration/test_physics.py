@@ -81,6 +81,7 @@ def test_legs_win_on_high_ground(pool: ProcessPoolExecutor) -> None:
     assert means[best] > means["www"] + 1.0
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_the_best_design_changes_at_least_twice_from_flat_to_high(
     pool: ProcessPoolExecutor,
@@ -109,6 +110,7 @@ def _spearman(a: list[float], b: list[float]) -> float:
     return float(np.corrcoef(rank_a, rank_b)[0, 1])
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_the_coarse_default_physics_ranks_designs_like_the_authors_fine_physics() -> None:
     """The default steps physics at 1/120 s with 10 solver iterations; the authors used

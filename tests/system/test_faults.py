@@ -71,6 +71,7 @@ def _wait_for_step(client: Any, experiment: str, step: int, timeout: float = 300
     raise TimeoutError(f"no run reached step {step}")
 
 
+@pytest.mark.long
 def test_a_tracking_server_that_goes_away_mid_run_loses_no_metric(tmp_path: Path) -> None:
     from mlflow.tracking import MlflowClient
 
@@ -136,6 +137,7 @@ def test_a_killed_training_process_resumes_with_nothing_lost_or_twice(tmp_path: 
     assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 360
 
 
+@pytest.mark.long
 def test_a_worker_node_stopped_mid_run_moves_its_actor_to_the_head(tmp_path: Path) -> None:
     from mlflow.tracking import MlflowClient
 
@@ -196,6 +198,7 @@ def test_a_blown_up_simulation_never_puts_nan_into_replay_the_network_or_mlflow(
             assert torch.isfinite(tensor).all(), (network, name)
 
 
+@pytest.mark.long
 def test_a_short_soak_kills_actors_and_loses_no_episode(tmp_path: Path) -> None:
     import json
 

@@ -128,6 +128,7 @@ def test_a_full_disk_keeps_the_last_good_checkpoint_and_the_run_resumes(
     assert int(load_checkpoint(kept)["counters"]["completed"]) == 80
 
 
+@pytest.mark.long
 def test_two_resumes_of_one_checkpoint_the_second_is_refused(
     tmp_path: Path, cluster: RayCluster
 ) -> None:

@@ -19,6 +19,7 @@ pytestmark = pytest.mark.slow
 EPISODES = 90
 
 
+@pytest.mark.long
 def test_six_actors_on_an_oversubscribed_loopback_cluster_put_every_episode_in_replay_once(
     tmp_path: Path,
 ) -> None:

@@ -69,6 +69,7 @@ def test_the_summary_lists_every_job_with_its_overrides_and_marks_the_best() -> 
     assert payload.best_job == 0 and len(payload.jobs) == 2
 
 
+@pytest.mark.long
 def test_a_grid_expands_like_hydras_basic_sweeper() -> None:
     assert validate_sweep(["seed=0,1,2", "dqn.lr=1e-3,3e-4"]) == 6
     assert validate_sweep(["hparams_search=dqn_grid"]) == 16
@@ -190,6 +191,7 @@ def test_a_two_job_sweep_is_one_parent_run_with_two_children_and_a_summary(
     assert (tmp_path / "multirun" / "summary.md").is_file()
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_parallel_joblib_jobs_share_one_ray_runtime(tmp_path: Path) -> None:
     _sweep(tmp_path, "seed=0,1", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2")

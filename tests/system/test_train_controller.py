@@ -129,6 +129,7 @@ def test_bad_input_is_one_line_and_leaves_nothing(
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.long
 def test_bench_controller_tables_both_controllers_per_design(
     evolved: tuple[Path, str, Path],
 ) -> None:
@@ -163,6 +164,7 @@ def test_bench_controller_tables_both_controllers_per_design(
     assert figures["policy"]["sha256"] == read_policy(policy).sha256
 
 
+@pytest.mark.long
 def test_a_network_trained_on_the_learned_controller_selects_ranks_evaluates_and_explores(
     evolved: tuple[Path, str, Path],
 ) -> None:

@@ -241,6 +241,7 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
     assert "evaluate/mid/calibration/within_2std" in run.data.metrics
 
 
+@pytest.mark.long
 def test_two_deterministic_runs_with_one_seed_end_with_equal_weights(tmp_path: Path) -> None:
     """Real Ray actors finish in their own order; ``train.deterministic`` takes results in
     episode order, so the networks match to the last bit."""
