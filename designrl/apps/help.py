@@ -18,6 +18,9 @@ from designrl.config.docs import FieldDoc, walk
 from designrl.config.loading import group_options, load_config
 from designrl.config.schema import AppConfig
 
+# Either flag makes `designrl train` a Hydra multirun sweep.
+MULTIRUN_FLAGS = ("-m", "--multirun")
+
 SIMULATOR_SECTIONS = ("terrain", "sim", "controller", "robot", "design_space")
 
 

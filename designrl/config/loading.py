@@ -140,8 +140,28 @@ def to_app_config(config: DictConfig) -> AppConfig:
         raise UsageError(f"bad config: {NESTED_TOO_DEEPLY}") from None
 
 
+class _CheckedConfig:
+    """The config ``check_config`` validated, kept for the one ``load_config`` call with the
+    same overrides that follows it (the command's own), so checking first costs nothing."""
+
+    overrides: tuple[str, ...] | None = None
+    config: AppConfig | None = None
+
+
+def check_config(overrides: Sequence[str]) -> None:
+    """Validate the overrides now (raises ``UsageError``), before a command loads torch, Ray
+    and PyBullet: bad input is refused in about a second instead of five."""
+    _CheckedConfig.overrides = None
+    _CheckedConfig.config = load_config(overrides)
+    _CheckedConfig.overrides = tuple(overrides)
+
+
 def load_config(overrides: Sequence[str]) -> AppConfig:
     """Compose ``conf/`` with overrides and return the validated ``AppConfig``."""
+    if _CheckedConfig.overrides == tuple(overrides) and _CheckedConfig.config is not None:
+        config = _CheckedConfig.config
+        _CheckedConfig.overrides, _CheckedConfig.config = None, None  # one use: never stale
+        return config
     return to_app_config(compose_config(overrides))
 
 

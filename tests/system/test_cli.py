@@ -412,3 +412,24 @@ def test_rank_simulates_every_design_on_every_segment_of_a_route(tmp_path: Path)
     assert len(route["segments"]) == 2 and len(route["designs"]) == 12
     for segment in route["segments"]:
         assert {"design", "mean"} <= set(segment["designs"][0])
+
+
+@pytest.mark.parametrize("command", ["select", "rank", "simulate", "train", "evaluate"])
+def test_a_bad_config_is_refused_before_torch_ray_or_pybullet_load(
+    command: str, tmp_path: Path
+) -> None:
+    # In-process main() in a fresh interpreter, so sys.modules shows what the refusal loaded.
+    probe = (
+        "import sys; from designrl.apps.cli import main; "
+        f"code = main([{command!r}, 'terrain=bumpy']); "
+        "print(code, sorted(m for m in ('torch', 'ray', 'pybullet') if m in sys.modules))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert result.stdout.split("\n")[0] == "2 []", result.stdout + result.stderr
+    assert result.stderr == (
+        "designrl: error: unknown terrain preset 'bumpy' (allowed: flat, high, low, mid, "
+        "mixed, random)\n"
+    )
+    assert list(tmp_path.iterdir()) == []

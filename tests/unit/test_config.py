@@ -79,3 +79,25 @@ def test_the_yaml_defaults_are_the_schemas_defaults() -> None:
         and not difference.startswith(".train.terrain.")
     ]
     assert differences == []
+
+
+def test_a_checked_config_is_composed_once_and_used_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    from designrl.config import loading
+
+    composed: list[tuple[str, ...]] = []
+    real = loading.compose_config
+
+    def counting(overrides: list[str], return_hydra_config: bool = False) -> object:
+        composed.append(tuple(overrides))
+        return real(overrides, return_hydra_config)
+
+    monkeypatch.setattr(loading, "compose_config", counting)
+    loading.check_config(["trials=2"])
+    assert loading.load_config(["trials=2"]).trials == 2  # the command's own call: no compose
+    assert composed == [("trials=2",)]
+    assert loading.load_config(["trials=2"]).trials == 2  # used once: composed afresh
+    loading.check_config(["trials=3"])
+    assert loading.load_config(["trials=4"]).trials == 4  # other overrides: never the kept one
+    assert composed == [("trials=2",), ("trials=2",), ("trials=3",), ("trials=4",)]
+    with pytest.raises(UsageError, match="trials=0"):
+        loading.check_config(["trials=0"])

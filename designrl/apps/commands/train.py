@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from designrl.apps.help import MULTIRUN_FLAGS
 from designrl.apps.sweep.runner import run_sweep
 from designrl.apps.training_run import train
 from designrl.config.loading import load_config
 from designrl.runtime.tracking import default_tracking_uri
-
-MULTIRUN_FLAGS = ("-m", "--multirun")
 
 
 def run(overrides: Sequence[str]) -> int:
