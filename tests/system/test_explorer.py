@@ -492,6 +492,7 @@ def _checkpoint_with_other_grid(folder: Path) -> Path:
         dqn["conv_channels"],
         dqn["kernel_size"],
         dqn["hidden_sizes"],
+        heads=dqn["heads"],
     )
     path = folder / "other_grid.pt"
     save_checkpoint(

@@ -348,10 +348,10 @@ def test_an_npy_header_shorter_than_its_text_is_refused(tmp_path: Path) -> None:
 def tiny_payload() -> dict[str, Any]:
     """A network-only checkpoint in the layout ``select.reference.export_network`` writes: the
     reference network's recorded config, shrunk to a 8 x 4 grid, one conv layer of 2
-    channels and one hidden layer of 4, with a fresh network of that shape."""
+    channels, one hidden layer of 4 and one head, with a fresh network of that shape."""
     payload = load_checkpoint(reference_checkpoint())
     config = json.loads(payload["config"])
-    config["dqn"].update(conv_channels=[2], hidden_sizes=[4], kernel_size=3)
+    config["dqn"].update(conv_channels=[2], hidden_sizes=[4], kernel_size=3, heads=1)
     config["train"]["terrain"]["observation"]["shape"] = [8, 4]
     space = design_space("symmetric")
     torch.manual_seed(0)
