@@ -20,9 +20,6 @@ from designrl.config.loading import check_config, compose_config, to_app_config,
 from designrl.errors import ServiceError, UsageError
 
 CFG_KINDS = ("job",)
-# Commands whose arguments are all config overrides (a sweep aside): their config is checked
-# before their module imports torch, Ray and PyBullet, which takes seconds.
-CHECKED_FIRST = ("train", "evaluate", "explore", "rank", "select", "simulate", "train-controller")
 
 
 def _print_config(command: str, args: list[str]) -> int:
@@ -54,7 +51,7 @@ def _dispatch(args: list[str]) -> int:
         return 0
     if "--cfg" in rest:
         return _print_config(name, rest)
-    if name in CHECKED_FIRST and not any(flag in rest for flag in MULTIRUN_FLAGS):
+    if COMMANDS[name].checked_first and not any(flag in rest for flag in MULTIRUN_FLAGS):
         check_config(rest)
     # Imported here, not at the top: each command loads only what it uses (Ray, torch,
     # MLflow, PyBullet cost seconds between them).

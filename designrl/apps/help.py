@@ -35,6 +35,9 @@ class CommandSpec:
     sections: tuple[str, ...]
     examples: tuple[str, str]
     arguments: str = "[key=value ...]"
+    # Every argument is a config override (a sweep aside), so the CLI checks the config
+    # before the command's module imports torch, Ray and PyBullet, which takes seconds.
+    checked_first: bool = False
 
 
 COMMANDS: dict[str, CommandSpec] = {
@@ -47,6 +50,7 @@ COMMANDS: dict[str, CommandSpec] = {
             "designrl simulate design=lwl terrain=low terrain.seed=3",
             "designrl simulate design=wnw terrain=high output=json render=gif",
         ),
+        checked_first=True,
     ),
     "rank": CommandSpec(
         "rank",
@@ -57,6 +61,7 @@ COMMANDS: dict[str, CommandSpec] = {
             "designrl rank terrain=high terrain.seed=3",
             "designrl rank terrain=mid plot=ranking.png output=json",
         ),
+        checked_first=True,
     ),
     "train": CommandSpec(
         "train",
@@ -69,6 +74,7 @@ COMMANDS: dict[str, CommandSpec] = {
             "designrl train -m dqn.lr=1e-3,3e-4 seed=0,1 hydra/launcher=joblib",
         ),
         "[-m] [key=value ...]",
+        checked_first=True,
     ),
     "train-controller": CommandSpec(
         "train_controller",
@@ -80,6 +86,7 @@ COMMANDS: dict[str, CommandSpec] = {
             "designrl train-controller es.generations=5 'es.designs=[lwl,www]'",
             "designrl train-controller resume=<run folder>/controller_checkpoint.json",
         ),
+        checked_first=True,
     ),
     "select": CommandSpec(
         "select",
@@ -91,6 +98,7 @@ COMMANDS: dict[str, CommandSpec] = {
             "designrl select terrain=high",
             "designrl select checkpoint=checkpoints/run/checkpoint.pt terrain.seed=7 output=json",
         ),
+        checked_first=True,
     ),
     "evaluate": CommandSpec(
         "evaluate",
@@ -102,6 +110,7 @@ COMMANDS: dict[str, CommandSpec] = {
             "designrl evaluate evaluation=small",
             "designrl evaluate checkpoint=<MLflow run id> output=json",
         ),
+        checked_first=True,
     ),
     "explore": CommandSpec(
         "explore",
@@ -110,6 +119,7 @@ COMMANDS: dict[str, CommandSpec] = {
         ("checkpoint", "gui"),
         ("explore", "logger", *SIMULATOR_SECTIONS),
         ("designrl explore", "designrl explore gui=pybullet explore.height=0.12"),
+        checked_first=True,
     ),
     "bench": CommandSpec(
         "bench",
