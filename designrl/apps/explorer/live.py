@@ -113,10 +113,14 @@ class LiveState:
 
 
 class ChangeNotifier:
-    """Wakes asyncio waiters (the event streams) from the thread that reads the worker."""
+    """Wakes asyncio waiters (the event streams) from the thread that reads the worker,
+    and from the stop signal's handler."""
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
+        # Re-entrant: the stop signal's handler runs on the event loop's thread, between
+        # two bytecodes of a stream that may hold this lock; a plain lock deadlocked there
+        # (CI: SIGTERM with a stream open, the app never exited).
+        self._lock = threading.RLock()
         self._waiters: set[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = set()
 
     def notify(self) -> None:
