@@ -26,7 +26,7 @@ from designrl.runtime.tracking import (
     git_commit,
     training_history,
 )
-from designrl.select.reference import reference_checkpoint
+from designrl.select.reference import checkpoint_or_reference
 from designrl.select.selector import TrainedSelector, check_compatible, load_selector
 from designrl.sim.cache import ResultStore, close_store, open_store, simulator_key
 from designrl.sim.controllers import controller_identity
@@ -143,7 +143,7 @@ def make_evaluation(
 def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport, Path, str | None]:
     """Evaluate the configured checkpoint (the reference network without one): the report,
     the folder it was written to, and the MLflow run id (None with ``logger=none``)."""
-    source = config.checkpoint or str(reference_checkpoint())
+    source = checkpoint_or_reference(config)
     selector = load_selector(source, config.logger)
     space = make_design_space(config)
     check_compatible(selector, space, config.terrain.observation, config.controller)

@@ -13,7 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from designrl.select.reference import reference_path
 from tests.system.servers import clean_env
+
+# The default space's reference network, given explicitly in another space.
+DEFAULT_REFERENCE = reference_path("symmetric")
 
 # (name, arguments, text the one line must contain). Files named here are made by `_files`.
 CASES = [
@@ -103,7 +107,16 @@ CASES = [
     ("missing checkpoint", ["select", "checkpoint=nothere.pt"], "nothere.pt"),
     ("truncated checkpoint", ["select", "checkpoint=truncated.pt"], "truncated.pt"),
     ("pickled checkpoint", ["select", "checkpoint=pickled.pt"], "pickled.pt"),
-    ("other design space", ["select", "design_space=asymmetric"], "design space"),
+    (
+        "other design space",
+        ["select", "design_space=asymmetric"],
+        "design_space=asymmetric: no checkpoint given and no reference network ships",
+    ),
+    (
+        "other design space checkpoint",
+        ["select", "design_space=asymmetric", f"checkpoint={DEFAULT_REFERENCE}"],
+        "trained for design space 'symmetric' (slots",
+    ),
     ("k zero", ["select", "k=0"], "k=0: must be at least 1"),
     ("k too big", ["select", "k=13"], "k=13: must be between 1 and 12"),
     ("samples zero", ["select", "samples=0"], "samples=0: must be between 1 and 100000"),
@@ -131,7 +144,16 @@ CASES = [
     ("explore frame", ["explore", "explore.frame_size=[5]"], "explore.frame_size=[5]"),
     ("explore checkpoint", ["explore", "checkpoint=truncated.pt"], "truncated.pt"),
     ("explore pickled", ["explore", "checkpoint=pickled.pt"], "pickled.pt"),
-    ("explore design space", ["explore", "design_space=asymmetric"], "design space"),
+    (
+        "explore design space",
+        ["explore", "design_space=asymmetric"],
+        "design_space=asymmetric: no checkpoint given and no reference network ships",
+    ),
+    (
+        "explore design space checkpoint",
+        ["explore", "design_space=asymmetric", f"checkpoint={DEFAULT_REFERENCE}"],
+        "trained for design space 'symmetric' (slots",
+    ),
     # Hostile checkpoint and terrain files: refused from os.stat or their first bytes, in
     # one line, whatever their name; a FIFO or a device read would hang or never end.
     ("ckpt passwd", ["select", "checkpoint=/etc/passwd"], "/etc/passwd: not a designrl check"),

@@ -31,7 +31,7 @@ from designrl.evaluate.comparison import (
 from designrl.evaluate.plots import save_patch_plot
 from designrl.evaluate.report import write_text_atomically
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
-from designrl.select.reference import reference_checkpoint
+from designrl.select.reference import checkpoint_or_reference
 from designrl.select.selector import check_compatible, load_selector
 from designrl.sim.cache import close_store, open_store
 from designrl.sim.dem_samples import PATCHES, patch_course
@@ -112,7 +112,7 @@ def _choice(report: EvaluationReport, terrain_class: str, index: int) -> dict[st
 def bench_real(config: AppConfig) -> dict[str, Any]:
     """The real-terrain table (see the module docstring); a plot of every patch with its
     selected and simulated-best design goes to ``evaluation.output_dir``."""
-    source = config.checkpoint or str(reference_checkpoint())
+    source = checkpoint_or_reference(config)
     selector = load_selector(source, config.logger)
     space = make_design_space(config)
     check_compatible(selector, space, config.terrain.observation, config.controller)

@@ -53,7 +53,7 @@ from designrl.evaluate.plots import save_search_plot
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
 from designrl.rl.uncertainty import terminal_estimates
-from designrl.select.reference import reference_checkpoint
+from designrl.select.reference import checkpoint_or_reference
 from designrl.select.sampling import sampling_tree
 from designrl.select.selector import TrainedSelector, check_compatible, load_selector
 from designrl.select.verify import Candidate, most_hopeful
@@ -283,7 +283,7 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
     """The regret-against-budget table (see the module docstring) as JSON, with a plot in
     ``evaluation.output_dir``."""
     settings = config.search
-    source = config.checkpoint or str(reference_checkpoint())
+    source = checkpoint_or_reference(config)
     selector = load_selector(source, config.logger)
     space = make_design_space(config)
     check_compatible(selector, space, config.terrain.observation, config.controller)

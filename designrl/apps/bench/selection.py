@@ -17,7 +17,7 @@ from designrl.rl.episodes import LocalPool
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.rl.simulation_jobs import SimulationJob, simulate_jobs, truth_seed
 from designrl.rl.uncertainty import terminal_estimates
-from designrl.select.reference import reference_checkpoint
+from designrl.select.reference import checkpoint_or_reference
 from designrl.select.sampling import sampling_tree
 from designrl.select.selector import TrainedSelector, check_compatible, load_selector
 from designrl.select.verify import Candidate, verify
@@ -31,7 +31,7 @@ def bench_select(config: AppConfig, repeats: int = 200) -> dict[str, Any]:
     design with the configured trials on the same terrain (one core); then ``select
     verify=K`` against exhaustive simulation over held-out courses (``verify_table``)."""
     torch.set_num_threads(1)
-    source = config.checkpoint or str(reference_checkpoint())
+    source = checkpoint_or_reference(config)
     selector = load_selector(source, config.logger)
     space = make_design_space(config)
     check_compatible(selector, space, config.terrain.observation, config.controller)

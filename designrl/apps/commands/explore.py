@@ -9,7 +9,7 @@ from designrl.apps.explorer.desktop import check_display, run_desktop
 from designrl.apps.explorer.session import ExplorerSession
 from designrl.config.loading import load_config
 from designrl.config.schema import Gui
-from designrl.select.reference import reference_checkpoint
+from designrl.select.reference import checkpoint_or_reference
 from designrl.select.selector import load_selector
 from designrl.sim.factory import make_design_space
 
@@ -19,7 +19,7 @@ def run(overrides: Sequence[str]) -> int:
     space = make_design_space(config)
     if config.gui is Gui.pybullet:
         check_display()  # before loading anything: PyBullet exits the process without one
-    selector = load_selector(config.checkpoint or str(reference_checkpoint()), config.logger)
+    selector = load_selector(checkpoint_or_reference(config), config.logger)
     session = ExplorerSession(config, space, selector)
     if config.gui is Gui.pybullet:
         return run_desktop(session)

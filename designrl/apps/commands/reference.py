@@ -1,5 +1,5 @@
 """``designrl reference checkpoint=PATH [train_command='...']``: ship a training checkpoint's
-network as the package's reference network, with its provenance."""
+network as the package's reference network of its design space, with its provenance."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from designrl.config.schema import LoggerName
 from designrl.errors import UsageError
 from designrl.rl.checkpoint import check_training_checkpoint, load_checkpoint
 from designrl.runtime.tracking import git_commit, run_git_commit
-from designrl.select.reference import REFERENCE_DIR, export_network
+from designrl.select.reference import export_network, reference_path
 
 COMMAND_KEY = "train_command="
 
@@ -39,6 +39,8 @@ def run(overrides: Sequence[str]) -> int:
         "training_run_id": payload.get("run_id"),
         "config": json.loads(payload["config"]),
     }
-    path = export_network(Path(config.checkpoint), REFERENCE_DIR / "q_network.pt", provenance)
+    destination = reference_path(str(payload["design_space"]["name"]))
+    destination.parent.mkdir(exist_ok=True)
+    path = export_network(Path(config.checkpoint), destination, provenance)
     print(f"reference checkpoint written to {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0

@@ -22,7 +22,7 @@ from designrl.rl.episodes import EpisodePool, LocalPool
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.rl.simulation_jobs import JobCounts
 from designrl.rl.uncertainty import terminal_estimates
-from designrl.select.reference import reference_checkpoint
+from designrl.select.reference import checkpoint_or_reference
 from designrl.select.sampling import rank_by_estimate, sampling_tree
 from designrl.select.selector import TrainedSelector, check_compatible, load_selector
 from designrl.select.verify import Candidate, Verified, verify
@@ -167,7 +167,7 @@ def run(overrides: Sequence[str]) -> int:
         raise UsageError(
             f"verify={config.verify}: must be between 0 and {valid}, the number of valid designs"
         )
-    selector = load_selector(config.checkpoint or str(reference_checkpoint()), config.logger)
+    selector = load_selector(checkpoint_or_reference(config), config.logger)
     check_compatible(selector, space, config.terrain.observation, config.controller)
     if config.route:
         return select_route(config, selector)
