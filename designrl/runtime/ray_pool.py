@@ -140,10 +140,15 @@ class RayActorPool(Generic[Request, Result]):
         self._queue: deque[Request] = deque()  # for any actor
         self._queues: list[deque[Request]] = [deque() for _ in range(num_actors)]  # for one
         self._restarts = 0
-        # After each failed request: a where() call to that actor, answered by its next
-        # process. Several failures of one death send several probes; all of them answer
-        # from the same new place, so the restart is counted once.
-        self._probes: dict[Any, int] = {}
+        # where() calls: ref -> (actor index, whether a new place counts as a restart).
+        # One per actor at the start learns its first process without counting; after
+        # each failed request one more is answered by the actor's next process. Several
+        # failures of one death all answer from the same new place, and a failure that
+        # was no death answers from the old one: either way a restart is counted once,
+        # or not at all.
+        self._probes: dict[Any, tuple[int, bool]] = {
+            actor.where.remote(): (index, False) for index, actor in enumerate(self._actors)
+        }
         self._places: list[str | None] = [None] * num_actors
         self._resubmitted = 0
 
@@ -155,11 +160,12 @@ class RayActorPool(Generic[Request, Result]):
     def restarts(self) -> int:
         # Idle (a run's end): wait for the last restarted actor to answer; busy: count only
         # the answers already in, so training never waits here.
-        self._settle_probes(timeout=0.0 if self._in_flight else RESTART_WAIT_S)
+        restarting = any(counts for _, counts in self._probes.values())
+        self._settle_probes(timeout=RESTART_WAIT_S if restarting and not self._in_flight else 0.0)
         return self._restarts
 
-    def _probe(self, index: int) -> None:
-        self._probes[self._actors[index].where.remote()] = index
+    def _probe(self, index: int, counts: bool = True) -> None:
+        self._probes[self._actors[index].where.remote()] = (index, counts)
 
     def _settle_probes(self, timeout: float) -> None:
         """Count a restart when an actor answers from a process it did not answer from
@@ -169,14 +175,18 @@ class RayActorPool(Generic[Request, Result]):
         if not self._probes:
             return
         ready, _ = ray.wait(list(self._probes), num_returns=len(self._probes), timeout=timeout)
-        for ref in ready:
-            index = self._probes.pop(ref)
+        # First places before restarts: an actor answers its calls in the order sent.
+        for ref in sorted(ready, key=lambda r: self._probes[r][1]):
+            index, counts = self._probes.pop(ref)
             try:
                 place = str(ray.get(ref))
             except (RayActorError, ActorUnavailableError):
-                self._probe(index)  # died again before answering: ask its next process
+                # Died before answering: its next process answers, and that is a restart.
+                self._probe(index)
                 continue
-            if place != self._places[index]:
+            if not counts and self._places[index] is None:
+                self._places[index] = place
+            elif place != self._places[index]:
                 self._places[index] = place
                 self._restarts += 1
 

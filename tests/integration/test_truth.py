@@ -192,6 +192,9 @@ def test_bench_truth_and_the_verify_table_on_real_actors(tmp_path: Path) -> None
     }
     assert table["trials_per_course"]["exhaustive"] == 12 * 3
     assert table["cost_vs_exhaustive"]["verify=3"] == 0.25
+    seconds = table["seconds_per_course"]
+    assert seconds["verify=0"] == 0 and 0 < seconds["verify=1"] < seconds["exhaustive"]
+    assert table["seconds_measured_on"].endswith("the first course of high only")
     # Exhaustive simulation with the replica seed set, judged by the truth, is bench
     # truth's own self-regret at the same trial count.
     assert table["regret_top1"]["high"]["exhaustive"] == pytest.approx(

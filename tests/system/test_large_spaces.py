@@ -1,13 +1,17 @@
 """The four-module spaces end to end, and ``bench search`` on real actors: a quick training
-run on the 1296-design space, selection from it, its refusal in another space, and the
-search benchmark's table, repeated from the cache."""
+run on the 1296-design space, selection, evaluation and the explorer from it, its refusal in
+another space, and the search benchmark's table, repeated from the cache."""
 
 from __future__ import annotations
 
 import json
+import time
+import urllib.request
 from pathlib import Path
 
-from tests.system.servers import run_designrl
+import pytest
+
+from tests.system.servers import explorer, run_designrl, select
 
 LARGE = "design_space=wheel_leg_asymmetric"
 SEARCH = [
@@ -27,24 +31,85 @@ SEARCH = [
 ]
 
 
-def test_a_quick_run_on_the_1296_design_space_selects_valid_designs(tmp_path: Path) -> None:
-    trained = run_designrl(tmp_path, "train", "experiment=quick", LARGE, "logger=none")
+def _valid(design: str) -> bool:
+    """Every side's front and back ports hold a module (letters: left front to back, right)."""
+    return len(design) == 6 and all(design[i] != "n" for i in (0, 2, 3, 5))
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A folder and the checkpoint of ``train experiment=quick`` on the 1296-design space."""
+    folder = tmp_path_factory.mktemp("large")
+    trained = run_designrl(folder, "train", "experiment=quick", LARGE, "logger=none")
     assert trained.returncode == 0, trained.stderr[-3000:]
-    checkpoint = next((tmp_path / "checkpoints").glob("*/checkpoint.pt"))
+    return folder, next((folder / "checkpoints").glob("*/checkpoint.pt"))
+
+
+def test_a_quick_run_on_the_1296_design_space_selects_valid_designs(
+    quick_run: tuple[Path, Path],
+) -> None:
+    tmp_path, checkpoint = quick_run
     selected = run_designrl(
         tmp_path, "select", f"checkpoint={checkpoint}", LARGE, "terrain=high", "output=json"
     )
     assert selected.returncode == 0, selected.stderr[-3000:]
     answer = json.loads(selected.stdout)
     designs = [row["design"] for row in answer["designs"]]
-    assert designs and all(len(d) == 6 for d in designs)
-    # Valid only: every side's front and back ports hold a module.
-    assert all(d[0] != "n" and d[2] != "n" and d[3] != "n" and d[5] != "n" for d in designs)
+    assert designs and all(_valid(d) for d in designs)
     assert 0 <= answer["invalid_samples"] < 100
     refused = run_designrl(tmp_path, "select", f"checkpoint={checkpoint}", "terrain=high")
     assert refused.returncode == 2
     (line,) = refused.stderr.strip().splitlines()
     assert "'wheel_leg_asymmetric'" in line and "not 'symmetric'" in line
+
+
+@pytest.mark.long  # 4 x 1296 simulations: about 4 minutes on 2 cores
+def test_evaluate_on_the_1296_design_space_simulates_every_valid_design(
+    quick_run: tuple[Path, Path],
+) -> None:
+    tmp_path, checkpoint = quick_run
+    result = run_designrl(
+        tmp_path,
+        "evaluate",
+        f"checkpoint={checkpoint}",
+        LARGE,
+        "evaluation=small",
+        "evaluation.classes=[low]",
+        "evaluation.terrains_per_class=1",
+        "evaluation.noise_floor=false",
+        "sim.control_steps=10",
+        "logger=none",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads(next((tmp_path / "evaluation").rglob("evaluation.json")).read_text())
+    low = summary["classes"]["low"]
+    assert 0 <= low["overlap_top5"] <= 5 and low["regret_top1"] >= 0
+    assert set(low["baselines"]) == {"best_on_average", "hand_rule", "random"}
+    # Each course's truth covers the whole space: every valid design, once.
+    jobs = summary["simulation"]["simulated"] + summary["simulation"]["cached"]
+    assert jobs >= 1296 and jobs % 1296 == 0, summary["simulation"]
+
+
+def test_the_explorer_ranks_and_drives_designs_of_the_1296_design_space(
+    quick_run: tuple[Path, Path],
+) -> None:
+    tmp_path, checkpoint = quick_run
+    with explorer(tmp_path, f"checkpoint={checkpoint}", LARGE, "explore.speed=4") as app:
+        view = select(app, 0.1)
+        ranked = [d["design"] for d in view["designs"]]
+        assert ranked and all(_valid(d) for d in ranked)
+        estimates = [d["estimate"] for d in view["designs"]]
+        assert estimates == sorted(estimates, reverse=True)
+        deadline = time.monotonic() + 90
+        with urllib.request.urlopen(app.url + "api/live", timeout=90) as stream:
+            for line in stream:
+                assert time.monotonic() < deadline, "no frame of the released drive came"
+                if not line.startswith(b"data: "):
+                    continue
+                event = json.loads(line[6:])
+                if event["job"] == view["live_job"] and event.get("image"):
+                    assert event["design"] == ranked[0]
+                    break
 
 
 def test_bench_search_prints_its_table_and_repeats_it_from_the_cache(tmp_path: Path) -> None:

@@ -78,7 +78,8 @@ def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]
     verifying simulations use the independent seed set 1, so exhaustive simulation's regret
     is the noise floor rather than 0 by construction. Both come through the simulation
     cache (``designrl bench truth`` and ``evaluate`` fill it). Seconds are measured apart:
-    ``select verify=K`` in one process with no cache, on the first course of each class.
+    ``select verify=K`` in one process with no cache, on the first course of each class,
+    exhaustive simulation on the first course of the first class only.
     """
     cfg = config.evaluation
     trials = cfg.truth_trials
@@ -130,6 +131,10 @@ def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]
                     regrets[k].append(regret(truth, chosen))
                 if index == 1:
                     for k in ks:
+                        # Exhaustive simulation costs the same on every course of a
+                        # space (9 core-minutes at 1296 designs): timed once.
+                        if k == len(valid) and seconds[k]:
+                            continue
                         seconds[k].append(
                             _verify_seconds(config, candidates, k, terrain, height_map)
                         )
@@ -153,6 +158,10 @@ def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]
         "seconds_per_course": {
             name: round(float(np.mean(seconds[k])), 2) for name, k in rows.items()
         },
+        "seconds_measured_on": (
+            f"verify=K: the first course of each class; exhaustive: the first course of "
+            f"{cfg.classes[0]} only"
+        ),
         "cost_vs_exhaustive": {name: round(k / len(valid), 3) for name, k in rows.items()},
         "uncertainty": selector.uncertainty is not None,
         "targets": {
