@@ -33,6 +33,7 @@ from designrl.sim.controllers import controller_identity
 from designrl.sim.design import DesignSpace
 from designrl.sim.factory import make_design_space, make_simulator
 from designrl.sim.render import record_rollout
+from designrl.sim.speed import measure_machine_speed
 from designrl.sim.terrain import generate_height_map
 
 HISTORY_KEYS = ("train/episode_reward", "train/td_loss", "train/q_mean", "eval/greedy_distance")
@@ -113,6 +114,9 @@ def report_metrics(report: EvaluationReport) -> dict[str, float]:
         metrics["evaluate/simulation/cached"] = float(report.cost.cached)
         metrics["evaluate/simulation/simulated"] = float(report.cost.simulated)
         metrics["evaluate/simulation/wall_seconds"] = report.cost.wall_seconds
+    if report.machine_speed is not None:
+        metrics["evaluate/machine/trial_s"] = report.machine_speed.trial_s
+        metrics["evaluate/machine/bare_pybullet_s"] = report.machine_speed.bare_pybullet_s
     return metrics
 
 
@@ -175,6 +179,8 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
             },
             tags=tags,
         )
+    # Before any actor starts: how fast this machine runs physics, beside the wall time.
+    speed = measure_machine_speed(config)
     # Started only if the cache lacks a result.
     pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
     try:
@@ -183,6 +189,7 @@ def evaluate(config: AppConfig, progress: bool = True) -> tuple[EvaluationReport
         )
         evaluation = make_evaluation(config, config.evaluation, presets, selector, pool, store)
         report = evaluation.run(progress=bar.update, on_total=lambda n: bar.reset(total=n))
+        report = dataclasses.replace(report, machine_speed=speed)
         bar.close()
         paths = write_reports(report, folder)
         for row in report.table1:

@@ -32,6 +32,7 @@ from designrl.select.selector import TrainedSelector
 from designrl.sim.cache import NoCache, ResultStore
 from designrl.sim.design import DesignSpace
 from designrl.sim.simulator import SimulationResult
+from designrl.sim.speed import MachineSpeed
 from designrl.sim.terrain import HeightMap, generate_height_map, observation_grid
 
 TOP = 5
@@ -257,7 +258,9 @@ class EvaluationReport:
     the training courses (empty without any); ``per_course``, the same measures course by
     course; ``comparisons``, per class the selector against every other ranker, paired by
     course; ``truth_trials``; ``cost``, how the simulations were answered;
-    ``calibration``, per class, of the estimates' standard deviations.
+    ``calibration``, per class, of the estimates' standard deviations; ``machine_speed``,
+    how fast the machine ran physics when the evaluation started (cold times compare only
+    beside it).
     """
 
     table1: tuple[Table1Row, ...]
@@ -270,6 +273,7 @@ class EvaluationReport:
     # Per class; empty for a checkpoint without a calibrated uncertainty model.
     calibration: Mapping[str, Calibration] = field(default_factory=dict)
     choices: tuple[CourseChoice, ...] = ()
+    machine_speed: MachineSpeed | None = None
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from designrl.evaluate.comparison import (
     Table1Row,
 )
 from designrl.runtime.files import atomic_write
+from designrl.sim.speed import SPEED_DESIGN
 
 RANKERS = ("selector", NOISE_FLOOR, *BASELINES)
 MEASURE_NAMES = {
@@ -116,6 +117,14 @@ def markdown(report: EvaluationReport) -> str:
             f"{cost.sim_seconds:.0f} actor-seconds), {cost.cached} from the cache; "
             f"{cost.wall_seconds:.0f} s of wall time."
         )
+    if report.machine_speed is not None:
+        speed = report.machine_speed
+        lines.append("")
+        lines.append(
+            f"Machine speed at the start: a trial of {SPEED_DESIGN} on the default course took "
+            f"{speed.trial_s:.3f} s, {speed.bare_pybullet_s:.3f} s in bare PyBullet (median of "
+            f"{speed.repeats}); compare wall times only beside these."
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -192,6 +201,9 @@ def json_summary(report: EvaluationReport) -> dict[str, Any]:
         "classes": classes,
         "table1": [table1_json(row) for row in report.table1],
         "simulation": dataclasses.asdict(report.cost) if report.cost else None,
+        "machine_speed": (
+            dataclasses.asdict(report.machine_speed) if report.machine_speed else None
+        ),
     }
 
 

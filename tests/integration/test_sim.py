@@ -249,3 +249,16 @@ def test_a_robot_starts_on_the_ground_under_it_when_the_map_dips_below_the_start
     assert short_simulator._ground_near(0.0, 0.0) == 0.0
     assert short_simulator._ground_near(8.3, 0.0) == 0.0
     assert short_simulator._ground_near(8.5, 0.0) == pytest.approx(-0.3)
+
+
+def test_the_machine_speed_is_a_trial_and_its_bare_replay_of_one_fixed_design() -> None:
+    from designrl.config.loading import load_config
+    from designrl.sim.speed import measure_machine_speed
+
+    # Whatever space and course the run uses: the workload is the paper's lll on mid seed 0.
+    speed = measure_machine_speed(
+        load_config(["sim.control_steps=20", "design_space=wheel_leg_asymmetric"]), repeats=2
+    )
+    assert speed.repeats == 2
+    # Bare PyBullet is the same physics without the controller: never much slower.
+    assert 0 < speed.bare_pybullet_s < 1.5 * speed.trial_s < 5

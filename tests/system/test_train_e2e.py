@@ -239,6 +239,11 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
     assert "noise_floor" in result.stdout and "paired by course" in result.stdout
     assert "Calibration of the estimates' standard deviations" in result.stdout
     assert "evaluate/mid/calibration/within_2std" in run.data.metrics
+    # How fast the machine ran physics, beside the wall time it explains.
+    speed = summary["machine_speed"]
+    assert 0 < speed["bare_pybullet_s"] < 1.5 * speed["trial_s"] and speed["repeats"] == 3
+    assert "Machine speed at the start: a trial of lll" in result.stdout
+    assert run.data.metrics["evaluate/machine/bare_pybullet_s"] == speed["bare_pybullet_s"]
 
 
 @pytest.mark.long

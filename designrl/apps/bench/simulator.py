@@ -6,63 +6,21 @@ import copy
 import dataclasses
 import statistics
 import time
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from scipy import stats
 
 from designrl.config.schema import AppConfig, Collision
-from designrl.sim.control import BodyState, Controller, JointCommands
 from designrl.sim.factory import make_design_space, make_simulator
-from designrl.sim.robot import ModuleLayout
 from designrl.sim.simulator import Simulator
+from designrl.sim.speed import CommandRecorder, bare_replay_seconds
 from designrl.sim.terrain import HeightMap, height_map_to_boxes, make_height_map
 
 SIM_DESIGNS = ("lll", "lwl", "wll", "www", "wnw", "lnw")
 # Collision-box merge tolerances (m) a dense map is timed and compared at; 0 is exact.
 DENSE_TOLERANCES = (0.0, 0.0025, 0.005, 0.01)
 DENSE_TARGET_VS_GENERATED = 1.3
-
-
-class _Recorder:
-    """Wraps a controller and keeps the commands it gave, for the bare replay."""
-
-    def __init__(self, inner: Controller) -> None:
-        self.inner = inner
-        self.commands: list[JointCommands] = []
-
-    def reset(self, modules: Sequence[ModuleLayout]) -> None:
-        self.inner.reset(modules)
-
-    def nominal(self) -> JointCommands:
-        return self.inner.nominal()
-
-    def standing_height(self) -> float:
-        return float(self.inner.standing_height())
-
-    def act(self, state: BodyState) -> JointCommands:
-        command = self.inner.act(state)
-        self.commands.append(command)
-        return command
-
-
-def _bare_replay(
-    simulator: Simulator, design_text: str, commands: list[JointCommands], seed: int
-) -> float:
-    """The physical limit: same robot, terrain, start state and commands, no controller,
-    no state reads or checks; seconds for one trial."""
-    space = simulator.space
-    robot = simulator.load_robot(space.parse(design_text))
-    client, sim = simulator.client, simulator.sim
-    rng = np.random.default_rng(seed)
-    start = time.perf_counter()
-    simulator._reset(robot, rng)
-    for command in commands:
-        simulator.apply_commands(robot, command)
-        for _ in range(sim.physics_substeps):
-            client.stepSimulation()
-    return time.perf_counter() - start
 
 
 def _edge_error(simulator: Simulator, height_map: HeightMap) -> float:
@@ -98,7 +56,7 @@ def _time_collision_mode(config: AppConfig, mode: Collision, repeats: int) -> di
     trial_s: list[float] = []
     bare_s: list[float] = []
     with make_simulator(config, space) as simulator:
-        recorder = _Recorder(simulator.controller)
+        recorder = CommandRecorder(simulator.controller)
         simulator.controller = recorder
         build_start = time.perf_counter()
         simulator.set_terrain(height_map)
@@ -111,7 +69,9 @@ def _time_collision_mode(config: AppConfig, mode: Collision, repeats: int) -> di
                 start = time.perf_counter()
                 simulator.simulate(design, height_map, 1, repeat)
                 trial_s.append(time.perf_counter() - start)
-                bare_s.append(_bare_replay(simulator, design_text, recorder.commands, repeat))
+                bare_s.append(
+                    bare_replay_seconds(simulator, design_text, recorder.commands, repeat)
+                )
         edge_error = _edge_error(simulator, height_map)
     ratios = [t / b for t, b in zip(trial_s, bare_s, strict=True)]
     return {
