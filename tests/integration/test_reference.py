@@ -46,8 +46,20 @@ def test_the_default_space_keeps_its_place_and_others_have_a_folder() -> None:
     assert reference.reference_path("wheel_leg_asymmetric") == (
         reference.REFERENCE_DIR / "wheel_leg_asymmetric" / "q_network.pt"
     )
-    assert "symmetric" in reference.shipped_references()
+    assert reference.shipped_references()[0] == "symmetric"
     assert reference.reference_checkpoint().is_file()
+    # The 1296-design space ships one too, in its own folder, with its provenance.
+    assert "wheel_leg_asymmetric" in reference.shipped_references()
+    large = reference.reference_checkpoint("wheel_leg_asymmetric")
+    config = load_config([LARGE])
+    check_compatible(
+        load_selector(str(large), config.logger),
+        make_design_space(config),
+        config.terrain.observation,
+        config.controller,
+    )
+    provenance = json.loads((large.parent / "provenance.json").read_text())
+    assert provenance["config"]["design_space"]["name"] == "wheel_leg_asymmetric"
 
 
 @pytest.mark.parametrize("name", ["../evil", "a/b", "", ".", "x" * 65])

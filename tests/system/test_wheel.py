@@ -62,6 +62,8 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     names = zipfile.ZipFile(wheel).namelist()
     assert "designrl/conf/config.yaml" in names and "designrl/conf/terrain/high.yaml" in names
     assert "designrl/select/reference_network/q_network.pt" in names
+    assert "designrl/select/reference_network/wheel_leg_asymmetric/q_network.pt" in names
+    assert "designrl/select/reference_network/wheel_leg_asymmetric/provenance.json" in names
     assert "designrl/sim/learned_controller/policy.json" in names
     assert "designrl/apps/explorer/static/index.html" in names
     env_dir = root / "venv"
@@ -99,6 +101,19 @@ def test_installed_select_and_simulate_from_an_empty_folder(
     assert select.returncode == 0, select.stderr
     designs = json.loads(select.stdout)["designs"]
     assert len(designs) == 5 and all(d["estimate"] > 0 for d in designs)
+    # Another space's shipped reference, found by the space's name alone.
+    large = _run(
+        [
+            str(installed / "designrl"),
+            "select",
+            "design_space=wheel_leg_asymmetric",
+            "terrain=high",
+            "output=json",
+        ],
+        tmp_path,
+    )
+    assert large.returncode == 0, large.stderr
+    assert all(len(d["design"]) == 6 for d in json.loads(large.stdout)["designs"])
     simulate = _run(
         [str(installed / "designrl"), "simulate", "design=lwl", "output=json"], tmp_path
     )
