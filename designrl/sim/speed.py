@@ -18,7 +18,7 @@ from designrl.sim.design import DesignSpace
 from designrl.sim.factory import SimulatorSections, make_simulator
 from designrl.sim.robot import ModuleLayout
 from designrl.sim.simulator import Simulator
-from designrl.sim.terrain import generate_height_map
+from designrl.sim.terrain import HeightMap, generate_height_map
 
 # The paper's space, its all-legs design and the default course: the same workload
 # whatever space or course the measured run uses.
@@ -70,6 +70,29 @@ def bare_replay_seconds(
     return time.perf_counter() - start
 
 
+def timed_trials(
+    simulator: Simulator,
+    recorder: CommandRecorder,
+    design_text: str,
+    height_map: HeightMap,
+    repeats: int,
+) -> tuple[list[float], list[float]]:
+    """One warm-up trial (the course built, the robot loaded), then ``repeats`` timed trials
+    of the design, each replayed bare: (trial seconds, bare PyBullet seconds). ``recorder``
+    is the simulator's controller."""
+    design = simulator.space.parse(design_text)
+    simulator.simulate(design, height_map, 1, 0)
+    trial_s: list[float] = []
+    bare_s: list[float] = []
+    for repeat in range(repeats):
+        recorder.commands = []
+        start = time.perf_counter()
+        simulator.simulate(design, height_map, 1, repeat)
+        trial_s.append(time.perf_counter() - start)
+        bare_s.append(bare_replay_seconds(simulator, design_text, recorder.commands, repeat))
+    return trial_s, bare_s
+
+
 @dataclass(frozen=True)
 class MachineSpeed:
     """Median seconds of one trial of ``SPEED_DESIGN`` on the default course, through the
@@ -85,19 +108,10 @@ def measure_machine_speed(config: SimulatorSections, repeats: int = 3) -> Machin
     physics and controller settings of ``config``."""
     space = DesignSpace.from_config(PAPER_SPACE)
     height_map = generate_height_map(TerrainConfig())
-    design = space.parse(SPEED_DESIGN)
-    trial_s: list[float] = []
-    bare_s: list[float] = []
     with make_simulator(config, space) as simulator:
         recorder = CommandRecorder(simulator.controller)
         simulator.controller = recorder
-        simulator.simulate(design, height_map, 1, 0)  # build the course, load the robot
-        for repeat in range(repeats):
-            recorder.commands = []
-            start = time.perf_counter()
-            simulator.simulate(design, height_map, 1, repeat)
-            trial_s.append(time.perf_counter() - start)
-            bare_s.append(bare_replay_seconds(simulator, SPEED_DESIGN, recorder.commands, repeat))
+        trial_s, bare_s = timed_trials(simulator, recorder, SPEED_DESIGN, height_map, repeats)
     return MachineSpeed(
         round(statistics.median(trial_s), 4), round(statistics.median(bare_s), 4), repeats
     )

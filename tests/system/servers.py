@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+import pytest
+
 BIN = Path(sys.executable).parent
 # Ray treats the literal 127.0.0.1 as "this machine" and swaps in the external IP when a
 # node joins a cluster, so the two nodes use other loopback addresses.
@@ -128,6 +130,18 @@ def select(app: Explorer, height: float, release: bool = True, **extra: Any) -> 
     )
     assert status == 200, view
     return view
+
+
+def events(app: Explorer, within_s: float = 90) -> Iterator[dict[str, Any]]:
+    """The live view's server-sent events, decoded; the test fails if the loop reading them
+    has not stopped within ``within_s`` (keepalives would otherwise keep it waiting)."""
+    deadline = time.monotonic() + within_s
+    with urllib.request.urlopen(app.url + "api/live", timeout=within_s) as stream:
+        for line in stream:
+            if time.monotonic() > deadline:
+                pytest.fail(f"the event the test waits for did not come within {within_s} s")
+            if line.startswith(b"data: "):
+                yield json.loads(line[6:])
 
 
 def _wait_for(check, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]

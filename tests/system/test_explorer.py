@@ -29,6 +29,7 @@ from tests.system.servers import (
     Explorer,
     call,
     clean_env,
+    events,
     explorer,
     is_loopback,
     listening_addresses,
@@ -39,18 +40,6 @@ from tests.system.servers import (
 
 pytestmark = pytest.mark.slow
 REQUIRE_SYSTEM_TOOLS = os.environ.get("DESIGNRL_REQUIRE_SYSTEM_TOOLS") == "1"
-
-
-def events(app: Explorer, within_s: float = 90) -> Iterator[dict[str, Any]]:
-    """The live view's server-sent events, decoded; the test fails if the loop reading them
-    has not stopped within ``within_s`` (keepalives would otherwise keep it waiting)."""
-    deadline = time.monotonic() + within_s
-    with urllib.request.urlopen(app.url + "api/live", timeout=within_s) as stream:
-        for line in stream:
-            if time.monotonic() > deadline:
-                pytest.fail(f"the event the test waits for did not come within {within_s} s")
-            if line.startswith(b"data: "):
-                yield json.loads(line[6:])
 
 
 def wait_for_health(app: Explorer, key: str, above: int, timeout_s: float) -> dict[str, Any]:

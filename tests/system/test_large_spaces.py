@@ -5,13 +5,11 @@ another space, and the search benchmark's table, repeated from the cache."""
 from __future__ import annotations
 
 import json
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
 
-from tests.system.servers import explorer, run_designrl, select
+from tests.system.servers import events, explorer, run_designrl, select
 
 LARGE = "design_space=wheel_leg_asymmetric"
 SEARCH = [
@@ -100,16 +98,10 @@ def test_the_explorer_ranks_and_drives_designs_of_the_1296_design_space(
         assert ranked and all(_valid(d) for d in ranked)
         estimates = [d["estimate"] for d in view["designs"]]
         assert estimates == sorted(estimates, reverse=True)
-        deadline = time.monotonic() + 90
-        with urllib.request.urlopen(app.url + "api/live", timeout=90) as stream:
-            for line in stream:
-                assert time.monotonic() < deadline, "no frame of the released drive came"
-                if not line.startswith(b"data: "):
-                    continue
-                event = json.loads(line[6:])
-                if event["job"] == view["live_job"] and event.get("image"):
-                    assert event["design"] == ranked[0]
-                    break
+        for event in events(app):
+            if event["job"] == view["live_job"] and event.get("image"):
+                assert event["design"] == ranked[0]
+                break
 
 
 def test_bench_search_prints_its_table_and_repeats_it_from_the_cache(tmp_path: Path) -> None:

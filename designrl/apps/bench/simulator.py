@@ -14,7 +14,7 @@ from scipy import stats
 from designrl.config.schema import AppConfig, Collision
 from designrl.sim.factory import make_design_space, make_simulator
 from designrl.sim.simulator import Simulator
-from designrl.sim.speed import CommandRecorder, bare_replay_seconds
+from designrl.sim.speed import CommandRecorder, timed_trials
 from designrl.sim.terrain import HeightMap, height_map_to_boxes, make_height_map
 
 SIM_DESIGNS = ("lll", "lwl", "wll", "www", "wnw", "lnw")
@@ -62,16 +62,9 @@ def _time_collision_mode(config: AppConfig, mode: Collision, repeats: int) -> di
         simulator.set_terrain(height_map)
         build_s = time.perf_counter() - build_start
         for design_text in SIM_DESIGNS:
-            design = space.parse(design_text)
-            simulator.simulate(design, height_map, 1, 0)  # load the robot; warm caches
-            for repeat in range(repeats):
-                recorder.commands = []
-                start = time.perf_counter()
-                simulator.simulate(design, height_map, 1, repeat)
-                trial_s.append(time.perf_counter() - start)
-                bare_s.append(
-                    bare_replay_seconds(simulator, design_text, recorder.commands, repeat)
-                )
+            trials, bares = timed_trials(simulator, recorder, design_text, height_map, repeats)
+            trial_s.extend(trials)
+            bare_s.extend(bares)
         edge_error = _edge_error(simulator, height_map)
     ratios = [t / b for t, b in zip(trial_s, bare_s, strict=True)]
     return {
