@@ -20,3 +20,15 @@ class ServiceError(RuntimeError):
     `designrl.apps.cli` prints it on one line and exits with code 1; the message must say what
     was kept (the checkpoint holding every unlogged metric) and how to continue.
     """
+
+
+class Stopped(KeyboardInterrupt):
+    """A run stopped by a signal after writing what it needs to go on (the message says how).
+
+    An interruption to the tracking run (it ends KILLED); `designrl.apps.cli` prints the
+    message on one line and exits with ``128 + signal number``, the shell's code for it.
+    """
+
+    def __init__(self, message: str, signum: int) -> None:
+        super().__init__(message)
+        self.exit_code = 128 + signum

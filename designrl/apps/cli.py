@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 from designrl.apps.help import BENCHMARK_HELP, COMMANDS, MULTIRUN_FLAGS, command_help, usage
 from designrl.config.loading import check_config, compose_config, to_app_config, to_yaml
-from designrl.errors import ServiceError, UsageError
+from designrl.errors import ServiceError, Stopped, UsageError
 
 CFG_KINDS = ("job",)
 
@@ -77,6 +77,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ServiceError as error:
         print(f"designrl: error: {error}", file=sys.stderr)
         return 1
+    except Stopped as stopped:
+        print(f"designrl: {stopped}", file=sys.stderr)
+        return stopped.exit_code
     except KeyboardInterrupt:
         print("designrl: interrupted", file=sys.stderr)
         return 130

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import sys
 import tempfile
 import time
@@ -21,9 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from designrl.apps.startup import StageLog
+from designrl.apps.stop_signal import TermSignal, stopping_on_sigterm
 from designrl.config.loading import to_dict, to_yaml
 from designrl.config.schema import AppConfig, LoggerName
-from designrl.errors import ServiceError, UsageError
+from designrl.errors import ServiceError, Stopped, UsageError
 from designrl.rl.builder import make_q_network, make_trainer
 from designrl.rl.checkpoint import (
     RUN_ID,
@@ -167,7 +169,8 @@ def train(
         pool, runtime, tracker = start_pool_and_tracker(
             config, name, space, sweep, resume_run, stage
         )
-        with ending_run(tracker, pool):
+        # After the pool: ray.init installs the process's own SIGTERM handler, replaced here.
+        with stopping_on_sigterm() as term, ending_run(tracker, pool):
             if checkpoint_path.resolve() not in locked:
                 # A fresh folder: taken after the tracking run starts, so a store that is
                 # not there leaves no folder behind.
@@ -176,7 +179,7 @@ def train(
                     exclusive_lock(checkpoint_path, f"checkpoint {checkpoint_path}")
                 )
             summary = _train_on(
-                pool, runtime, config, space, checkpoint_path, tracker, resume_path, stage
+                pool, runtime, config, space, checkpoint_path, tracker, resume_path, stage, term
             )
     return summary
 
@@ -296,7 +299,12 @@ def _calibrate(
     """Fit the estimates' uncertainty on fresh simulated courses and record it in the final
     checkpoint (which ``select`` reads it from) and in MLflow."""
     courses = config.train.calibration_terrains
-    stage(f"calibrating the estimates' uncertainty on {courses} simulated courses")
+    valid, limit = len(space.valid_designs()), config.train.calibration_designs
+    per_course = min(valid, limit) if limit else valid
+    stage(
+        f"calibrating the estimates' uncertainty on {courses} simulated courses, "
+        f"{per_course} designs each"
+    )
     model = calibrate_on_pool(
         pool,
         trainer.learner.online,
@@ -306,6 +314,7 @@ def _calibrate(
         config.trials_per_design(),
         config.seed,
         simulator_key(config),
+        config.train.calibration_designs,
     )
     trainer.uncertainty = model.to_json()
     trainer.save()
@@ -329,6 +338,7 @@ def _train_on(
     tracker: Tracker,
     resume_path: Path | None,
     stage: StageLog,
+    term: TermSignal,
 ) -> TrainSummary:
     placed = False
 
@@ -364,7 +374,15 @@ def _train_on(
     else:
         identity = json.dumps(controller_identity(config.controller), sort_keys=True)
         tracker.log_text(f"{to_yaml(config)}{CONTROLLER_IDENTITY}: {identity}\n", "config.yaml")
+    term.trainer = trainer
     summary = trainer.run()
+    if trainer.stop_requested:
+        # Before calibration (minutes): a scheduler that sent SIGTERM kills soon after.
+        raise Stopped(
+            f"stopped by SIGTERM after {summary.episodes} episodes, checkpoint written; "
+            f"continue with: designrl train resume={checkpoint_path}",
+            signal.SIGTERM,
+        )
     if not placed:  # no episode was left to run
         record_placements()
     if config.train.calibration_terrains and summary.episodes >= config.train.episodes:

@@ -685,6 +685,10 @@ class TrainConfig:
         calibration_terrains: after training, every valid design is simulated on this many
             fresh courses of the training distribution to calibrate the estimates'
             uncertainty (``designrl.rl.uncertainty``; 0: no calibration, no uncertainty).
+        calibration_designs: at most this many valid designs per calibration course, drawn
+            uniformly without replacement (each course its own draw); 0: every valid design.
+            The spaces of 144 designs or fewer are simulated whole; on the 1296-design space
+            the whole would cost about 9 core-minutes per course at 3 trials.
         mirror: each finished episode also enters replay on its left/right mirrored course
             (the same design and reward: mirroring leaves a design of a mirror-invariant
             space, such as ``symmetric``, and its distance as they are).
@@ -710,6 +714,7 @@ class TrainConfig:
     eval_interval: int = bounded(500, ge=1)
     eval_terrains: int = bounded(4, ge=0, le=1000)
     calibration_terrains: int = bounded(8, ge=0, le=1000)
+    calibration_designs: int = bounded(144, ge=0)
     mirror: bool = False
     snapshots: list[int] = bounded_list(list, ge=1)
     checkpoint_dir: str = "checkpoints"

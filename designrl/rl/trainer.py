@@ -215,6 +215,9 @@ class Trainer:
         )
         self._owed_updates = 0
         self._stopping = False
+        # Set by request_stop (a SIGTERM's handler): read by the loop between results.
+        self._stop_requested = False
+        self.in_loop = False
         self.recent_rewards: deque[float] = deque(maxlen=50)
         self._window: dict[str, list[float]] = {}
         self._busy_seconds = 0.0
@@ -574,6 +577,15 @@ class Trainer:
                 self.schedule.arrive(episode_id, INVALID_REWARD, None)
 
     # -- the loop ------------------------------------------------------------------------
+    def request_stop(self) -> None:
+        """Stop as ``should_stop`` would: no new episode, the ones out waited for, a final
+        checkpoint. Safe to call from a signal handler (it sets a flag)."""
+        self._stop_requested = True
+
+    @property
+    def stop_requested(self) -> bool:
+        return self._stop_requested
+
     def run(self, should_stop: Callable[[], bool] | None = None) -> TrainSummary:
         """Train to ``train.episodes``, or until ``should_stop()`` says so: then no new
         episode starts and the ones out on the pool are waited for, so none is lost."""
@@ -593,6 +605,7 @@ class Trainer:
             self.completed // train.checkpoint_interval + 1
         ) * train.checkpoint_interval
         next_eval = (self.completed // train.eval_interval + 1) * train.eval_interval
+        self.in_loop = True
         try:
             # Every worker gets its requests in flight: courses to prepare (after a resume,
             # the pending episodes went out in ``load``).
@@ -603,7 +616,9 @@ class Trainer:
                 or self.validating
                 or (self._stopping and self.schedule.out > 0)
             ):
-                if not self._stopping and should_stop is not None and should_stop():
+                if not self._stopping and (
+                    self._stop_requested or (should_stop is not None and should_stop())
+                ):
                     self._stopping = True
                 before = self.completed
                 for result in self.pool.wait(timeout=1.0):
@@ -636,6 +651,7 @@ class Trainer:
                 self._log_window()
             self.save()
         finally:
+            self.in_loop = False
             bar.close()
         return TrainSummary(
             self.completed,

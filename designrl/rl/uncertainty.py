@@ -152,9 +152,12 @@ def calibrate_on_pool(
     trials: int,
     run_seed: int,
     simulator: str,
+    designs_per_course: int = 0,
 ) -> UncertaintyModel:
-    """Simulate every valid design on ``courses`` fresh courses of the training distribution
-    and fit the uncertainty model to the network's estimates there."""
+    """Simulate the valid designs on ``courses`` fresh courses of the training distribution
+    and fit the uncertainty model to the network's estimates there: every valid design, or
+    (``designs_per_course`` > 0 and fewer than the valid ones) a uniform draw of that many
+    per course, so that a large space's calibration costs what a small one's does."""
     valid = [str(d) for d in space.valid_designs()]
     jobs: list[SimulationJob] = []
     predictions: list[Mapping[Design, tuple[float, float]]] = []
@@ -165,13 +168,25 @@ def calibrate_on_pool(
             terminal_estimates(network, space, observation_grid(height_map, course.observation))
         )
         seed = truth_seed(run_seed, course.seed, 0)
-        jobs += [SimulationJob(course, height_map, d, seed) for d in valid]
+        drawn = calibration_draw(valid, designs_per_course, course.seed)
+        jobs += [SimulationJob(course, height_map, d, seed) for d in drawn]
     results = simulate_jobs(pool, NoCache(), simulator, jobs, trials)
     estimates, spreads, simulated = [], [], []
+    per_course = len(jobs) // max(courses, 1)
     for k, prediction in enumerate(predictions):
-        for i, name in enumerate(valid):
-            estimate, spread = prediction[space.parse(name)]
+        for i, job in enumerate(jobs[k * per_course : (k + 1) * per_course]):
+            estimate, spread = prediction[space.parse(job.design)]
             estimates.append(estimate)
             spreads.append(spread)
-            simulated.append(results[k * len(valid) + i].mean)
+            simulated.append(results[k * per_course + i].mean)
     return fit_uncertainty(estimates, spreads, simulated, courses)
+
+
+def calibration_draw(valid: Sequence[str], limit: int, course_seed: int) -> list[str]:
+    """The designs calibrated on one course: all of ``valid`` (``limit`` 0 or at least
+    their number), else ``limit`` of them drawn without replacement by the course's seed,
+    in the order of ``valid`` (so a resumed or repeated run draws the same)."""
+    if limit <= 0 or limit >= len(valid):
+        return list(valid)
+    chosen = np.random.default_rng(course_seed).choice(len(valid), size=limit, replace=False)
+    return [valid[i] for i in sorted(chosen.tolist())]

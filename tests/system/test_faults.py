@@ -1,5 +1,5 @@
 """Faults injected into real runs: the tracking server going away mid-run, the training
-process SIGKILLed mid-run, a Ray worker node stopped mid-run. Each run must finish (or
+process SIGKILLed or SIGTERMed mid-run, a Ray worker node stopped mid-run. Each run must finish (or
 resume) with every metric step logged exactly once and every episode in replay once."""
 
 from __future__ import annotations
@@ -135,6 +135,49 @@ def test_a_killed_training_process_resumes_with_nothing_lost_or_twice(tmp_path: 
         assert _steps(client, run_id, key) == list(range(5, 121, 5)), key
     # Every episode entered replay once: three transitions each, none twice.
     assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 360
+
+
+def test_sigterm_stops_training_with_a_final_checkpoint_and_the_run_resumes(
+    tmp_path: Path,
+) -> None:
+    """A batch scheduler's preemption: SIGTERM to the whole process group. The run stops at
+    the next result with a checkpoint and exit code 143 (not Ray's abort, 134), its MLflow
+    run KILLED; resumed, it ends with every episode in replay once."""
+    import re
+
+    from mlflow.tracking import MlflowClient
+
+    from designrl.rl.checkpoint import load_checkpoint
+
+    overrides = ("train.episodes=150", "train.checkpoint_interval=20")
+    training = _train(tmp_path, clean_env(), *overrides)
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+    try:
+        run_id = _wait_for_step(client, "designrl", 20)
+        os.killpg(training.pid, signal.SIGTERM)
+        _, err = training.communicate(timeout=120)
+    finally:
+        if training.poll() is None:
+            os.killpg(training.pid, signal.SIGKILL)
+            training.communicate()
+    assert training.returncode == 143, err[-3000:]
+    last = err.strip().splitlines()[-1]
+    stopped = re.fullmatch(
+        r"designrl: stopped by SIGTERM after (\d+) episodes, checkpoint written; "
+        r"continue with: designrl train resume=(\S+)",
+        last,
+    )
+    assert stopped, last
+    episodes, checkpoint = int(stopped[1]), Path(stopped[2])
+    assert 20 <= episodes < 150
+    assert load_checkpoint(checkpoint)["counters"]["completed"] == episodes
+    assert client.get_run(run_id).info.status == "KILLED"
+    # The last metrics went to the store with the final checkpoint.
+    assert client.get_metric_history(run_id, "train/replay_size")[-1].step == episodes
+    resumed = _train(tmp_path, clean_env(), *overrides, f"resume={checkpoint}")
+    _finish(resumed)
+    assert client.get_run(run_id).info.status == "FINISHED"
+    assert client.get_metric_history(run_id, "train/replay_size")[-1].value == 450
 
 
 @pytest.mark.long

@@ -12,6 +12,7 @@ from designrl.errors import UsageError
 from designrl.rl.network import QNetwork
 from designrl.rl.uncertainty import (
     UncertaintyModel,
+    calibration_draw,
     coverage,
     fit_uncertainty,
     terminal_estimates,
@@ -60,6 +61,23 @@ def test_the_model_round_trips_through_json_and_refuses_bad_entries() -> None:
     ):
         with pytest.raises(UsageError, match="uncertainty"):
             UncertaintyModel.from_json(bad, "here")
+
+
+def test_calibration_draws_a_seeded_subset_of_a_large_space_and_all_of_a_small_one() -> None:
+    valid = [
+        str(d)
+        for d in make_design_space(
+            load_config(["design_space=wheel_leg_asymmetric"])
+        ).valid_designs()
+    ]
+    assert len(valid) == 1296
+    assert calibration_draw(valid, 0, 7) == valid
+    assert calibration_draw(valid[:12], 144, 7) == valid[:12]
+    drawn = calibration_draw(valid, 144, 7)
+    assert len(drawn) == len(set(drawn)) == 144 and set(drawn) <= set(valid)
+    assert drawn == sorted(drawn, key=valid.index)
+    assert calibration_draw(valid, 144, 7) == drawn  # a resumed run draws the same
+    assert calibration_draw(valid, 144, 8) != drawn  # each course its own draw
 
 
 def test_terminal_estimates_are_the_heads_mean_and_spread() -> None:

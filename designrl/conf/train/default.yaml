@@ -7,6 +7,7 @@ checkpoint_interval: 250
 eval_interval: 500
 eval_terrains: 4
 calibration_terrains: 8
+calibration_designs: 144  # per course, drawn at random when the space has more (0: all)
 mirror: false
 snapshots: []
 checkpoint_dir: checkpoints
