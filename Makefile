@@ -56,12 +56,12 @@ system-deps:
 test: lint system-deps
 	$(BIN)/pytest
 
-# The developer loop: the unit tier only (no simulator, Ray, MLflow or subprocess), < 1 min.
+# The developer loop: the unit tier only (no simulator, Ray, MLflow or subprocess), 2-3 min.
 test-fast: install
 	$(BIN)/pytest -q -m "unit and not fuzz" tests/unit
 
 # The tests marked long (a minute or more each: the coarse-vs-fine physics, the soak, node
-# loss, a tracking server going away, scale, pipeline and sweep runs), about 18 minutes on 2 cores.
+# loss, a tracking server going away, scale, pipeline and sweep runs), about 22 minutes on 2 cores.
 # make test covers each of their paths with a shorter test; run these before a release.
 test-long: install system-deps
 	$(BIN)/pytest -m long

@@ -262,3 +262,20 @@ def test_the_machine_speed_is_a_trial_and_its_bare_replay_of_one_fixed_design() 
     assert speed.repeats == 2
     # Bare PyBullet is the same physics without the controller: never much slower.
     assert 0 < speed.bare_pybullet_s < 1.5 * speed.trial_s < 5
+
+
+def test_bench_sim_times_both_collision_modes_on_a_generated_course_against_bare_pybullet() -> None:
+    from designrl.apps.bench.simulator import SIM_DESIGNS, bench_sim
+
+    figures = bench_sim(load_config(["sim.control_steps=20", "terrain=high"]), repeats=1)
+    assert figures["designs"] == list(SIM_DESIGNS) and figures["trials_per_design"] == 1
+    assert figures["terrain"] == "high seed 0"
+    boxes, heightfield = figures["collision"]["boxes"], figures["collision"]["heightfield"]
+    assert figures["trial_s_median"] == boxes["trial_s_median"] > 0
+    for mode in (boxes, heightfield):
+        # The replay is the same physics without the controller: never much slower, and the
+        # controller and bookkeeping cost a fraction of the stepping, not a multiple.
+        assert 0 < mode["bare_s_median"] < 1.5 * mode["trial_s_median"]
+        assert 0.5 < mode["overhead_ratio"] < 3 and mode["terrain_build_s"] > 0
+    # Boxes are the blocks exactly; a heightfield slopes between cells at a block's edge.
+    assert boxes["edge_error_m"] < 1e-3 < heightfield["edge_error_m"]

@@ -200,6 +200,13 @@ def test_bench_truth_and_the_verify_table_on_real_actors(tmp_path: Path) -> None
     assert table["regret_top1"]["high"]["exhaustive"] == pytest.approx(
         high["by_trials"]["3"]["regret_top1"], abs=1e-5
     )
+    # Given bench select's own exhaustive timing, the table takes it instead of timing one.
+    timed = verify_table(
+        config, load_selector(str(reference_checkpoint()), config.logger), exhaustive_s=9.5
+    )
+    assert timed["seconds_per_course"]["exhaustive"] == 9.5
+    assert timed["seconds_measured_on"].endswith("the latency measurement's terrain")
+    assert timed["regret_top1"] == table["regret_top1"]
 
 
 @pytest.mark.slow

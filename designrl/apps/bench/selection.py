@@ -63,14 +63,20 @@ def bench_select(config: AppConfig, repeats: int = 200) -> dict[str, Any]:
         "trials_per_design": trials,
         "speedup": round(exhaustive_s / (select_ms / 1000)),
         "targets": {"select_ms_median": 10, "speedup": 1000},
-        "verify": verify_table(config, selector),
+        # The exhaustive row's seconds are this measurement's when it ran the truth's
+        # trials: simulating 1296 designs on one core again would cost another 11 minutes.
+        "verify": verify_table(
+            config, selector, exhaustive_s if trials == config.evaluation.truth_trials else None
+        ),
     }
 
 
 VERIFY_KS = (0, 1, 2, 3)
 
 
-def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]:
+def verify_table(
+    config: AppConfig, selector: TrainedSelector, exhaustive_s: float | None = None
+) -> dict[str, Any]:
     """Regret and cost of ``verify=K`` for K in ``VERIFY_KS`` and of exhaustive simulation,
     over ``evaluation.terrains_per_class`` held-out courses per class of ``evaluate``.
 
@@ -79,7 +85,8 @@ def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]
     is the noise floor rather than 0 by construction. Both come through the simulation
     cache (``designrl bench truth`` and ``evaluate`` fill it). Seconds are measured apart:
     ``select verify=K`` in one process with no cache, on the first course of each class,
-    exhaustive simulation on the first course of the first class only.
+    exhaustive simulation on the first course of the first class only, or ``exhaustive_s``
+    when given (one core simulating every valid design with the truth's trials elsewhere).
     """
     cfg = config.evaluation
     trials = cfg.truth_trials
@@ -91,6 +98,8 @@ def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]
     ks = [*VERIFY_KS, len(valid)]
     table: dict[str, Any] = {}
     seconds: dict[int, list[float]] = {k: [] for k in ks}
+    if exhaustive_s is not None:
+        seconds[len(valid)].append(exhaustive_s)
     try:
         courses = held_out_courses(config, cfg.terrains_per_class)
         for terrain_class in cfg.classes:
@@ -159,8 +168,12 @@ def verify_table(config: AppConfig, selector: TrainedSelector) -> dict[str, Any]
             name: round(float(np.mean(seconds[k])), 2) for name, k in rows.items()
         },
         "seconds_measured_on": (
-            f"verify=K: the first course of each class; exhaustive: the first course of "
-            f"{cfg.classes[0]} only"
+            "verify=K: the first course of each class; exhaustive: "
+            + (
+                f"the first course of {cfg.classes[0]} only"
+                if exhaustive_s is None
+                else "the latency measurement's terrain"
+            )
         ),
         "cost_vs_exhaustive": {name: round(k / len(valid), 3) for name, k in rows.items()},
         "uncertainty": selector.uncertainty is not None,
