@@ -52,14 +52,16 @@ def test_the_default_space_keeps_its_place_and_others_have_a_folder() -> None:
     assert "wheel_leg_asymmetric" in reference.shipped_references()
     large = reference.reference_checkpoint("wheel_leg_asymmetric")
     config = load_config([LARGE])
+    selector = load_selector(str(large), config.logger)
     check_compatible(
-        load_selector(str(large), config.logger),
-        make_design_space(config),
-        config.terrain.observation,
-        config.controller,
+        selector, make_design_space(config), config.terrain.observation, config.controller
     )
     provenance = json.loads((large.parent / "provenance.json").read_text())
     assert provenance["config"]["design_space"]["name"] == "wheel_leg_asymmetric"
+    # A finished run of experiment=large: every episode, and a calibrated uncertainty.
+    experiment = load_config(["experiment=large"])
+    assert provenance["episodes"] == experiment.train.episodes == selector.episodes
+    assert selector.uncertainty is not None
 
 
 @pytest.mark.parametrize("name", ["../evil", "a/b", "", ".", "x" * 65])
