@@ -79,6 +79,7 @@ search:                          # designrl bench search: the selector against p
   samples: [100, 1000]           # the sampling tree's top design at these M
   best_known_courses_per_class: 5  # more courses, judged against a 300-simulation TPE search
   best_known_budget: 300
+  tpe_multivariate: true         # TPE models the slots jointly: it repeats itself half as often
 
 es:                              # designrl train-controller: evolution strategies for the controller
   generations: 300

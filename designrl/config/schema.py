@@ -932,6 +932,11 @@ class SearchConfig:
             simulate whole, where the truth is the best design a TPE search of
             ``best_known_budget`` simulations finds (the "best known").
         best_known_budget: that search's simulations per course.
+        tpe_multivariate: TPE models the slots jointly (Optuna's ``multivariate=True``)
+            rather than one by one. On the 1296-design space the independent model proposes
+            designs it already simulated for 93 % of its budget of 300 (each replaced by a
+            uniform draw), the joint one for 52 %, and reaches lower regret at 100
+            simulations in every class.
     """
 
     budgets: list[int] = bounded_list(lambda: [10, 30, 100, 300], ge=1, le=100_000)
@@ -942,6 +947,7 @@ class SearchConfig:
     samples: list[int] = bounded_list(lambda: [100, 1000], ge=1, le=100_000)
     best_known_courses_per_class: int = bounded(5, ge=0, le=1000)
     best_known_budget: int = bounded(300, ge=1, le=100_000)
+    tpe_multivariate: bool = True
 
 
 @dataclass

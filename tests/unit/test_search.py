@@ -87,3 +87,17 @@ def test_tpe_on_a_space_smaller_than_its_budget_tries_every_design() -> None:
 def test_an_empty_budget_list_is_refused_in_one_line() -> None:
     with pytest.raises(UsageError, match=r"search\.budgets=\[\]: give at least one budget"):
         validate(load_config(["search.budgets=[]"]))
+
+
+def test_the_joint_tpe_model_repeats_itself_less_than_one_model_per_slot() -> None:
+    """Why ``search.tpe_multivariate`` is the default: per-slot models converge on one design
+    and propose it again and again (each repeat replaced by a uniform draw)."""
+    space = _space("wheel_leg_asymmetric")
+    forced = {True: 0, False: 0}
+    for table_seed in range(3):
+        seen = _structured_table(space, table_seed)
+        for joint in forced:
+            run = tpe_search(space, _lookup(seen), [100], seed=table_seed, multivariate=joint)
+            assert len(run.seen) == 100
+            forced[joint] += run.forced
+    assert forced[True] < forced[False], forced

@@ -96,18 +96,20 @@ def tpe_search(
     budgets: Sequence[int],
     seed: int,
     batch: int = 1,
+    multivariate: bool = True,
 ) -> TpeRun:
     """Optuna's TPE over the slots, maximizing what ``simulate`` answers for a list of
     designs: the best design found within each budget of distinct simulations (one run; a
     smaller budget is its beginning). ``batch`` proposals are simulated together (one per
-    actor); TPE treats the ones still running as unknown."""
+    actor); TPE treats the ones still running as unknown. ``multivariate``: one joint model
+    of the slots (``search.tpe_multivariate``) rather than one per slot."""
     if batch < 1 or not budgets:
         raise ValueError(f"tpe_search: batch={batch} and budgets={list(budgets)} must be positive")
     import optuna  # the sweeper's dependency; imported here, it takes a second
 
     optuna.logging.set_verbosity(logging.WARNING)
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-    sampler = optuna.samplers.TPESampler(seed=seed)
+    sampler = optuna.samplers.TPESampler(seed=seed, multivariate=multivariate)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     choices = [
         [m for m in space.modules if i not in space.required or m != space.empty_module]
@@ -232,7 +234,12 @@ def _best_known(
         return sims.means(_jobs(course, designs, config.seed, TRUTH))
 
     search = tpe_search(
-        space, simulate, [settings.best_known_budget], course[0][1].seed, batch=BEST_KNOWN_BATCH
+        space,
+        simulate,
+        [settings.best_known_budget],
+        course[0][1].seed,
+        batch=BEST_KNOWN_BATCH,
+        multivariate=settings.tpe_multivariate,
     )
     truth = dict(search.seen)
     missing = sorted({p for p in picks.values() if p is not None and p not in truth})
@@ -339,7 +346,13 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
             )
             for budget in budgets:
                 record("random", budget, random_search(designs, observed, budget, seed))
-            run = tpe_search(space, lambda ds: [observed[d] for d in ds], budgets, seed)  # noqa: B023
+            run = tpe_search(
+                space,
+                lambda ds: [observed[d] for d in ds],  # noqa: B023
+                budgets,
+                seed,
+                multivariate=settings.tpe_multivariate,
+            )
             for budget, pick in run.best.items():
                 record("tpe", budget, pick)
             forced.append(run.forced / min(max(budgets), len(designs)))
@@ -407,6 +420,7 @@ def bench_search(config: AppConfig) -> dict[str, Any]:
         "training_episodes": selector.episodes,
         "training_trials": training_trials,
         "terrains_until_the_network_is_cheaper": amortized,
+        "tpe_multivariate": settings.tpe_multivariate,
         "tpe_uniform_draw_share": round(float(np.mean(forced)), 3),
         "sampling_tree_invalid_share": {
             str(m): round(float(np.mean(v)), 3) for m, v in invalid_share.items()
