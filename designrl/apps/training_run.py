@@ -37,7 +37,7 @@ from designrl.rl.checkpoint import (
 from designrl.rl.resume_checks import CONTROLLER_IDENTITY, check_design_space
 from designrl.rl.rollouts import RolloutPool, make_rollout_pool
 from designrl.rl.trainer import CHECKPOINT_NAME, Trainer, TrainSummary, check_mirror
-from designrl.rl.uncertainty import calibrate_on_pool
+from designrl.rl.uncertainty import calibrate_on_pool, calibration_count
 from designrl.runtime.files import exclusive_lock
 from designrl.runtime.ray_pool import RayRuntime
 from designrl.runtime.tracking import (
@@ -299,8 +299,7 @@ def _calibrate(
     """Fit the estimates' uncertainty on fresh simulated courses and record it in the final
     checkpoint (which ``select`` reads it from) and in MLflow."""
     courses = config.train.calibration_terrains
-    valid, limit = len(space.valid_designs()), config.train.calibration_designs
-    per_course = min(valid, limit) if limit else valid
+    per_course = calibration_count(len(space.valid_designs()), config.train.calibration_designs)
     stage(
         f"calibrating the estimates' uncertainty on {courses} simulated courses, "
         f"{per_course} designs each"

@@ -160,33 +160,40 @@ def calibrate_on_pool(
     per course, so that a large space's calibration costs what a small one's does."""
     valid = [str(d) for d in space.valid_designs()]
     jobs: list[SimulationJob] = []
-    predictions: list[Mapping[Design, tuple[float, float]]] = []
+    # Each job's course's estimates, in the order of ``jobs`` (and so of their results).
+    job_estimates: list[Mapping[Design, tuple[float, float]]] = []
     for k in range(courses):
         course = replace(terrain, seed=held_out_seed(run_seed, CALIBRATION_OFFSET + k))
         height_map = generate_height_map(course)
-        predictions.append(
-            terminal_estimates(network, space, observation_grid(height_map, course.observation))
+        estimated = terminal_estimates(
+            network, space, observation_grid(height_map, course.observation)
         )
         seed = truth_seed(run_seed, course.seed, 0)
-        drawn = calibration_draw(valid, designs_per_course, course.seed)
-        jobs += [SimulationJob(course, height_map, d, seed) for d in drawn]
+        for design in calibration_draw(valid, designs_per_course, course.seed):
+            jobs.append(SimulationJob(course, height_map, design, seed))
+            job_estimates.append(estimated)
     results = simulate_jobs(pool, NoCache(), simulator, jobs, trials)
     estimates, spreads, simulated = [], [], []
-    per_course = len(jobs) // max(courses, 1)
-    for k, prediction in enumerate(predictions):
-        for i, job in enumerate(jobs[k * per_course : (k + 1) * per_course]):
-            estimate, spread = prediction[space.parse(job.design)]
-            estimates.append(estimate)
-            spreads.append(spread)
-            simulated.append(results[k * per_course + i].mean)
+    for job, of_course, result in zip(jobs, job_estimates, results, strict=True):
+        estimate, spread = of_course[space.parse(job.design)]
+        estimates.append(estimate)
+        spreads.append(spread)
+        simulated.append(result.mean)
     return fit_uncertainty(estimates, spreads, simulated, courses)
 
 
+def calibration_count(valid: int, limit: int) -> int:
+    """How many of ``valid`` designs are calibrated on one course: all of them when
+    ``limit`` is 0 or at least their number, else ``limit``."""
+    return valid if limit <= 0 or limit >= valid else limit
+
+
 def calibration_draw(valid: Sequence[str], limit: int, course_seed: int) -> list[str]:
-    """The designs calibrated on one course: all of ``valid`` (``limit`` 0 or at least
-    their number), else ``limit`` of them drawn without replacement by the course's seed,
-    in the order of ``valid`` (so a resumed or repeated run draws the same)."""
-    if limit <= 0 or limit >= len(valid):
+    """The designs calibrated on one course (``calibration_count`` of them): all of
+    ``valid``, or a draw without replacement by the course's seed, in the order of
+    ``valid`` (so a resumed or repeated run draws the same)."""
+    count = calibration_count(len(valid), limit)
+    if count == len(valid):
         return list(valid)
-    chosen = np.random.default_rng(course_seed).choice(len(valid), size=limit, replace=False)
+    chosen = np.random.default_rng(course_seed).choice(len(valid), size=count, replace=False)
     return [valid[i] for i in sorted(chosen.tolist())]
