@@ -233,7 +233,8 @@ def plot_quality_curves(
             mean = np.array([by_budget[str(b)][measure]["mean"] for b in budgets]) * scale
             std = np.array([by_budget[str(b)][measure]["std"] for b in budgets]) * scale
             seeds = len(by_budget[str(budgets[0])][measure]["seeds"])
-            axis.plot(budgets, mean, marker="o", label=f"{variant} ({seeds} seeds)")
+            runs = f"{seeds} seed" if seeds == 1 else f"{seeds} seeds"
+            axis.plot(budgets, mean, marker="o", label=f"{variant} ({runs})")
             axis.fill_between(budgets, mean - std, mean + std, alpha=0.2)
         if noise_floor is not None:
             axis.axhline(
