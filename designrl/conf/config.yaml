@@ -67,6 +67,9 @@ curve:                           # designrl bench curve: quality against trainin
     thompson: [dqn.heads=5, dqn.exploration=thompson]
     mirror: [dqn.heads=5, train.mirror=true]        # the levers, each on the ensemble
     replay_ratio_4: [dqn.heads=5, dqn.updates_per_episode=4]
+    terminal_squared: [dqn.heads=5, dqn.terminal_loss=squared]
+    grid_coarse: [dqn.heads=5, 'train.terrain.observation.shape=[25,10]']   # 0.64 x 0.4 m cells
+    grid_fine: [dqn.heads=5, 'train.terrain.observation.shape=[100,40]']    # 0.16 x 0.1 m cells
   run: [default, authors]        # the variants compared
   output_dir: curves
 

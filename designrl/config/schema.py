@@ -134,6 +134,15 @@ class Exploration(StrEnum):
     thompson = "thompson"
 
 
+class TerminalLoss(StrEnum):
+    """The loss of the last step, whose target is a completed design's reward (its mean
+    distance over trials): ``huber`` like every step, or ``squared``, a direct regression on
+    that mean (Huber's linear tails pull an estimate of noisy rewards toward their median)."""
+
+    huber = "huber"
+    squared = "squared"
+
+
 class SelectMode(StrEnum):
     """``select``: the paper's sampling tree, or every valid design by its estimate."""
 
@@ -625,6 +634,8 @@ class DQNConfig:
         target_update_interval: optimizer steps between hard target syncs.
         polyak_tau: if > 0, Polyak-average the target every step instead.
         huber_delta: Huber loss threshold (metres).
+        terminal_loss: the last step's loss: ``huber`` as every step, or ``squared`` (a
+            direct regression of a completed design's value on its mean distance).
         grad_clip: maximum gradient norm.
         double_q: double-DQN target (online argmax, target value).
         exploration: ``boltzmann`` (softmax of Q / temperature) or ``thompson`` (one random
@@ -644,6 +655,7 @@ class DQNConfig:
     target_update_interval: int = bounded(100, ge=0)
     polyak_tau: float = bounded(0.0, ge=0, le=1)
     huber_delta: float = bounded(1.0, gt=0, le=1000)
+    terminal_loss: TerminalLoss = TerminalLoss.huber
     grad_clip: float = bounded(10.0, gt=0, le=10**6)
     double_q: bool = True
     exploration: Exploration = Exploration.boltzmann

@@ -3,7 +3,8 @@ target network, and the linear schedules of exploration and importance weights.
 
 Episodes are N_max steps long and undiscounted (the paper's return is the plain sum), so the
 target of a non-terminal step is the target network's value of the online network's best
-next module, and the target of the last step is the reward itself.
+next module, and the target of the last step is the reward itself (with
+``terminal_loss=squared`` regressed with squared error: toward the mean distance).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from designrl.config.schema import DQNConfig
+from designrl.config.schema import DQNConfig, TerminalLoss
 from designrl.rl.network import QNetwork
 from designrl.rl.replay import ReplaySample
 
@@ -116,12 +117,13 @@ class DQNLearner:
         td_error = target - q_taken
         # Huber loss weighted by the importance-sampling weights, averaged over heads and
         # the batch (Adam's steps do not depend on the 1/heads scale of a head's gradient).
-        loss = (
-            weights[:, None]
-            * nn.functional.huber_loss(
-                q_taken, target, reduction="none", delta=self.config.huber_delta
-            )
-        ).mean()
+        per_item = nn.functional.huber_loss(
+            q_taken, target, reduction="none", delta=self.config.huber_delta
+        )
+        if self.config.terminal_loss == TerminalLoss.squared:
+            # Half the squared error: Huber's own inside delta, so only the tails change.
+            per_item = torch.where(done[:, None], 0.5 * td_error.square(), per_item)
+        loss = (weights[:, None] * per_item).mean()
 
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()  # type: ignore[no-untyped-call]

@@ -228,7 +228,8 @@ def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_trut
         "curve.seeds=[3]",
         "curve.episodes=[20,40]",
         "curve.run=[default,uniform]",
-        "+curve.variants.uniform=['replay=uniform']",
+        # A variant on another observation grid is evaluated on its own grid.
+        "+curve.variants.uniform=['replay=uniform','train.terrain.observation.shape=[25,10]']",
         f"curve.output_dir={tmp_path / 'curves'}",
         "ray.num_actors=2",
     ]
@@ -256,6 +257,8 @@ def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_trut
     folder = tmp_path / "curves" / "default" / "seed3"
     early, late = (load_checkpoint(p) for p in sorted(folder.rglob("snapshot_*.pt")))
     assert (early["episodes"], late["episodes"]) == (20, 40)
+    coarse = load_checkpoint(next((tmp_path / "curves" / "uniform").rglob("snapshot_*.pt")))
+    assert coarse["observation"]["shape"] == [25, 10]
     assert any(not (early["network"][k] == late["network"][k]).all() for k in early["network"])
     # Run again, it trains nothing: every finished run is reused and the figures repeat.
     again = bench_curve(config, overrides)
@@ -263,7 +266,11 @@ def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_trut
     assert [r["run_id"] for r in again["runs"]] == [r["run_id"] for r in figures["runs"]]
     assert again["curve"] == figures["curve"]
     # A variant redefined under the same name is refused, not mixed with the old runs.
-    changed = [*overrides[:-3], "+curve.variants.uniform=['replay=uniform','dqn.lr=0.01']"]
+    changed = [
+        *overrides[:-3],
+        "+curve.variants.uniform=['replay=uniform','train.terrain.observation.shape=[25,10]',"
+        "'dqn.lr=0.01']",
+    ]
     changed += overrides[-2:]
     with pytest.raises(UsageError, match=r"another configuration \(differs in dqn.lr\)"):
         bench_curve(load_config(changed), changed)

@@ -197,3 +197,33 @@ def test_thompson_needs_an_ensemble() -> None:
     assert load_config(["dqn.exploration=thompson", "dqn.heads=3"]).dqn.heads == 3
     with pytest.raises(UsageError, match=r"dqn\.exploration=thompson: needs dqn\.heads >= 2"):
         load_config(["dqn.exploration=thompson", "dqn.heads=1"])
+
+
+@pytest.mark.parametrize(
+    ("loss", "expected", "tolerance"),
+    # Three rewards of 0 and one of 10 on one (course, design): Huber with delta 1 settles
+    # where 3 q = 1 (q = 1/3, near the median); squared error at their mean, 2.5.
+    [("huber", 1 / 3, 0.15), ("squared", 2.5, 0.15)],
+)
+def test_the_terminal_loss_decides_what_a_noisy_reward_is_regressed_on(
+    loss: str, expected: float, tolerance: float
+) -> None:
+    from designrl.config.loading import load_config
+
+    config = load_config([f"dqn.terminal_loss={loss}", "dqn.lr=0.01"]).dqn
+    learner = DQNLearner(_network(config), config)
+    one = _batch([True], [0.0])
+    batch = ReplaySample(
+        np.arange(4),
+        np.ones(4, np.float32),
+        np.repeat(one.terrain, 4, axis=0),
+        np.repeat(one.state, 4, axis=0),
+        np.zeros(4, np.int64),
+        np.array([0.0, 0.0, 0.0, 10.0], np.float32),
+        np.repeat(one.next_state, 4, axis=0),
+        np.ones(4, bool),
+    )
+    for _ in range(400):
+        learner.update(batch)
+    q = learner.q_values(batch.terrain[:1], batch.state[:1])[0, 0]
+    assert abs(q - expected) < tolerance

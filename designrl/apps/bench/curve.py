@@ -213,9 +213,14 @@ def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
                 snapshot = (
                     checkpoint if budget == budgets[-1] else snapshot_path(seed_folder, budget)
                 )
+                # Courses are gridded as the run saw them (a variant may change the grid);
+                # the truth does not depend on the grid, so the cache still answers.
                 evaluation_config = dataclasses.replace(
                     config,
                     checkpoint=str(snapshot),
+                    terrain=dataclasses.replace(
+                        config.terrain, observation=run_config.train.terrain.observation
+                    ),
                     evaluation=dataclasses.replace(config.evaluation, cache_path=cache, gifs=False),
                 )
                 report, _, _ = evaluate(evaluation_config, progress=True)

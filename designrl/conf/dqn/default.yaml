@@ -8,6 +8,7 @@ batch_size: 128
 updates_per_episode: 1
 target_update_interval: 100
 double_q: true
+terminal_loss: huber     # or squared: the last step regresses on the mean distance
 exploration: boltzmann   # or thompson (one random head per episode; needs heads >= 2)
 # Boltzmann exploration, lowered over training (the authors: 10 -> 2).
 temperature_start: 10.0
