@@ -882,6 +882,9 @@ class CurveConfig:
             "thompson": ["dqn.heads=5", "dqn.exploration=thompson"],
             "mirror": ["dqn.heads=5", "train.mirror=true"],
             "replay_ratio_4": ["dqn.heads=5", "dqn.updates_per_episode=4"],
+            "terminal_squared": ["dqn.heads=5", "dqn.terminal_loss=squared"],
+            "grid_coarse": ["dqn.heads=5", "train.terrain.observation.shape=[25,10]"],
+            "grid_fine": ["dqn.heads=5", "train.terrain.observation.shape=[100,40]"],
         }
     )
     run: list[str] = field(default_factory=lambda: ["default", "authors"])
