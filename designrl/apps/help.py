@@ -139,6 +139,18 @@ COMMANDS: dict[str, CommandSpec] = {
         ("designrl urdf", "designrl urdf /tmp/asymmetric design_space=asymmetric"),
         "[DIR] [key=value ...]",
     ),
+    "calibrate": CommandSpec(
+        "calibrate",
+        "Refit a trained network's uncertainty model (the std of each estimate) on "
+        "train.calibration_terrains fresh simulated courses, in place.",
+        ("checkpoint", "trials"),
+        ("train", "ray", *SIMULATOR_SECTIONS),
+        (
+            "designrl calibrate checkpoint=checkpoints/run/checkpoint.pt",
+            "designrl calibrate checkpoint=run.pt train.calibration_terrains=64",
+        ),
+        checked_first=True,
+    ),
     "reference": CommandSpec(
         "reference",
         "Ship a training checkpoint's network as the package's reference network, with its "

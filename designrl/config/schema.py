@@ -725,7 +725,7 @@ class TrainConfig:
     checkpoint_interval: int = bounded(250, ge=1)
     eval_interval: int = bounded(500, ge=1)
     eval_terrains: int = bounded(4, ge=0, le=1000)
-    calibration_terrains: int = bounded(8, ge=0, le=1000)
+    calibration_terrains: int = bounded(32, ge=0, le=1000)
     calibration_designs: int = bounded(144, ge=0)
     mirror: bool = False
     snapshots: list[int] = bounded_list(list, ge=1)

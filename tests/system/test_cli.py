@@ -230,6 +230,39 @@ def test_select_prints_the_ranked_designs(tmp_path: Path, tiny_checkpoint: Path)
     assert len(rows) == 3 and "samples were invalid designs" in result.stdout
 
 
+def test_calibrate_refits_the_uncertainty_model_in_place(
+    tmp_path: Path, tiny_checkpoint: Path
+) -> None:
+    from designrl.rl.checkpoint import load_checkpoint
+
+    checkpoint = tmp_path / "run.pt"
+    checkpoint.write_bytes(tiny_checkpoint.read_bytes())
+    assert "uncertainty" not in load_checkpoint(checkpoint)  # trained without calibration
+    args = [f"checkpoint={checkpoint}", "trials=1", "sim.control_steps=10", "ray.num_actors=1"]
+    result = run(["calibrate", *args, "train.calibration_terrains=2"], tmp_path)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "on 2 courses" in result.stdout and "written to" in result.stdout
+    model = load_checkpoint(checkpoint)["uncertainty"]
+    assert (model["courses"], model["designs"]) == (2, 24)  # every valid design, each course
+    assert model["floor"] > 0 and 0 <= model["within_1std"] <= model["within_2std"] <= 1
+    # select reads the refit model: every design gets a standard deviation.
+    shown = run(["select", f"checkpoint={checkpoint}", "terrain=low", "output=json"], tmp_path)
+    assert shown.returncode == 0, shown.stderr[-2000:]
+    assert all(row["std"] > 0 for row in json.loads(shown.stdout)["designs"])
+    # Bad input: one line, exit 2, the checkpoint untouched.
+    before = checkpoint.read_bytes()
+    for bad, fragment in [
+        (["train.calibration_terrains=0"], "train.calibration_terrains=0: calibrate needs"),
+        (["terrain@train.terrain=random", "train.terrain.observation.shape=[40,20]"], "grid"),
+    ]:
+        refused = run(["calibrate", *args, *bad], tmp_path)
+        assert refused.returncode == 2, refused.stderr[-2000:]
+        assert len(refused.stderr.strip().splitlines()) == 1 and fragment in refused.stderr
+    assert checkpoint.read_bytes() == before
+    missing = run(["calibrate"], tmp_path)
+    assert missing.returncode == 2 and "checkpoint=None" in missing.stderr
+
+
 SELECT_BAD_INPUTS = [
     (["checkpoint=/no/such/file.pt"], "no such checkpoint file"),
     (["checkpoint={corrupt}"], "unreadable or truncated"),

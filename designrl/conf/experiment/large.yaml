@@ -12,5 +12,8 @@ train:
   episodes: 6000
   checkpoint_interval: 500
   eval_interval: 1000
+  # 144 designs per course make a calibration course cost about a core-minute here: 8,
+  # as this space was measured (the default's 32 were measured on the 12-design space).
+  calibration_terrains: 8
 replay:
   capacity: 36000

@@ -6,7 +6,7 @@ log_interval: 10
 checkpoint_interval: 250
 eval_interval: 500
 eval_terrains: 4
-calibration_terrains: 8
+calibration_terrains: 32  # 8 left one seed in three far too narrow on held-out courses (docs: calibration on more courses)
 calibration_designs: 144  # per course, drawn at random when the space has more (0: all)
 mirror: false
 snapshots: []
