@@ -144,7 +144,8 @@ COMMANDS: dict[str, CommandSpec] = {
         "Refit a trained network's uncertainty model (the std of each estimate) on "
         "train.calibration_terrains fresh simulated courses, in place.",
         ("checkpoint", "trials"),
-        ("train", "ray", *SIMULATOR_SECTIONS),
+        # Courses come from train.terrain (the run's distribution), not terrain.
+        ("train", "ray", *SIMULATOR_SECTIONS[1:]),
         (
             "designrl calibrate checkpoint=checkpoints/run/checkpoint.pt",
             "designrl calibrate checkpoint=run.pt train.calibration_terrains=64",

@@ -233,32 +233,42 @@ def test_select_prints_the_ranked_designs(tmp_path: Path, tiny_checkpoint: Path)
 def test_calibrate_refits_the_uncertainty_model_in_place(
     tmp_path: Path, tiny_checkpoint: Path
 ) -> None:
+    import torch
+
     from designrl.rl.checkpoint import load_checkpoint
 
     checkpoint = tmp_path / "run.pt"
     checkpoint.write_bytes(tiny_checkpoint.read_bytes())
-    assert "uncertainty" not in load_checkpoint(checkpoint)  # trained without calibration
-    args = [f"checkpoint={checkpoint}", "trials=1", "sim.control_steps=10", "ray.num_actors=1"]
-    result = run(["calibrate", *args, "train.calibration_terrains=2"], tmp_path)
+    before = load_checkpoint(checkpoint)
+    assert "uncertainty" not in before  # trained without calibration
+    # The run's own settings (experiment=quick: 1 trial); seed=5 is not the run's seed 0,
+    # and the courses are drawn from the run's.
+    args = [f"checkpoint={checkpoint}", "experiment=quick", "sim.control_steps=10"]
+    result = run(["calibrate", *args, "ray.num_actors=1", "seed=5"], tmp_path)
     assert result.returncode == 0, result.stderr[-2000:]
-    assert "on 2 courses" in result.stdout and "written to" in result.stdout
-    model = load_checkpoint(checkpoint)["uncertainty"]
+    assert "on 2 courses of seed 0" in result.stdout and "written to" in result.stdout
+    after = load_checkpoint(checkpoint)
+    model = after["uncertainty"]
     assert (model["courses"], model["designs"]) == (2, 24)  # every valid design, each course
-    assert model["floor"] > 0 and 0 <= model["within_1std"] <= model["within_2std"] <= 1
+    assert model["floor"] > 0
+    weights = before["learner"]["online"]
+    assert all(torch.equal(weights[k], after["learner"]["online"][k]) for k in weights)
     # select reads the refit model: every design gets a standard deviation.
     shown = run(["select", f"checkpoint={checkpoint}", "terrain=low", "output=json"], tmp_path)
     assert shown.returncode == 0, shown.stderr[-2000:]
     assert all(row["std"] > 0 for row in json.loads(shown.stdout)["designs"])
     # Bad input: one line, exit 2, the checkpoint untouched.
-    before = checkpoint.read_bytes()
+    written = checkpoint.read_bytes()
     for bad, fragment in [
         (["train.calibration_terrains=0"], "train.calibration_terrains=0: calibrate needs"),
-        (["terrain@train.terrain=random", "train.terrain.observation.shape=[40,20]"], "grid"),
+        (["train.terrain.observation.shape=[40,20]"], "observation grid over x"),
+        (["trials=3"], "trained with 1 trials per design, this config has trials=3"),
+        (["train.terrain.start_clearance=0.9"], "trained on train.terrain.start_clearance=0.6"),
     ]:
         refused = run(["calibrate", *args, *bad], tmp_path)
         assert refused.returncode == 2, refused.stderr[-2000:]
         assert len(refused.stderr.strip().splitlines()) == 1 and fragment in refused.stderr
-    assert checkpoint.read_bytes() == before
+    assert checkpoint.read_bytes() == written
     missing = run(["calibrate"], tmp_path)
     assert missing.returncode == 2 and "checkpoint=None" in missing.stderr
 

@@ -227,3 +227,19 @@ def test_the_terminal_loss_decides_what_a_noisy_reward_is_regressed_on(
         learner.update(batch)
     q = learner.q_values(batch.terrain[:1], batch.state[:1])[0, 0]
     assert abs(q - expected) < tolerance
+
+
+def test_only_the_last_step_leaves_the_huber_loss() -> None:
+    from designrl.config.loading import load_config
+
+    config = load_config(["dqn.terminal_loss=squared", "dqn.lr=1e-9"]).dqn
+    learner = DQNLearner(_network(config), config)
+    # A terminal and a non-terminal step, both far beyond delta (1 m) from their targets.
+    batch = _batch([True, False], [20.0, 20.0])
+    _, errors = learner.update(batch)
+    stats, again = learner.update(batch)  # lr 1e-9: the same errors, the loss they give
+    np.testing.assert_allclose(again, errors, rtol=1e-4)
+    terminal, other = (float(e) for e in errors)
+    assert terminal > 5 and other > 5
+    huber = other - 0.5  # delta (|e| - delta / 2) with delta 1
+    assert stats.td_loss == pytest.approx((0.5 * terminal**2 + huber) / 2, rel=1e-3)

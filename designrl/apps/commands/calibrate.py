@@ -4,27 +4,35 @@
 A training run calibrates once, after its last episode. Eight courses proved too few
 (``docs/benchmarks-and-results.md``, calibration on more courses): this refits a finished
 network, a training checkpoint or a network-only one such as the reference network, on as
-many courses as asked. The courses are those a training run with the checkpoint's own seed
-calibrates on, so refitting on 8 gives back the run's own model and 32 extends its 8.
+many courses as asked. The courses are those the run itself calibrates on (its seed, its
+training course distribution and trials, refused if this config's differ), so refitting on
+8 gives back the run's own model and 32 extends its 8.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from designrl.config.loading import load_config
-from designrl.errors import UsageError
+from designrl.config.schema import AppConfig
+from designrl.errors import UsageError, first_line
 from designrl.rl.checkpoint import entry, load_checkpoint, save_checkpoint
 from designrl.rl.rollouts import make_rollout_pool
 from designrl.rl.uncertainty import calibrate_on_pool, calibration_count
+from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import git_commit
-from designrl.select.reference import reference_path
+from designrl.select.reference import REFERENCE_DIR, reference_path
 from designrl.select.selector import check_compatible, selector_from_checkpoint
 from designrl.sim.cache import simulator_key
 from designrl.sim.factory import make_design_space
+
+PROVENANCE = "provenance.json"
 
 
 def run(overrides: Sequence[str]) -> int:
@@ -36,16 +44,21 @@ def run(overrides: Sequence[str]) -> int:
         raise UsageError(f"train.calibration_terrains={courses}: calibrate needs at least 1")
     path = Path(config.checkpoint)
     source = f"checkpoint {path}"
-    # Every rule a checkpoint must meet, and the match with this config's space, grid and
-    # controller, checked before a simulation runs or a byte is written.
+    # Every rule a checkpoint must meet, the match with this config's space, grid,
+    # controller, courses and trials, and the files to write: all checked before a
+    # simulation runs or a byte is written.
     selector = selector_from_checkpoint(path)
     space = make_design_space(config)
     check_compatible(selector, space, config.train.terrain.observation, config.controller)
     payload = load_checkpoint(path)
     recorded = json.loads(entry(payload, "config", str, source))
-    seed = recorded.get("seed") if isinstance(recorded, dict) else None
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        raise UsageError(f"{source}: not a usable designrl checkpoint: its config has no seed")
+    if not isinstance(recorded, dict):
+        raise UsageError(f"{source}: not a usable designrl checkpoint: 'config' is not a mapping")
+    seed = _check_like_the_run(recorded, config, source)
+    provenance = _reference_provenance(path, space.name)
+    for target in [path, *([path.parent / PROVENANCE] if provenance is not None else [])]:
+        if not os.access(target, os.W_OK) or not os.access(target.parent, os.W_OK):
+            raise UsageError(f"checkpoint={config.checkpoint!r}: cannot write {target} there")
     per_course = calibration_count(len(space.valid_designs()), config.train.calibration_designs)
     print(
         f"calibrating {path} on {courses} courses of seed {seed}, {per_course} designs each, "
@@ -68,7 +81,19 @@ def run(overrides: Sequence[str]) -> int:
         pool.close()
     payload["uncertainty"] = model.to_json()
     save_checkpoint(payload, path)
-    _note_in_provenance(path, space.name, courses, config.trials_per_design())
+    if provenance is not None:
+        provenance["uncertainty_refit"] = {
+            # The path from the folder above the package: the repository's root.
+            "command": "designrl calibrate checkpoint="
+            f"{path.resolve().relative_to(REFERENCE_DIR.parents[2])} "
+            f"train.calibration_terrains={courses}",
+            "courses": courses,
+            "trials": config.trials_per_design(),
+            "commit": git_commit(),
+            "refit": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        }
+        with atomic_write(path.parent / PROVENANCE) as temporary:
+            temporary.write_text(json.dumps(provenance, indent=2) + "\n")
     print(
         f"uncertainty refit: std = sqrt(({model.scale:.3g} x spread)^2 + {model.floor:.3g}^2) m; "
         f"on its own courses {100 * model.within_1std:.1f} % within 1 std, "
@@ -77,17 +102,47 @@ def run(overrides: Sequence[str]) -> int:
     return 0
 
 
-def _note_in_provenance(path: Path, space: str, courses: int, trials: int) -> None:
-    """A shipped reference network's provenance says its uncertainty was refit, and how."""
+def _check_like_the_run(recorded: dict[str, Any], config: AppConfig, source: str) -> int:
+    """The run's seed, once this config's training courses and trials are the run's: the
+    calibration courses are drawn from them, so other ones would fit another model than
+    the run's own calibration (refitting on its count of courses gives that model back)."""
+    seed = recorded.get("seed")
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise UsageError(f"{source}: not a usable designrl checkpoint: its config has no seed")
+    train = recorded.get("train")
+    theirs = train.get("terrain") if isinstance(train, dict) else None
+    if not isinstance(theirs, dict):
+        raise UsageError(f"{source}: not a usable designrl checkpoint: no train.terrain")
+    mine = json.loads(json.dumps(dataclasses.asdict(config.train.terrain), default=str))
+    # Keys the record lacks were added after the run, at defaults that keep its behaviour;
+    # the seed is not compared (every calibration course gets its own from the run's).
+    for key in sorted((set(theirs) & set(mine)) - {"seed"}):
+        if theirs[key] != mine[key]:
+            raise UsageError(
+                f"{source}: trained on train.terrain.{key}={theirs[key]!r}, this config has "
+                f"{mine[key]!r}: calibrate on the run's own course distribution"
+            )
+    sim = recorded.get("sim")
+    trials = recorded.get("trials")
+    if trials is None and isinstance(sim, dict):
+        trials = sim.get("trials")
+    if trials != config.trials_per_design():
+        raise UsageError(
+            f"{source}: trained with {trials!r} trials per design, this config has "
+            f"trials={config.trials_per_design()}: calibrate with the run's own"
+        )
+    return seed
+
+
+def _reference_provenance(path: Path, space: str) -> dict[str, Any] | None:
+    """A shipped reference network's provenance, which records the refit (None for any
+    other checkpoint); read before any simulation so that a broken one costs nothing."""
     if path.resolve() != reference_path(space).resolve():
-        return
-    provenance_file = path.parent / "provenance.json"
-    provenance = json.loads(provenance_file.read_text())
-    provenance["uncertainty_refit"] = {
-        "command": f"designrl calibrate train.calibration_terrains={courses}",
-        "courses": courses,
-        "trials": trials,
-        "commit": git_commit(),
-        "refit": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-    }
-    provenance_file.write_text(json.dumps(provenance, indent=2) + "\n")
+        return None
+    try:
+        provenance = json.loads((path.parent / PROVENANCE).read_text())
+    except (OSError, ValueError) as error:
+        raise UsageError(f"{path.parent / PROVENANCE}: unreadable ({first_line(error)})") from None
+    if not isinstance(provenance, dict):
+        raise UsageError(f"{path.parent / PROVENANCE}: not a JSON object")
+    return provenance
