@@ -8,8 +8,9 @@ from typing import Any
 
 import pytest
 
-from designrl.apps.bench.curve import _differences, training_identity
+from designrl.apps.bench.curve import training_identity
 from designrl.config.loading import load_config
+from designrl.config.records import differences as _differences
 from designrl.rl.builder import recorded_config
 
 pytestmark = pytest.mark.unit

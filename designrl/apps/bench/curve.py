@@ -28,6 +28,7 @@ import numpy as np
 from designrl.apps.evaluation_run import evaluate
 from designrl.apps.training_run import train
 from designrl.config.loading import load_config
+from designrl.config.records import differences, merged_over
 from designrl.config.schema import AppConfig, LoggerName
 from designrl.errors import UsageError
 from designrl.evaluate.comparison import NOISE_FLOOR, EvaluationReport
@@ -65,7 +66,7 @@ def training_identity(config: dict[str, Any]) -> dict[str, Any]:
     """``TRAINING_SECTIONS`` of a recorded (JSON) config, without the checkpoint folder, so
     a curve folder that was moved still matches its runs. A setting the record lacks (added
     to the schema after the run) counts at its default: that default keeps the old behaviour."""
-    identity = _merged(_recorded(AppConfig()), config if isinstance(config, dict) else {})
+    identity = merged_over(_recorded(AppConfig()), config if isinstance(config, dict) else {})
     identity = {k: identity.get(k) for k in TRAINING_SECTIONS}
     train = identity["train"]
     if isinstance(train, dict):  # a damaged record's is compared as it is
@@ -76,30 +77,6 @@ def training_identity(config: dict[str, Any]) -> dict[str, Any]:
 def _recorded(config: AppConfig) -> dict[str, Any]:
     """A config as the trainer records it (``dataclasses.asdict``, through JSON)."""
     return dict(json.loads(json.dumps(dataclasses.asdict(config))))
-
-
-def _merged(defaults: dict[str, Any], found: dict[str, Any]) -> dict[str, Any]:
-    """``found`` over ``defaults``, nested dicts merged key by key."""
-    merged = dict(defaults)
-    for key, value in found.items():
-        base = merged.get(key)
-        merged[key] = (
-            _merged(base, value) if isinstance(base, dict) and isinstance(value, dict) else value
-        )
-    return merged
-
-
-def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
-    """Dotted keys where two nested configs differ."""
-    keys = sorted(set(a) | set(b))
-    found: list[str] = []
-    for key in keys:
-        x, y = a.get(key), b.get(key)
-        if isinstance(x, dict) and isinstance(y, dict):
-            found += _differences(x, y, f"{prefix}{key}.")
-        elif x != y:
-            found.append(f"{prefix}{key}")
-    return found
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,7 +97,7 @@ def prior_run(folder: Path, run_config: AppConfig) -> PriorRun | None:
     for path in sorted(folder.glob(f"*/{CHECKPOINT_NAME}")):
         payload = load_checkpoint(path)
         found = training_identity(json.loads(str(payload.get("config", "{}"))))
-        differ = _differences(found, expected)
+        differ = differences(found, expected)
         if differ:
             raise UsageError(
                 f"{path}: a run of another configuration (differs in {', '.join(differ[:4])});"

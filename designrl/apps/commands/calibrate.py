@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from designrl.config.loading import load_config
+from designrl.config.records import differences, merged_over
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError, first_line
 from designrl.rl.checkpoint import entry, load_checkpoint, save_checkpoint
@@ -114,13 +115,14 @@ def _check_like_the_run(recorded: dict[str, Any], config: AppConfig, source: str
     if not isinstance(theirs, dict):
         raise UsageError(f"{source}: not a usable designrl checkpoint: no train.terrain")
     mine = json.loads(json.dumps(dataclasses.asdict(config.train.terrain), default=str))
-    # Keys the record lacks were added after the run, at defaults that keep its behaviour;
-    # the seed is not compared (every calibration course gets its own from the run's).
-    for key in sorted((set(theirs) & set(mine)) - {"seed"}):
-        if theirs[key] != mine[key]:
+    theirs = merged_over(mine, theirs)
+    # The seed is not compared: every calibration course gets its own from the run's.
+    for key in differences(theirs, mine):
+        if key != "seed":
+            found, wanted = (_at(tree, key) for tree in (theirs, mine))
             raise UsageError(
-                f"{source}: trained on train.terrain.{key}={theirs[key]!r}, this config has "
-                f"{mine[key]!r}: calibrate on the run's own course distribution"
+                f"{source}: trained on train.terrain.{key}={found!r}, this config has "
+                f"{wanted!r}: calibrate on the run's own course distribution"
             )
     sim = recorded.get("sim")
     trials = recorded.get("trials")
@@ -146,3 +148,10 @@ def _reference_provenance(path: Path, space: str) -> dict[str, Any] | None:
     if not isinstance(provenance, dict):
         raise UsageError(f"{path.parent / PROVENANCE}: not a JSON object")
     return provenance
+
+
+def _at(tree: Any, dotted: str) -> Any:
+    """The value at a dotted key of nested dicts (None where the path ends early)."""
+    for part in dotted.split("."):
+        tree = tree.get(part) if isinstance(tree, dict) else None
+    return tree
