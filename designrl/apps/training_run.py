@@ -321,6 +321,7 @@ def _calibrate(
         {
             "calibration/scale": model.scale,
             "calibration/floor": model.floor,
+            "calibration/step_scale": model.step_scale,
             "calibration/within_1std": model.within_1std,
             "calibration/within_2std": model.within_2std,
         },

@@ -26,7 +26,7 @@ from designrl.evaluate.measures import (
 )
 from designrl.rl.episodes import EpisodePool, course_seed
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
-from designrl.rl.uncertainty import coverage, terminal_estimates
+from designrl.rl.uncertainty import course_step, coverage, terminal_estimates
 from designrl.select.sampling import sampling_tree
 from designrl.select.selector import TrainedSelector
 from designrl.sim.cache import NoCache, ResultStore
@@ -415,7 +415,8 @@ class Evaluation:
         }
         estimates = {d: mean for d, (mean, _) in both.items()}
         model = self.selector.uncertainty
-        stds = {d: model.std(spread) for d, (_, spread) in both.items()} if model else None
+        step = course_step(grid)
+        stds = {d: model.std(spread, step) for d, (_, spread) in both.items()} if model else None
         ranked, invalid = sampling_tree(
             network,
             self.space,

@@ -4,14 +4,20 @@ calibrated on simulated courses.
 A network with several Q-heads (``dqn.heads``) gives, for each complete design, the heads'
 mean terminal Q (the estimate) and their standard deviation (the spread). The spread alone
 is not an error bar: heads that share one body agree more than the data warrant, and part of
-the error is the simulator's own trial noise, which no head sees. So the standard deviation
-of an estimate is modelled as
+the error is the simulator's own trial noise, which no head sees. Both grow with the
+course's tallest step: on near-flat ground every design's distance is nearly certain, on
+blocks about a wheel's radius tall one design sometimes gets stuck and sometimes not. So the
+standard deviation of an estimate is modelled as
 
-    std = sqrt((scale * spread)^2 + floor^2)
+    std = sqrt((scale * spread)^2 + floor^2 + (step_scale * step)^2)
 
-with ``scale`` and ``floor`` fitted by Gaussian likelihood on courses that were simulated
-for every design after training (``calibrate_on_pool``: validation-stream courses, never the
-held-out courses of ``designrl evaluate``, which measures the calibration).
+where ``step`` is the course's tallest rise between neighbouring cells of the observation
+grid (``course_step``), with ``scale``, ``floor`` and ``step_scale`` fitted by Gaussian
+likelihood on courses that were simulated for every design after training
+(``calibrate_on_pool``: validation-stream courses, never the held-out courses of
+``designrl evaluate``, which measures the calibration). A model without the step term
+(``step_scale`` 0, every checkpoint from before it) was too wide on near-flat courses and
+too narrow on tall ones (docs/benchmarks-and-results.md, calibration by course height).
 """
 
 from __future__ import annotations
@@ -57,11 +63,20 @@ def terminal_estimates(
     return {d: (float(mean[i]), float(spread[i])) for i, d in enumerate(designs)}
 
 
+def course_step(grid: np.ndarray) -> float:
+    """The tallest rise (m) between neighbouring cells of an observation grid: a block's
+    height on a block course, the local unevenness on measured ground."""
+    along = np.abs(np.diff(grid, axis=0)).max(initial=0.0)
+    across = np.abs(np.diff(grid, axis=1)).max(initial=0.0)
+    return float(max(along, across))
+
+
 @dataclass(frozen=True)
 class UncertaintyModel:
-    """``std = sqrt((scale * spread)^2 + floor^2)`` (m), fitted on ``courses`` courses of
-    ``designs`` designs each; ``within_1std`` and ``within_2std`` are the fit's own coverage
-    (the held-out coverage is measured by ``designrl evaluate``)."""
+    """``std = sqrt((scale * spread)^2 + floor^2 + (step_scale * step)^2)`` (m), fitted on
+    ``courses`` courses, ``designs`` (course, design) pairs in all; ``within_1std`` and
+    ``within_2std`` are the fit's own coverage (the held-out coverage is measured by
+    ``designrl evaluate``)."""
 
     scale: float
     floor: float
@@ -69,14 +84,26 @@ class UncertaintyModel:
     designs: int
     within_1std: float
     within_2std: float
+    # 0 in the models fitted before the step term, which read back unchanged.
+    step_scale: float = 0.0
 
-    def std(self, spread: float) -> float:
-        return math.hypot(self.scale * spread, self.floor)
+    def std(self, spread: float, step: float) -> float:
+        """The standard deviation of an estimate whose heads spread by ``spread`` on a
+        course whose tallest step is ``step`` (``course_step``)."""
+        return math.sqrt((self.scale * spread) ** 2 + self.floor**2 + (self.step_scale * step) ** 2)
+
+    def formula(self) -> str:
+        """The fitted model in one line, for people."""
+        return (
+            f"std = sqrt(({self.scale:.3g} x spread)^2 + {self.floor:.3g}^2 "
+            f"+ ({self.step_scale:.3g} x step)^2) m"
+        )
 
     def to_json(self) -> dict[str, float | int]:
         return {
             "scale": self.scale,
             "floor": self.floor,
+            "step_scale": self.step_scale,
             "courses": self.courses,
             "designs": self.designs,
             "within_1std": self.within_1std,
@@ -90,8 +117,9 @@ class UncertaintyModel:
         if not isinstance(entry, dict):
             raise UsageError(problem + "is not a mapping")
         values = {}
-        for name in ("scale", "floor", "within_1std", "within_2std"):
-            value = entry.get(name)
+        # A model from before the step term has none: it reads as step_scale 0.
+        for name in ("scale", "floor", "within_1std", "within_2std", "step_scale"):
+            value = entry.get(name, 0.0 if name == "step_scale" else None)
             if not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
                 raise UsageError(problem + f"has {name}={value!r} (a finite number >= 0 needed)")
             values[name] = float(value)
@@ -108,6 +136,7 @@ class UncertaintyModel:
             counts["designs"],
             values["within_1std"],
             values["within_2std"],
+            values["step_scale"],
         )
 
 
@@ -124,23 +153,51 @@ def coverage(
 def fit_uncertainty(
     estimates: Sequence[float],
     spreads: Sequence[float],
+    steps: Sequence[float],
     simulated: Sequence[float],
     courses: int,
 ) -> UncertaintyModel:
-    """``scale`` and ``floor`` of least Gaussian negative log-likelihood over a log grid
-    (two parameters: a grid is exact enough and cannot diverge)."""
-    e, s, y = (np.asarray(v, dtype=np.float64) for v in (estimates, spreads, simulated))
+    """``scale``, ``floor`` and ``step_scale`` of least Gaussian negative log-likelihood:
+    a log grid over three decades and more, then a finer grid between the best point's
+    neighbours (a grid cannot diverge, and two passes cost an eighth of one fine grid)."""
+    e, s, h, y = (np.asarray(v, dtype=np.float64) for v in (estimates, spreads, steps, simulated))
     residual2 = (y - e) ** 2
-    rms = float(np.sqrt(residual2.mean())) if residual2.size else 1.0
-    scales = np.concatenate([[0.0], np.geomspace(1e-2, 1e3, 121)])
-    floors = np.geomspace(max(rms, 1e-3) * 1e-3, max(rms, 1e-3) * 10, 121)
-    variance = (scales[:, None, None] * s[None, None, :]) ** 2 + floors[None, :, None] ** 2
-    nll = (np.log(variance) + residual2[None, None, :] / variance).sum(axis=2)
-    i, j = np.unravel_index(int(np.argmin(nll)), nll.shape)
-    model = UncertaintyModel(float(scales[i]), float(floors[j]), courses, int(e.size), 0.0, 0.0)
-    stds = [model.std(float(v)) for v in s]
+    rms = max(float(np.sqrt(residual2.mean())) if residual2.size else 1.0, 1e-3)
+    coarse = (
+        np.concatenate([[0.0], np.geomspace(1e-2, 1e3, 31)]),
+        np.geomspace(rms * 1e-3, rms * 10, 61),
+        # A step of 0.1 m (about a wheel radius) may add up to ten times the residuals' rms.
+        np.concatenate([[0.0], np.geomspace(rms * 1e-2, rms * 100, 31)]),
+    )
+    best = _best_on_grid(coarse, s, h, residual2)
+    fine = tuple(
+        np.linspace(axis[max(i - 1, 0)], axis[min(i + 1, len(axis) - 1)], 13)
+        for axis, i in zip(coarse, best, strict=True)
+    )
+    scale, floor, step_scale = (
+        float(axis[i]) for axis, i in zip(fine, _best_on_grid(fine, s, h, residual2), strict=True)
+    )
+    model = UncertaintyModel(scale, floor, courses, int(e.size), 0.0, 0.0, step_scale)
+    stds = [model.std(float(a), float(b)) for a, b in zip(s, h, strict=True)]
     within_1, within_2 = coverage(list(e), stds, list(y))
     return replace(model, within_1std=within_1, within_2std=within_2)
+
+
+def _best_on_grid(
+    axes: tuple[np.ndarray, ...], spreads: np.ndarray, steps: np.ndarray, residual2: np.ndarray
+) -> tuple[int, int, int]:
+    """Indices (scale, floor, step_scale) of least negative log-likelihood on the grid, one
+    scale at a time so that memory stays at one (floor, step_scale) plane per pair."""
+    scales, floors, step_scales = axes
+    fixed = floors[:, None, None] ** 2 + (step_scales[None, :, None] * steps[None, None, :]) ** 2
+    best, where = math.inf, (0, 0, 0)
+    for i, scale in enumerate(scales):
+        variance = fixed + (scale * spreads[None, None, :]) ** 2
+        nll = (np.log(variance) + residual2[None, None, :] / variance).sum(axis=2)
+        j, k = np.unravel_index(int(np.argmin(nll)), nll.shape)
+        if nll[j, k] < best:
+            best, where = float(nll[j, k]), (i, int(j), int(k))
+    return where
 
 
 def calibrate_on_pool(
@@ -160,26 +217,27 @@ def calibrate_on_pool(
     per course, so that a large space's calibration costs what a small one's does."""
     valid = [str(d) for d in space.valid_designs()]
     jobs: list[SimulationJob] = []
-    # Each job's course's estimates, in the order of ``jobs`` (and so of their results).
-    job_estimates: list[Mapping[Design, tuple[float, float]]] = []
+    # Each job's course's estimates and tallest step, in the order of ``jobs`` (and so of
+    # their results).
+    job_courses: list[tuple[Mapping[Design, tuple[float, float]], float]] = []
     for k in range(courses):
         course = replace(terrain, seed=held_out_seed(run_seed, CALIBRATION_OFFSET + k))
         height_map = generate_height_map(course)
-        estimated = terminal_estimates(
-            network, space, observation_grid(height_map, course.observation)
-        )
+        grid = observation_grid(height_map, course.observation)
+        of_course = (terminal_estimates(network, space, grid), course_step(grid))
         seed = truth_seed(run_seed, course.seed, 0)
         for design in calibration_draw(valid, designs_per_course, course.seed):
             jobs.append(SimulationJob(course, height_map, design, seed))
-            job_estimates.append(estimated)
+            job_courses.append(of_course)
     results = simulate_jobs(pool, NoCache(), simulator, jobs, trials)
-    estimates, spreads, simulated = [], [], []
-    for job, of_course, result in zip(jobs, job_estimates, results, strict=True):
-        estimate, spread = of_course[space.parse(job.design)]
+    estimates, spreads, steps, simulated = [], [], [], []
+    for job, (estimated, step), result in zip(jobs, job_courses, results, strict=True):
+        estimate, spread = estimated[space.parse(job.design)]
         estimates.append(estimate)
         spreads.append(spread)
+        steps.append(step)
         simulated.append(result.mean)
-    return fit_uncertainty(estimates, spreads, simulated, courses)
+    return fit_uncertainty(estimates, spreads, steps, simulated, courses)
 
 
 def calibration_count(valid: int, limit: int) -> int:

@@ -57,9 +57,10 @@ class TrainedSelector:
     # The controller whose distances it learned (``designrl.sim.controllers``).
     controller: dict[str, Any] = field(default_factory=lambda: {"name": "scripted"})
 
-    def std(self, spread: float) -> float | None:
-        """The standard deviation (m) of an estimate whose heads spread by ``spread``."""
-        return self.uncertainty.std(spread) if self.uncertainty is not None else None
+    def std(self, spread: float, step: float) -> float | None:
+        """The standard deviation (m) of an estimate whose heads spread by ``spread``, on a
+        course whose tallest step is ``step`` (``designrl.rl.uncertainty.course_step``)."""
+        return self.uncertainty.std(spread, step) if self.uncertainty is not None else None
 
 
 def _space_from(recorded: Any, source: str = "checkpoint") -> DesignSpace:
@@ -208,8 +209,12 @@ def _heads(config: dict[str, Any], source: str) -> int:
 def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSelector:
     """A selector from a checkpoint file: a training checkpoint (its online network) or a
     network-only one (the reference network); every field it uses is checked first."""
-    payload = load_checkpoint(path)
-    source = source or f"checkpoint {path}"
+    return selector_from_payload(load_checkpoint(path), source or f"checkpoint {path}")
+
+
+def selector_from_payload(payload: dict[str, Any], source: str) -> TrainedSelector:
+    """A selector from a checkpoint already read (``load_checkpoint``), for a command that
+    also rewrites the payload; ``source`` names it in messages."""
     text = entry(payload, "config", str, source)
     try:
         config = json.loads(text)

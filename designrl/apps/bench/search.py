@@ -52,7 +52,7 @@ from designrl.evaluate.measures import regret
 from designrl.evaluate.plots import save_search_plot
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
-from designrl.rl.uncertainty import terminal_estimates
+from designrl.rl.uncertainty import course_step, terminal_estimates
 from designrl.select.reference import checkpoint_or_reference
 from designrl.select.sampling import sampling_tree
 from designrl.select.selector import TrainedSelector, check_compatible, load_selector
@@ -263,8 +263,9 @@ def _selector_picks(
     estimate, the sampling tree's top design per M: None when every sample was invalid);
     and per M the share of invalid samples."""
     estimates = terminal_estimates(selector.network, space, grid)
+    step = course_step(grid)
     candidates = [
-        Candidate(str(d), mean, selector.std(spread))
+        Candidate(str(d), mean, selector.std(spread, step))
         for d, (mean, spread) in estimates.items()
         if space.is_valid(d)
     ]

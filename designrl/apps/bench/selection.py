@@ -16,7 +16,7 @@ from designrl.evaluate.measures import regret
 from designrl.rl.episodes import LocalPool
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.rl.simulation_jobs import SimulationJob, simulate_jobs, truth_seed
-from designrl.rl.uncertainty import terminal_estimates
+from designrl.rl.uncertainty import course_step, terminal_estimates
 from designrl.select.reference import checkpoint_or_reference
 from designrl.select.sampling import sampling_tree
 from designrl.select.selector import TrainedSelector, check_compatible, load_selector
@@ -109,8 +109,9 @@ def verify_table(
                 height_map = generate_height_map(terrain)
                 grid = observation_grid(height_map, terrain.observation)
                 both = terminal_estimates(selector.network, space, grid)
+                step = course_step(grid)
                 candidates = [
-                    Candidate(str(d), mean, selector.std(spread))
+                    Candidate(str(d), mean, selector.std(spread, step))
                     for d, (mean, spread) in both.items()
                     if space.is_valid(d)
                 ]

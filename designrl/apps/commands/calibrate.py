@@ -29,7 +29,7 @@ from designrl.rl.uncertainty import calibrate_on_pool, calibration_count
 from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import git_commit
 from designrl.select.reference import REFERENCE_DIR, reference_path
-from designrl.select.selector import check_compatible, selector_from_checkpoint
+from designrl.select.selector import check_compatible, selector_from_payload
 from designrl.sim.cache import simulator_key
 from designrl.sim.factory import make_design_space
 
@@ -48,10 +48,10 @@ def run(overrides: Sequence[str]) -> int:
     # Every rule a checkpoint must meet, the match with this config's space, grid,
     # controller, courses and trials, and the files to write: all checked before a
     # simulation runs or a byte is written.
-    selector = selector_from_checkpoint(path)
+    payload = load_checkpoint(path)
+    selector = selector_from_payload(payload, source)
     space = make_design_space(config)
     check_compatible(selector, space, config.train.terrain.observation, config.controller)
-    payload = load_checkpoint(path)
     recorded = json.loads(entry(payload, "config", str, source))
     if not isinstance(recorded, dict):
         raise UsageError(f"{source}: not a usable designrl checkpoint: 'config' is not a mapping")
@@ -96,7 +96,7 @@ def run(overrides: Sequence[str]) -> int:
         with atomic_write(path.parent / PROVENANCE) as temporary:
             temporary.write_text(json.dumps(provenance, indent=2) + "\n")
     print(
-        f"uncertainty refit: std = sqrt(({model.scale:.3g} x spread)^2 + {model.floor:.3g}^2) m; "
+        f"uncertainty refit: {model.formula()}; "
         f"on its own courses {100 * model.within_1std:.1f} % within 1 std, "
         f"{100 * model.within_2std:.1f} % within 2; written to {path}"
     )

@@ -16,7 +16,7 @@ from designrl.errors import UsageError
 from designrl.evaluate.plots import save_route_plot
 from designrl.evaluate.pooled_ranking import rank_on_pool
 from designrl.rl.rollouts import make_ranking_pool
-from designrl.rl.uncertainty import terminal_estimates
+from designrl.rl.uncertainty import course_step, terminal_estimates
 from designrl.select.route_ranking import ROUTE_RULE, RouteDesign, rank_route
 from designrl.select.selector import TrainedSelector
 from designrl.sim.factory import make_design_space
@@ -57,7 +57,8 @@ def select_route(config: AppConfig, selector: TrainedSelector) -> int:
         pairs = {
             str(d): p for d, p in terminal_estimates(selector.network, selector.space, grid).items()
         }
-        rows = [(d, pairs[d][0], selector.std(pairs[d][1])) for d in valid]
+        step = course_step(grid)
+        rows = [(d, pairs[d][0], selector.std(pairs[d][1], step)) for d in valid]
         answers.append(sorted(rows, key=lambda r: -r[1]))
     return _answer(config, file_map, route, segments, answers, "estimate", selector.source)
 

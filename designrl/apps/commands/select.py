@@ -21,7 +21,7 @@ from designrl.errors import UsageError
 from designrl.rl.episodes import EpisodePool, LocalPool
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.rl.simulation_jobs import JobCounts
-from designrl.rl.uncertainty import terminal_estimates
+from designrl.rl.uncertainty import course_step, terminal_estimates
 from designrl.select.reference import checkpoint_or_reference
 from designrl.select.sampling import rank_by_estimate, sampling_tree
 from designrl.select.selector import TrainedSelector, check_compatible, load_selector
@@ -95,8 +95,9 @@ def _rows(
     else:
         ranked, invalid = rank_by_estimate(selector.network, space, grid), 0
     both = {str(d): pair for d, pair in terminal_estimates(selector.network, space, grid).items()}
+    step = course_step(grid)
     rows = [
-        Row(str(r.design), r.estimate, selector.std(both[str(r.design)][1]), r.count)
+        Row(str(r.design), r.estimate, selector.std(both[str(r.design)][1], step), r.count)
         for r in ranked
     ]
     if not config.verify:
@@ -107,7 +108,7 @@ def _rows(
         name = str(design)
         if name not in by_name:
             mean, spread = both[name]
-            by_name[name] = Row(name, mean, selector.std(spread), 0)
+            by_name[name] = Row(name, mean, selector.std(spread, step), 0)
     candidates = [Candidate(r.design, r.estimate, r.std) for r in by_name.values()]
     counts = JobCounts()
     started = time.perf_counter()

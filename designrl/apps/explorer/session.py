@@ -50,7 +50,7 @@ from designrl.apps.explorer.views import (
 from designrl.config.schema import AppConfig, TerrainConfig
 from designrl.errors import UsageError
 from designrl.evaluate.plots import save_route_plot
-from designrl.rl.uncertainty import terminal_estimates
+from designrl.rl.uncertainty import course_step, terminal_estimates
 from designrl.select.route_ranking import ROUTE_RULE, rank_route
 from designrl.select.sampling import sampling_tree
 from designrl.select.selector import TrainedSelector, check_compatible, selector_from_checkpoint
@@ -372,6 +372,7 @@ class ExplorerSession:
         spread = {
             d: s for d, (_, s) in terminal_estimates(selector.network, self.space, grid).items()
         }
+        step = course_step(grid)
         selected = time.perf_counter()
         scale = max(explore.height_range[1], terrain.height_map.max_height)
         image = base64.b64encode(height_map_png(terrain.height_map, scale)).decode()
@@ -390,7 +391,7 @@ class ExplorerSession:
                     self.describe(r.design),
                     round(r.estimate, 3),
                     r.count,
-                    _rounded(selector.std(spread[r.design])),
+                    _rounded(selector.std(spread[r.design], step)),
                 )
                 for r in ranked[: explore.shown]
             ),
