@@ -250,7 +250,7 @@ def test_calibrate_refits_the_uncertainty_model_in_place(
     after = load_checkpoint(checkpoint)
     model = after["uncertainty"]
     assert (model["courses"], model["designs"]) == (2, 24)  # every valid design, each course
-    assert model["floor"] > 0
+    assert model["floor"] > 0 and model["step_scale"] >= 0
     weights = before["learner"]["online"]
     assert all(torch.equal(weights[k], after["learner"]["online"][k]) for k in weights)
     # select reads the refit model: every design gets a standard deviation.

@@ -149,7 +149,12 @@ def test_select_verify_simulates_the_most_hopeful_designs_and_ranks_them_first(
 
     cwd, run_id = finished_run
     calibrated = _client(cwd).get_run(run_id).data.metrics
-    assert {"calibration/scale", "calibration/floor", "calibration/within_1std"} <= set(calibrated)
+    assert {
+        "calibration/scale",
+        "calibration/floor",
+        "calibration/step_scale",
+        "calibration/within_1std",
+    } <= set(calibrated)
 
     def select_verified() -> subprocess.CompletedProcess[str]:
         return run_designrl(
