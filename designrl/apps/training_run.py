@@ -37,7 +37,12 @@ from designrl.rl.checkpoint import (
 from designrl.rl.resume_checks import CONTROLLER_IDENTITY, check_design_space
 from designrl.rl.rollouts import RolloutPool, make_rollout_pool
 from designrl.rl.trainer import CHECKPOINT_NAME, Trainer, TrainSummary, check_mirror
-from designrl.rl.uncertainty import calibrate_on_pool, calibration_count
+from designrl.rl.uncertainty import (
+    calibrate_on_pool,
+    calibration_count,
+    samples_path,
+    write_samples,
+)
 from designrl.runtime.files import exclusive_lock
 from designrl.runtime.ray_pool import RayRuntime
 from designrl.runtime.tracking import (
@@ -304,7 +309,7 @@ def _calibrate(
         f"calibrating the estimates' uncertainty on {courses} simulated courses, "
         f"{per_course} designs each"
     )
-    model = calibrate_on_pool(
+    model, samples = calibrate_on_pool(
         pool,
         trainer.learner.online,
         space,
@@ -317,6 +322,11 @@ def _calibrate(
     )
     trainer.uncertainty = model.to_json()
     trainer.save()
+    # The samples beside the checkpoint and in MLflow: residuals to review, and what another
+    # model form can be refitted on without simulating again.
+    kept = samples_path(trainer.checkpoint_path)
+    write_samples(kept, model, samples)
+    tracker.log_artifact(kept, "calibration")
     tracker.log_metrics(
         {
             "calibration/scale": model.scale,

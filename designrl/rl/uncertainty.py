@@ -22,9 +22,11 @@ too narrow on tall ones (docs/benchmarks-and-results.md, calibration by course h
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -36,6 +38,7 @@ from designrl.rl.episodes import EpisodePool
 from designrl.rl.network import QNetwork
 from designrl.rl.simulation_jobs import SimulationJob, simulate_jobs, truth_seed
 from designrl.rl.validation import held_out_seed
+from designrl.runtime.files import atomic_write
 from designrl.sim.cache import NoCache
 from designrl.sim.design import Design, DesignSpace
 from designrl.sim.terrain import generate_height_map, observation_grid
@@ -200,6 +203,44 @@ def _best_on_grid(
     return where
 
 
+@dataclass(frozen=True)
+class CalibrationSample:
+    """One simulated (course, design) pair of a calibration: the network's estimate and
+    spread, the course's tallest step, and every trial's distance (m)."""
+
+    course_seed: int
+    design: str
+    estimate: float
+    spread: float
+    step: float
+    distances: tuple[float, ...]
+
+    @property
+    def simulated(self) -> float:
+        return float(np.mean(self.distances))
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "course_seed": self.course_seed,
+            "design": self.design,
+            "estimate": self.estimate,
+            "spread": self.spread,
+            "step": self.step,
+            "distances": list(self.distances),
+        }
+
+
+def fit_samples(samples: Sequence[CalibrationSample], courses: int) -> UncertaintyModel:
+    """The uncertainty model of least negative log-likelihood on ``samples``."""
+    return fit_uncertainty(
+        [c.estimate for c in samples],
+        [c.spread for c in samples],
+        [c.step for c in samples],
+        [c.simulated for c in samples],
+        courses,
+    )
+
+
 def calibrate_on_pool(
     pool: EpisodePool,
     network: QNetwork,
@@ -210,11 +251,12 @@ def calibrate_on_pool(
     run_seed: int,
     simulator: str,
     designs_per_course: int = 0,
-) -> UncertaintyModel:
+) -> tuple[UncertaintyModel, list[CalibrationSample]]:
     """Simulate the valid designs on ``courses`` fresh courses of the training distribution
     and fit the uncertainty model to the network's estimates there: every valid design, or
     (``designs_per_course`` > 0 and fewer than the valid ones) a uniform draw of that many
-    per course, so that a large space's calibration costs what a small one's does."""
+    per course, so that a large space's calibration costs what a small one's does. The
+    samples come back beside the model, so that a run can keep what it was fitted on."""
     valid = [str(d) for d in space.valid_designs()]
     jobs: list[SimulationJob] = []
     # Each job's course's estimates and tallest step, in the order of ``jobs`` (and so of
@@ -230,14 +272,30 @@ def calibrate_on_pool(
             jobs.append(SimulationJob(course, height_map, design, seed))
             job_courses.append(of_course)
     results = simulate_jobs(pool, NoCache(), simulator, jobs, trials)
-    estimates, spreads, steps, simulated = [], [], [], []
+    samples = []
     for job, (estimated, step), result in zip(jobs, job_courses, results, strict=True):
         estimate, spread = estimated[space.parse(job.design)]
-        estimates.append(estimate)
-        spreads.append(spread)
-        steps.append(step)
-        simulated.append(result.mean)
-    return fit_uncertainty(estimates, spreads, steps, simulated, courses)
+        samples.append(
+            CalibrationSample(
+                job.terrain.seed, job.design, estimate, spread, step, tuple(result.distances)
+            )
+        )
+    return fit_samples(samples, courses), samples
+
+
+def write_samples(
+    path: Path, model: UncertaintyModel, samples: Sequence[CalibrationSample]
+) -> None:
+    """The fitted model and every sample it was fitted on, as JSON (atomically): what a
+    reviewer plots residuals from, and what another model form can be refitted on."""
+    document = {"model": model.to_json(), "samples": [c.to_json() for c in samples]}
+    with atomic_write(path) as temporary:
+        temporary.write_text(json.dumps(document) + "\n")
+
+
+def samples_path(checkpoint: Path) -> Path:
+    """Where a checkpoint's calibration samples are kept: beside it."""
+    return checkpoint.with_name(checkpoint.stem + ".calibration.json")
 
 
 def calibration_count(valid: int, limit: int) -> int:

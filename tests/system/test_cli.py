@@ -251,6 +251,17 @@ def test_calibrate_refits_the_uncertainty_model_in_place(
     model = after["uncertainty"]
     assert (model["courses"], model["designs"]) == (2, 24)  # every valid design, each course
     assert model["floor"] > 0 and model["step_scale"] >= 0
+    # The samples it was fitted on lie beside the checkpoint, and refit to the same model.
+    from designrl.rl.uncertainty import CalibrationSample, fit_samples
+
+    kept = json.loads((tmp_path / "run.calibration.json").read_text())
+    assert kept["model"] == model and len(kept["samples"]) == 24
+    samples = [
+        CalibrationSample(**{**c, "distances": tuple(c["distances"])}) for c in kept["samples"]
+    ]
+    assert {len(c.distances) for c in samples} == {1}
+    assert len({c.course_seed for c in samples}) == 2
+    assert fit_samples(samples, 2).to_json() == model
     weights = before["learner"]["online"]
     assert all(torch.equal(weights[k], after["learner"]["online"][k]) for k in weights)
     # select reads the refit model: every design gets a standard deviation.

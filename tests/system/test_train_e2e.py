@@ -155,6 +155,15 @@ def test_select_verify_simulates_the_most_hopeful_designs_and_ranks_them_first(
         "calibration/step_scale",
         "calibration/within_1std",
     } <= set(calibrated)
+    # What the model was fitted on is kept in MLflow, every sample with its trials.
+    client = _client(cwd)
+    kept = [a.path for a in client.list_artifacts(run_id, "calibration")]
+    assert kept == ["calibration/checkpoint.calibration.json"]
+    document = json.loads(
+        Path(client.download_artifacts(run_id, kept[0], str(cwd / "kept"))).read_text()
+    )
+    assert document["model"]["step_scale"] == calibrated["calibration/step_scale"]
+    assert len(document["samples"]) == document["model"]["designs"] > 0
 
     def select_verified() -> subprocess.CompletedProcess[str]:
         return run_designrl(

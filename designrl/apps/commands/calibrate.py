@@ -25,7 +25,12 @@ from designrl.config.schema import AppConfig
 from designrl.errors import UsageError, first_line
 from designrl.rl.checkpoint import entry, load_checkpoint, save_checkpoint
 from designrl.rl.rollouts import make_rollout_pool
-from designrl.rl.uncertainty import calibrate_on_pool, calibration_count
+from designrl.rl.uncertainty import (
+    calibrate_on_pool,
+    calibration_count,
+    samples_path,
+    write_samples,
+)
 from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import git_commit
 from designrl.select.reference import REFERENCE_DIR, reference_path
@@ -67,7 +72,7 @@ def run(overrides: Sequence[str]) -> int:
     )
     pool, _ = make_rollout_pool(config)
     try:
-        model = calibrate_on_pool(
+        model, samples = calibrate_on_pool(
             pool,
             selector.network,
             space,
@@ -82,6 +87,7 @@ def run(overrides: Sequence[str]) -> int:
         pool.close()
     payload["uncertainty"] = model.to_json()
     save_checkpoint(payload, path)
+    write_samples(samples_path(path), model, samples)
     if provenance is not None:
         provenance["uncertainty_refit"] = {
             # The path from the folder above the package: the repository's root.
@@ -98,7 +104,8 @@ def run(overrides: Sequence[str]) -> int:
     print(
         f"uncertainty refit: {model.formula()}; "
         f"on its own courses {100 * model.within_1std:.1f} % within 1 std, "
-        f"{100 * model.within_2std:.1f} % within 2; written to {path}"
+        f"{100 * model.within_2std:.1f} % within 2; written to {path}, its samples to "
+        f"{samples_path(path)}"
     )
     return 0
 
