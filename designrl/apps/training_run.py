@@ -319,6 +319,7 @@ def _calibrate(
         config.seed,
         simulator_key(config),
         config.train.calibration_designs,
+        config.train.calibration_bands,
     )
     trainer.uncertainty = model.to_json()
     trainer.save()
@@ -334,6 +335,7 @@ def _calibrate(
             "calibration/step_scale": model.step_scale,
             "calibration/within_1std": model.within_1std,
             "calibration/within_2std": model.within_2std,
+            **{f"calibration/band_floor_{b}": f for b, f in enumerate(model.band_floors)},
         },
         step=trainer.completed,
     )

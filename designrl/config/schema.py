@@ -93,7 +93,13 @@ class Bounds:
             pairs = list(itertools.pairwise(value))
             if self.ordered and any(b < a or (self.strict and b == a) for a, b in pairs):
                 relation = "<" if self.strict else "<="
-                return f"expected [low, high] with low {relation} high"
+                if len(value) == 2:
+                    return f"expected [low, high] with low {relation} high"
+                return (
+                    "expected "
+                    + ("strictly increasing" if self.strict else "increasing")
+                    + " values"
+                )
             return None
         if isinstance(value, int | float) and not self.allows(value):
             return f"must be {self.describe()}"
@@ -701,6 +707,9 @@ class TrainConfig:
             uniformly without replacement (each course its own draw); 0: every valid design.
             The spaces of 144 designs or fewer are simulated whole; on the 1296-design space
             the whole would cost about 9 core-minutes per course at 3 trials.
+        calibration_bands: the course steps (m, increasing) between the uncertainty
+            model's course-height bands, each band with its own floor; empty: one floor
+            and a term that grows in proportion to the step (the model until session 26).
         mirror: each finished episode also enters replay on its left/right mirrored course
             (the same design and reward: mirroring leaves a design of a mirror-invariant
             space, such as ``symmetric``, and its distance as they are).
@@ -727,6 +736,9 @@ class TrainConfig:
     eval_terrains: int = bounded(4, ge=0, le=1000)
     calibration_terrains: int = bounded(32, ge=0, le=1000)
     calibration_designs: int = bounded(144, ge=0)
+    calibration_bands: list[float] = bounded_list(
+        lambda: [0.03, 0.06, 0.10], gt=0, le=10, ordered=True, strict=True
+    )
     mirror: bool = False
     snapshots: list[int] = bounded_list(list, ge=1)
     checkpoint_dir: str = "checkpoints"

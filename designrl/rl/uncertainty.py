@@ -22,6 +22,8 @@ too narrow on tall ones (docs/benchmarks-and-results.md, calibration by course h
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -89,20 +91,44 @@ class UncertaintyModel:
     within_2std: float
     # 0 in the models fitted before the step term, which read back unchanged.
     step_scale: float = 0.0
+    # Course-height bands (empty in models from before them): the steps (m) between bands,
+    # increasing, and each band's own floor (m), one more than there are edges.
+    band_edges: tuple[float, ...] = ()
+    band_floors: tuple[float, ...] = ()
+
+    def band_floor(self, step: float) -> float:
+        """The floor of the band that ``step`` falls in (0 without bands); a step on an
+        edge belongs to the band above it."""
+        if not self.band_floors:
+            return 0.0
+        return self.band_floors[bisect.bisect_right(self.band_edges, step)]
 
     def std(self, spread: float, step: float) -> float:
         """The standard deviation of an estimate whose heads spread by ``spread`` on a
         course whose tallest step is ``step`` (``course_step``)."""
-        return math.sqrt((self.scale * spread) ** 2 + self.floor**2 + (self.step_scale * step) ** 2)
+        return math.sqrt(
+            (self.scale * spread) ** 2
+            + self.floor**2
+            + (self.step_scale * step) ** 2
+            + self.band_floor(step) ** 2
+        )
 
     def formula(self) -> str:
         """The fitted model in one line, for people."""
+        if self.band_floors:
+            names = [f"below {100 * self.band_edges[0]:.3g} cm"]
+            names += [f"to {100 * edge:.3g} cm" for edge in self.band_edges[1:]]
+            names.append("above")
+            bands = ", ".join(
+                f"{floor:.3g} {name}" for floor, name in zip(self.band_floors, names, strict=True)
+            )
+            return f"std = sqrt(({self.scale:.3g} x spread)^2 + f^2) m, f by step: {bands}"
         return (
             f"std = sqrt(({self.scale:.3g} x spread)^2 + {self.floor:.3g}^2 "
             f"+ ({self.step_scale:.3g} x step)^2) m"
         )
 
-    def to_json(self) -> dict[str, float | int]:
+    def to_json(self) -> dict[str, float | int | list[float]]:
         return {
             "scale": self.scale,
             "floor": self.floor,
@@ -111,6 +137,8 @@ class UncertaintyModel:
             "designs": self.designs,
             "within_1std": self.within_1std,
             "within_2std": self.within_2std,
+            "band_edges": list(self.band_edges),
+            "band_floors": list(self.band_floors),
         }
 
     @staticmethod
@@ -132,6 +160,27 @@ class UncertaintyModel:
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise UsageError(problem + f"has {name}={value!r} (a count needed)")
             counts[name] = value
+        # A model from before the bands has none.
+        lists = {}
+        for name in ("band_edges", "band_floors"):
+            value = entry.get(name, [])
+            if not isinstance(value, list) or not all(
+                isinstance(v, int | float)
+                and not isinstance(v, bool)
+                and math.isfinite(v)
+                and v >= 0
+                for v in value
+            ):
+                raise UsageError(problem + f"has {name}={value!r} (a list of numbers >= 0 needed)")
+            lists[name] = tuple(float(v) for v in value)
+        edges, floors = lists["band_edges"], lists["band_floors"]
+        if any(b <= a for a, b in itertools.pairwise(edges)) or (
+            floors and len(floors) != len(edges) + 1
+        ):
+            raise UsageError(
+                problem + f"has band_edges={list(edges)!r} and band_floors={list(floors)!r} "
+                "(increasing edges and one floor more than there are edges needed)"
+            )
         return UncertaintyModel(
             values["scale"],
             values["floor"],
@@ -140,6 +189,8 @@ class UncertaintyModel:
             values["within_1std"],
             values["within_2std"],
             values["step_scale"],
+            edges,
+            floors,
         )
 
 
@@ -159,11 +210,16 @@ def fit_uncertainty(
     steps: Sequence[float],
     simulated: Sequence[float],
     courses: int,
+    band_edges: Sequence[float] = (),
 ) -> UncertaintyModel:
     """``scale``, ``floor`` and ``step_scale`` of least Gaussian negative log-likelihood:
     a log grid over three decades and more, then a finer grid between the best point's
-    neighbours (a grid cannot diverge, and two passes cost an eighth of one fine grid)."""
+    neighbours (a grid cannot diverge, and two passes cost an eighth of one fine grid).
+    With ``band_edges``, ``scale`` and one floor per course-height band instead
+    (``fit_banded``)."""
     e, s, h, y = (np.asarray(v, dtype=np.float64) for v in (estimates, spreads, steps, simulated))
+    if len(band_edges):
+        return fit_banded(e, s, h, y, courses, tuple(float(b) for b in band_edges))
     residual2 = (y - e) ** 2
     rms = max(float(np.sqrt(residual2.mean())) if residual2.size else 1.0, 1e-3)
     coarse = (
@@ -183,6 +239,63 @@ def fit_uncertainty(
     model = UncertaintyModel(scale, floor, courses, int(e.size), 0.0, 0.0, step_scale)
     stds = [model.std(float(a), float(b)) for a, b in zip(s, h, strict=True)]
     within_1, within_2 = coverage(list(e), stds, list(y))
+    return replace(model, within_1std=within_1, within_2std=within_2)
+
+
+def fit_banded(
+    estimates: np.ndarray,
+    spreads: np.ndarray,
+    steps: np.ndarray,
+    simulated: np.ndarray,
+    courses: int,
+    band_edges: tuple[float, ...],
+) -> UncertaintyModel:
+    """``std = sqrt((scale * spread)^2 + f_b^2)`` with ``f_b`` the floor of the course's
+    step band: the error does not grow steadily with the step (it peaks where a block is
+    about a wheel's radius, where one design sometimes gets stuck and sometimes not), so
+    each band gets its own. Given the scale the bands are independent: a log grid of scales,
+    each band's best floor on a grid, then a finer pass around the best. A band without
+    samples takes its nearest neighbour's floor (the one below on a tie)."""
+    residual2 = (simulated - estimates) ** 2
+    band = np.searchsorted(np.asarray(band_edges), steps, side="right")
+    members = [band == b for b in range(len(band_edges) + 1)]
+    rms = max(float(np.sqrt(residual2.mean())) if residual2.size else 1.0, 1e-3)
+    scales = np.concatenate([[0.0], np.geomspace(1e-2, 1e3, 31)])
+    floors = [np.geomspace(rms * 1e-3, rms * 10, 61) for _ in members]
+    for _ in range(2):
+        best, where = math.inf, (0, [0] * len(members))
+        for i, scale in enumerate(scales):
+            total, chosen = 0.0, []
+            for grid, m in zip(floors, members, strict=True):
+                if not m.any():
+                    chosen.append(0)
+                    continue
+                variance = grid[:, None] ** 2 + (scale * spreads[m])[None, :] ** 2
+                nll = (np.log(variance) + residual2[m][None, :] / variance).sum(axis=1)
+                j = int(np.argmin(nll))
+                total += float(nll[j])
+                chosen.append(j)
+            if total < best:
+                best, where = total, (i, chosen)
+        i, chosen = where
+        fitted = (float(scales[i]), [float(g[j]) for g, j in zip(floors, chosen, strict=True)])
+        scales = np.linspace(scales[max(i - 1, 0)], scales[min(i + 1, len(scales) - 1)], 13)
+        floors = [
+            np.linspace(g[max(j - 1, 0)], g[min(j + 1, len(g) - 1)], 13)
+            for g, j in zip(floors, chosen, strict=True)
+        ]
+    scale, band_floors = fitted
+    filled = [b for b, m in enumerate(members) if m.any()]
+    if not filled:
+        band_floors = [rms] * len(members)
+    for b, m in enumerate(members):
+        if not m.any() and filled:
+            band_floors[b] = band_floors[min(filled, key=lambda k: (abs(k - b), k))]
+    model = UncertaintyModel(
+        scale, 0.0, courses, int(estimates.size), 0.0, 0.0, 0.0, band_edges, tuple(band_floors)
+    )
+    stds = [model.std(float(a), float(b)) for a, b in zip(spreads, steps, strict=True)]
+    within_1, within_2 = coverage(list(estimates), stds, list(simulated))
     return replace(model, within_1std=within_1, within_2std=within_2)
 
 
@@ -230,7 +343,9 @@ class CalibrationSample:
         }
 
 
-def fit_samples(samples: Sequence[CalibrationSample], courses: int) -> UncertaintyModel:
+def fit_samples(
+    samples: Sequence[CalibrationSample], courses: int, band_edges: Sequence[float] = ()
+) -> UncertaintyModel:
     """The uncertainty model of least negative log-likelihood on ``samples``."""
     return fit_uncertainty(
         [c.estimate for c in samples],
@@ -238,6 +353,7 @@ def fit_samples(samples: Sequence[CalibrationSample], courses: int) -> Uncertain
         [c.step for c in samples],
         [c.simulated for c in samples],
         courses,
+        band_edges,
     )
 
 
@@ -251,6 +367,7 @@ def calibrate_on_pool(
     run_seed: int,
     simulator: str,
     designs_per_course: int = 0,
+    band_edges: Sequence[float] = (),
 ) -> tuple[UncertaintyModel, list[CalibrationSample]]:
     """Simulate the valid designs on ``courses`` fresh courses of the training distribution
     and fit the uncertainty model to the network's estimates there: every valid design, or
@@ -280,7 +397,7 @@ def calibrate_on_pool(
                 job.terrain.seed, job.design, estimate, spread, step, tuple(result.distances)
             )
         )
-    return fit_samples(samples, courses), samples
+    return fit_samples(samples, courses, band_edges), samples
 
 
 def write_samples(

@@ -154,6 +154,8 @@ def test_select_verify_simulates_the_most_hopeful_designs_and_ranks_them_first(
         "calibration/floor",
         "calibration/step_scale",
         "calibration/within_1std",
+        # one floor per course-height band: three default edges, four bands
+        *(f"calibration/band_floor_{b}" for b in range(4)),
     } <= set(calibrated)
     # What the model was fitted on is kept in MLflow, every sample with its trials.
     client = _client(cwd)
@@ -163,6 +165,9 @@ def test_select_verify_simulates_the_most_hopeful_designs_and_ranks_them_first(
         Path(client.download_artifacts(run_id, kept[0], str(cwd / "kept"))).read_text()
     )
     assert document["model"]["step_scale"] == calibrated["calibration/step_scale"]
+    assert document["model"]["band_floors"] == [
+        calibrated[f"calibration/band_floor_{b}"] for b in range(4)
+    ]
     assert len(document["samples"]) == document["model"]["designs"] > 0
 
     def select_verified() -> subprocess.CompletedProcess[str]:

@@ -69,6 +69,51 @@ def test_without_a_useful_spread_the_fit_falls_back_on_the_floor() -> None:
     assert model.scale < 0.3 and model.floor == pytest.approx(1.5, rel=0.1)
 
 
+def test_the_banded_fit_recovers_an_error_that_peaks_in_the_middle() -> None:
+    """Errors whose std peaks at mid-height steps and falls above (as on block courses: a
+    block about a wheel's radius tall stops a design sometimes, a taller one nearly
+    always): one floor per band recovers each, where a term growing with the step cannot."""
+    rng = np.random.default_rng(3)
+    steps = rng.uniform(0, 0.15, 6000)
+    spreads = rng.uniform(0, 0.05, 6000)
+    truth = np.select([steps < 0.03, steps < 0.06, steps < 0.10], [0.3, 0.6, 1.8], 1.2)
+    simulated = rng.normal(0, truth)
+    model = fit_uncertainty(np.zeros(6000), spreads, steps, simulated, 100, (0.03, 0.06, 0.10))
+    assert model.band_edges == (0.03, 0.06, 0.10) and model.scale < 3
+    assert model.band_floors == pytest.approx((0.3, 0.6, 1.8, 1.2), rel=0.08)
+    assert (model.floor, model.step_scale) == (0.0, 0.0)
+    assert model.within_1std == pytest.approx(0.683, abs=0.03)
+    assert model.within_2std == pytest.approx(0.954, abs=0.02)
+    # A step on an edge belongs to the band above it.
+    assert model.band_floor(0.0299) == model.band_floors[0]
+    assert model.band_floor(0.03) == model.band_floors[1]
+    assert model.std(0, 0.2) == pytest.approx(model.band_floors[3])
+    step_model = fit_uncertainty(np.zeros(6000), spreads, steps, simulated, 100)
+    tall = steps >= 0.10
+    # Against the truth on the tallest steps: the step term over-covers there.
+    _, banded_2 = coverage(
+        np.zeros(tall.sum()), [model.std(0, h) for h in steps[tall]], simulated[tall]
+    )
+    _, linear_2 = coverage(
+        np.zeros(tall.sum()), [step_model.std(0, h) for h in steps[tall]], simulated[tall]
+    )
+    assert abs(banded_2 - 0.954) < 0.03 < abs(linear_2 - 0.954)
+
+
+def test_a_band_without_samples_takes_its_neighbours_floor() -> None:
+    """Samples below 3 cm and at 6-10 cm only: the 3-6 cm band lies as near to both and
+    takes the lower one's floor, the band above 10 cm its only neighbour's."""
+    rng = np.random.default_rng(4)
+    steps = np.concatenate([rng.uniform(0, 0.03, 500), rng.uniform(0.06, 0.10, 500)])
+    simulated = rng.normal(0, np.where(steps < 0.03, 0.3, 1.2))
+    model = fit_uncertainty(
+        np.zeros(1000), np.zeros(1000), steps, simulated, 10, (0.03, 0.06, 0.10)
+    )
+    low, between, mid, above = model.band_floors
+    assert low == pytest.approx(0.3, rel=0.1) and mid == pytest.approx(1.2, rel=0.1)
+    assert between == low and above == mid
+
+
 def test_the_step_is_the_tallest_rise_between_neighbouring_cells() -> None:
     grid = np.zeros((5, 4), dtype=np.float32)
     assert course_step(grid) == 0.0
@@ -90,7 +135,18 @@ def test_the_model_round_trips_through_json_and_refuses_bad_entries() -> None:
     assert UncertaintyModel.from_json(older, "here").std(0.4, 0.05) == pytest.approx(
         np.hypot(0.6, 0.3)
     )
+    banded = UncertaintyModel(1.5, 0.0, 8, 96, 0.7, 0.94, 0.0, (0.03, 0.1), (0.2, 0.5, 1.0))
+    assert UncertaintyModel.from_json(banded.to_json(), "here") == banded
+    assert banded.std(0.4, 0.05) == pytest.approx(np.hypot(0.6, 0.5))
+    assert "0.2 below 3 cm, 0.5 to 10 cm, 1 above" in banded.formula()
+    # A model from before the bands reads back without them.
+    unbanded = {k: v for k, v in model.to_json().items() if not k.startswith("band_")}
+    assert UncertaintyModel.from_json(unbanded, "here") == model
     for bad in (
+        {**banded.to_json(), "band_edges": [0.1, 0.03]},
+        {**banded.to_json(), "band_floors": [0.2, 0.5]},
+        {**banded.to_json(), "band_floors": [0.2, "0.5", 1.0]},
+        {**banded.to_json(), "band_edges": 0.03},
         {**model.to_json(), "scale": -1},
         {**model.to_json(), "floor": float("nan")},
         {**model.to_json(), "step_scale": "10"},

@@ -82,6 +82,7 @@ def run(overrides: Sequence[str]) -> int:
             seed,
             simulator_key(config),
             config.train.calibration_designs,
+            config.train.calibration_bands,
         )
     finally:
         pool.close()
