@@ -707,9 +707,10 @@ class TrainConfig:
             uniformly without replacement (each course its own draw); 0: every valid design.
             The spaces of 144 designs or fewer are simulated whole; on the 1296-design space
             the whole would cost about 9 core-minutes per course at 3 trials.
-        calibration_bands: the course steps (m, increasing) between the uncertainty
-            model's course-height bands, each band with its own floor; empty: one floor
-            and a term that grows in proportion to the step (the model until session 26).
+        calibration_bands: the course steps (m, increasing) between course-height bands
+            of the uncertainty model, each band with its own floor; empty: one floor and a
+            term that grows in proportion to the step (the default until session 26, too
+            wide at 1 std on five networks: docs, calibration by course height).
         mirror: each finished episode also enters replay on its left/right mirrored course
             (the same design and reward: mirroring leaves a design of a mirror-invariant
             space, such as ``symmetric``, and its distance as they are).

@@ -4,20 +4,22 @@ calibrated on simulated courses.
 A network with several Q-heads (``dqn.heads``) gives, for each complete design, the heads'
 mean terminal Q (the estimate) and their standard deviation (the spread). The spread alone
 is not an error bar: heads that share one body agree more than the data warrant, and part of
-the error is the simulator's own trial noise, which no head sees. Both grow with the
+the error is the simulator's own trial noise, which no head sees. Both depend on the
 course's tallest step: on near-flat ground every design's distance is nearly certain, on
-blocks about a wheel's radius tall one design sometimes gets stuck and sometimes not. So the
-standard deviation of an estimate is modelled as
+blocks about a wheel's radius tall one design sometimes gets stuck and sometimes not, and on
+taller ones most designs stop alike. So the standard deviation of an estimate is modelled as
 
-    std = sqrt((scale * spread)^2 + floor^2 + (step_scale * step)^2)
+    std = sqrt((scale * spread)^2 + floor^2 + (step_scale * step)^2 + f_b^2)
 
 where ``step`` is the course's tallest rise between neighbouring cells of the observation
-grid (``course_step``), with ``scale``, ``floor`` and ``step_scale`` fitted by Gaussian
-likelihood on courses that were simulated for every design after training
-(``calibrate_on_pool``: validation-stream courses, never the held-out courses of
-``designrl evaluate``, which measures the calibration). A model without the step term
-(``step_scale`` 0, every checkpoint from before it) was too wide on near-flat courses and
-too narrow on tall ones (docs/benchmarks-and-results.md, calibration by course height).
+grid (``course_step``) and ``f_b`` the floor of the course-height band it falls in. The
+default fit (``train.calibration_bands``) has ``scale`` and one floor per band (``floor``
+and ``step_scale`` 0); with no bands, ``scale``, ``floor`` and ``step_scale`` (the model of
+sessions 24-25, too wide at 1 std). Either is fitted by Gaussian likelihood on courses that
+were simulated for every design after training (``calibrate_on_pool``: validation-stream
+courses, never the held-out courses of ``designrl evaluate``, which measures the
+calibration). Checkpoints from before a term read it as 0 (docs/benchmarks-and-results.md,
+calibration by course height).
 """
 
 from __future__ import annotations
@@ -78,7 +80,8 @@ def course_step(grid: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class UncertaintyModel:
-    """``std = sqrt((scale * spread)^2 + floor^2 + (step_scale * step)^2)`` (m), fitted on
+    """``std = sqrt((scale * spread)^2 + floor^2 + (step_scale * step)^2 + f_b^2)`` (m),
+    ``f_b`` the floor of the course-height band of ``step`` (0 without bands), fitted on
     ``courses`` courses, ``designs`` (course, design) pairs in all; ``within_1std`` and
     ``within_2std`` are the fit's own coverage (the held-out coverage is measured by
     ``designrl evaluate``)."""
