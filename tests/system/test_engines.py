@@ -94,7 +94,11 @@ def test_a_run_tracked_by_a_real_mlflow_server_reads_back(tmp_path: Path) -> Non
         steps = [m.step for m in client.get_metric_history(run_id, "train/episode_reward")]
         assert steps == list(range(5, 31, 5))
         assert client.get_metric_history(run_id, "eval/greedy_distance")
-        assert {a.path for a in client.list_artifacts(run_id)} == {"config.yaml", "checkpoints"}
+        # the config, the checkpoints, and the samples the uncertainty was fitted on
+        listed = {a.path for a in client.list_artifacts(run_id)}
+        assert listed == {"config.yaml", "checkpoints", "calibration"}
+        kept = [a.path for a in client.list_artifacts(run_id, "calibration")]
+        assert kept == ["calibration/checkpoint.calibration.json"]
         models = client.search_logged_models(experiment_ids=[run.info.experiment_id])
         assert [m.name for m in models if m.source_run_id == run_id] == ["q_network"]
         downloaded = Path(client.download_artifacts(run_id, "config.yaml", str(tmp_path)))
