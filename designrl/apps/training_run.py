@@ -40,7 +40,6 @@ from designrl.rl.trainer import CHECKPOINT_NAME, Trainer, TrainSummary, check_mi
 from designrl.rl.uncertainty import (
     calibrate_on_pool,
     calibration_count,
-    samples_path,
     write_samples,
 )
 from designrl.runtime.files import exclusive_lock
@@ -325,8 +324,7 @@ def _calibrate(
     trainer.save()
     # The samples beside the checkpoint and in MLflow: residuals to review, and what another
     # model form can be refitted on without simulating again.
-    kept = samples_path(trainer.checkpoint_path)
-    write_samples(kept, model, samples)
+    kept = write_samples(trainer.checkpoint_path, model, samples)
     tracker.log_artifact(kept, "calibration")
     tracker.log_metrics(
         {

@@ -219,12 +219,17 @@ def fit_uncertainty(
     a log grid over three decades and more, then a finer grid between the best point's
     neighbours (a grid cannot diverge, and two passes cost an eighth of one fine grid).
     With ``band_edges``, ``scale`` and one floor per course-height band instead
-    (``fit_banded``)."""
+    (``_fit_banded``)."""
     e, s, h, y = (np.asarray(v, dtype=np.float64) for v in (estimates, spreads, steps, simulated))
-    if len(band_edges):
-        return fit_banded(e, s, h, y, courses, tuple(float(b) for b in band_edges))
     residual2 = (y - e) ** 2
     rms = max(float(np.sqrt(residual2.mean())) if residual2.size else 1.0, 1e-3)
+    if len(band_edges):
+        edges = tuple(float(b) for b in band_edges)
+        scale, band_floors = _fit_banded(s, h, residual2, rms, edges)
+        banded = UncertaintyModel(
+            scale, 0.0, courses, int(e.size), 0.0, 0.0, 0.0, edges, tuple(band_floors)
+        )
+        return _with_own_coverage(banded, e, s, h, y)
     coarse = (
         np.concatenate([[0.0], np.geomspace(1e-2, 1e3, 31)]),
         np.geomspace(rms * 1e-3, rms * 10, 61),
@@ -240,29 +245,34 @@ def fit_uncertainty(
         float(axis[i]) for axis, i in zip(fine, _best_on_grid(fine, s, h, residual2), strict=True)
     )
     model = UncertaintyModel(scale, floor, courses, int(e.size), 0.0, 0.0, step_scale)
+    return _with_own_coverage(model, e, s, h, y)
+
+
+def _with_own_coverage(
+    model: UncertaintyModel, e: np.ndarray, s: np.ndarray, h: np.ndarray, y: np.ndarray
+) -> UncertaintyModel:
+    """``model`` with its coverage of the samples it was fitted on."""
     stds = [model.std(float(a), float(b)) for a, b in zip(s, h, strict=True)]
     within_1, within_2 = coverage(list(e), stds, list(y))
     return replace(model, within_1std=within_1, within_2std=within_2)
 
 
-def fit_banded(
-    estimates: np.ndarray,
+def _fit_banded(
     spreads: np.ndarray,
     steps: np.ndarray,
-    simulated: np.ndarray,
-    courses: int,
+    residual2: np.ndarray,
+    rms: float,
     band_edges: tuple[float, ...],
-) -> UncertaintyModel:
-    """``std = sqrt((scale * spread)^2 + f_b^2)`` with ``f_b`` the floor of the course's
+) -> tuple[float, list[float]]:
+    """``scale`` and the band floors of ``std = sqrt((scale * spread)^2 + f_b^2)``, with
+    ``f_b`` the floor of the course's
     step band: the error does not grow steadily with the step (it peaks where a block is
     about a wheel's radius, where one design sometimes gets stuck and sometimes not), so
     each band gets its own. Given the scale the bands are independent: a log grid of scales,
     each band's best floor on a grid, then a finer pass around the best. A band without
     samples takes its nearest neighbour's floor (the one below on a tie)."""
-    residual2 = (simulated - estimates) ** 2
     band = np.searchsorted(np.asarray(band_edges), steps, side="right")
     members = [band == b for b in range(len(band_edges) + 1)]
-    rms = max(float(np.sqrt(residual2.mean())) if residual2.size else 1.0, 1e-3)
     scales = np.concatenate([[0.0], np.geomspace(1e-2, 1e3, 31)])
     floors = [np.geomspace(rms * 1e-3, rms * 10, 61) for _ in members]
     for _ in range(2):
@@ -294,12 +304,7 @@ def fit_banded(
     for b, m in enumerate(members):
         if not m.any() and filled:
             band_floors[b] = band_floors[min(filled, key=lambda k: (abs(k - b), k))]
-    model = UncertaintyModel(
-        scale, 0.0, courses, int(estimates.size), 0.0, 0.0, 0.0, band_edges, tuple(band_floors)
-    )
-    stds = [model.std(float(a), float(b)) for a, b in zip(spreads, steps, strict=True)]
-    within_1, within_2 = coverage(list(estimates), stds, list(simulated))
-    return replace(model, within_1std=within_1, within_2std=within_2)
+    return scale, band_floors
 
 
 def _best_on_grid(
@@ -404,13 +409,16 @@ def calibrate_on_pool(
 
 
 def write_samples(
-    path: Path, model: UncertaintyModel, samples: Sequence[CalibrationSample]
-) -> None:
-    """The fitted model and every sample it was fitted on, as JSON (atomically): what a
-    reviewer plots residuals from, and what another model form can be refitted on."""
+    checkpoint: Path, model: UncertaintyModel, samples: Sequence[CalibrationSample]
+) -> Path:
+    """The fitted model and every sample it was fitted on, as JSON beside ``checkpoint``
+    (``samples_path``, atomically), and where: what a reviewer plots residuals from, and
+    what another model form can be refitted on."""
+    path = samples_path(checkpoint)
     document = {"model": model.to_json(), "samples": [c.to_json() for c in samples]}
     with atomic_write(path) as temporary:
         temporary.write_text(json.dumps(document) + "\n")
+    return path
 
 
 def samples_path(checkpoint: Path) -> Path:

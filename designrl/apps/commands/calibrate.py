@@ -28,7 +28,6 @@ from designrl.rl.rollouts import make_rollout_pool
 from designrl.rl.uncertainty import (
     calibrate_on_pool,
     calibration_count,
-    samples_path,
     write_samples,
 )
 from designrl.runtime.files import atomic_write
@@ -88,7 +87,7 @@ def run(overrides: Sequence[str]) -> int:
         pool.close()
     payload["uncertainty"] = model.to_json()
     save_checkpoint(payload, path)
-    write_samples(samples_path(path), model, samples)
+    kept = write_samples(path, model, samples)
     if provenance is not None:
         provenance["uncertainty_refit"] = {
             # The path from the folder above the package: the repository's root.
@@ -106,7 +105,7 @@ def run(overrides: Sequence[str]) -> int:
         f"uncertainty refit: {model.formula()}; "
         f"on its own courses {100 * model.within_1std:.1f} % within 1 std, "
         f"{100 * model.within_2std:.1f} % within 2; written to {path}, its samples to "
-        f"{samples_path(path)}"
+        f"{kept}"
     )
     return 0
 
