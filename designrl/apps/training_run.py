@@ -319,6 +319,7 @@ def _calibrate(
         simulator_key(config),
         config.train.calibration_designs,
         config.train.calibration_bands,
+        config.train.calibration_fit,
     )
     trainer.uncertainty = model.to_json()
     trainer.save()

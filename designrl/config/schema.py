@@ -140,6 +140,16 @@ class Exploration(StrEnum):
     thompson = "thompson"
 
 
+class CalibrationFit(StrEnum):
+    """How the uncertainty model's floors are chosen on the calibration courses:
+    ``coverage``, the smallest floor under which 68.3 % of the errors lie within 1 std (a
+    Gaussian's share: the error is heavier-tailed, so a likelihood fit is too wide at 1
+    std); ``likelihood``, Gaussian maximum likelihood (before session 27)."""
+
+    coverage = "coverage"
+    likelihood = "likelihood"
+
+
 class TerminalLoss(StrEnum):
     """The loss of the last step, whose target is a completed design's reward (its mean
     distance over trials): ``huber`` like every step, or ``squared``, a direct regression on
@@ -711,6 +721,9 @@ class TrainConfig:
             of the uncertainty model, each band with its own floor; empty: one floor and a
             term that grows in proportion to the step (the default until session 26, too
             wide at 1 std on five networks: docs, calibration by course height).
+        calibration_fit: how the model's floors are fitted (``CalibrationFit``): ``coverage``
+            (each band's floor set so that 68.3 % of its calibration errors lie within 1
+            std) or ``likelihood`` (Gaussian maximum likelihood).
         mirror: each finished episode also enters replay on its left/right mirrored course
             (the same design and reward: mirroring leaves a design of a mirror-invariant
             space, such as ``symmetric``, and its distance as they are).
@@ -735,11 +748,12 @@ class TrainConfig:
     checkpoint_interval: int = bounded(250, ge=1)
     eval_interval: int = bounded(500, ge=1)
     eval_terrains: int = bounded(4, ge=0, le=1000)
-    calibration_terrains: int = bounded(32, ge=0, le=1000)
+    calibration_terrains: int = bounded(64, ge=0, le=1000)
     calibration_designs: int = bounded(144, ge=0)
     calibration_bands: list[float] = bounded_list(
         lambda: [0.03, 0.06, 0.10], gt=0, le=10, ordered=True, strict=True
     )
+    calibration_fit: CalibrationFit = CalibrationFit.coverage
     mirror: bool = False
     snapshots: list[int] = bounded_list(list, ge=1)
     checkpoint_dir: str = "checkpoints"

@@ -18,8 +18,11 @@ and ``step_scale`` 0); with no bands, ``scale``, ``floor`` and ``step_scale`` (t
 sessions 24-25, too wide at 1 std). Either is fitted by Gaussian likelihood on courses that
 were simulated for every design after training (``calibrate_on_pool``: validation-stream
 courses, never the held-out courses of ``designrl evaluate``, which measures the
-calibration). Checkpoints from before a term read it as 0 (docs/benchmarks-and-results.md,
-calibration by course height).
+calibration). With ``train.calibration_fit=coverage`` the floors are then set again so that
+68.3 % of the errors lie within 1 std, a Gaussian's share: the error has heavier tails than a
+Gaussian (rare stuck trials), which a likelihood fit answers with a width too wide at 1 std.
+Checkpoints from before a term read it as 0 (docs/benchmarks-and-results.md, calibration by
+course height).
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from designrl.config.schema import TerrainConfig
+from designrl.config.schema import CalibrationFit, TerrainConfig
 from designrl.errors import UsageError
 from designrl.rl.episodes import EpisodePool
 from designrl.rl.network import QNetwork
@@ -49,6 +52,8 @@ from designrl.sim.terrain import generate_height_map, observation_grid
 
 # Calibration courses come from the validation stream, past the indices validation uses.
 CALIBRATION_OFFSET = 100_000
+# A Gaussian's share within 1 std, which a coverage fit gives the calibration's errors.
+GAUSSIAN_WITHIN_1STD = 0.6827
 
 
 @torch.no_grad()
@@ -98,6 +103,8 @@ class UncertaintyModel:
     # increasing, and each band's own floor (m), one more than there are edges.
     band_edges: tuple[float, ...] = ()
     band_floors: tuple[float, ...] = ()
+    # How the floors were fitted (models from before the coverage fit: likelihood).
+    fit: CalibrationFit = CalibrationFit.likelihood
 
     def band_floor(self, step: float) -> float:
         """The floor of the band that ``step`` falls in (0 without bands); a step on an
@@ -118,6 +125,10 @@ class UncertaintyModel:
 
     def formula(self) -> str:
         """The fitted model in one line, for people."""
+        how = "" if self.fit == CalibrationFit.likelihood else " (floors for 68.3 % coverage)"
+        return self._terms() + how
+
+    def _terms(self) -> str:
         if self.band_floors:
             names = [f"below {100 * self.band_edges[0]:.3g} cm"]
             names += [f"to {100 * edge:.3g} cm" for edge in self.band_edges[1:]]
@@ -131,7 +142,7 @@ class UncertaintyModel:
             f"+ ({self.step_scale:.3g} x step)^2) m"
         )
 
-    def to_json(self) -> dict[str, float | int | list[float]]:
+    def to_json(self) -> dict[str, float | int | str | list[float]]:
         return {
             "scale": self.scale,
             "floor": self.floor,
@@ -142,6 +153,7 @@ class UncertaintyModel:
             "within_2std": self.within_2std,
             "band_edges": list(self.band_edges),
             "band_floors": list(self.band_floors),
+            "fit": str(self.fit),
         }
 
     @staticmethod
@@ -176,6 +188,10 @@ class UncertaintyModel:
             ):
                 raise UsageError(problem + f"has {name}={value!r} (a list of numbers >= 0 needed)")
             lists[name] = tuple(float(v) for v in value)
+        fit = entry.get("fit", CalibrationFit.likelihood.value)
+        allowed = [f.value for f in CalibrationFit]
+        if fit not in allowed:
+            raise UsageError(problem + f"has fit={fit!r} (one of {', '.join(allowed)} needed)")
         edges, floors = lists["band_edges"], lists["band_floors"]
         if any(b <= a for a, b in itertools.pairwise(edges)) or (
             floors and len(floors) != len(edges) + 1
@@ -194,6 +210,7 @@ class UncertaintyModel:
             values["step_scale"],
             edges,
             floors,
+            CalibrationFit(fit),
         )
 
 
@@ -214,22 +231,37 @@ def fit_uncertainty(
     simulated: Sequence[float],
     courses: int,
     band_edges: Sequence[float] = (),
+    fit: CalibrationFit = CalibrationFit.likelihood,
 ) -> UncertaintyModel:
     """``scale``, ``floor`` and ``step_scale`` of least Gaussian negative log-likelihood:
     a log grid over three decades and more, then a finer grid between the best point's
     neighbours (a grid cannot diverge, and two passes cost an eighth of one fine grid).
     With ``band_edges``, ``scale`` and one floor per course-height band instead
-    (``_fit_banded``)."""
+    (``_fit_banded``). With the ``coverage`` fit, the floors are then chosen again, the
+    other terms kept (``_floors_for_coverage``)."""
     e, s, h, y = (np.asarray(v, dtype=np.float64) for v in (estimates, spreads, steps, simulated))
     residual2 = (y - e) ** 2
     rms = max(float(np.sqrt(residual2.mean())) if residual2.size else 1.0, 1e-3)
-    if len(band_edges):
-        edges = tuple(float(b) for b in band_edges)
-        scale, band_floors = _fit_banded(s, h, residual2, rms, edges)
-        banded = UncertaintyModel(
-            scale, 0.0, courses, int(e.size), 0.0, 0.0, 0.0, edges, tuple(band_floors)
+    model = _fit_likelihood(s, h, residual2, rms, courses, tuple(float(b) for b in band_edges))
+    if fit == CalibrationFit.coverage and residual2.size:
+        model = _floors_for_coverage(model, s, h, residual2)
+    return _with_own_coverage(model, e, s, h, y)
+
+
+def _fit_likelihood(
+    s: np.ndarray,
+    h: np.ndarray,
+    residual2: np.ndarray,
+    rms: float,
+    courses: int,
+    band_edges: tuple[float, ...],
+) -> UncertaintyModel:
+    """The model of least Gaussian negative log-likelihood, its own coverage not yet set."""
+    if band_edges:
+        scale, band_floors = _fit_banded(s, h, residual2, rms, band_edges)
+        return UncertaintyModel(
+            scale, 0.0, courses, residual2.size, 0.0, 0.0, 0.0, band_edges, tuple(band_floors)
         )
-        return _with_own_coverage(banded, e, s, h, y)
     coarse = (
         np.concatenate([[0.0], np.geomspace(1e-2, 1e3, 31)]),
         np.geomspace(rms * 1e-3, rms * 10, 61),
@@ -244,8 +276,36 @@ def fit_uncertainty(
     scale, floor, step_scale = (
         float(axis[i]) for axis, i in zip(fine, _best_on_grid(fine, s, h, residual2), strict=True)
     )
-    model = UncertaintyModel(scale, floor, courses, int(e.size), 0.0, 0.0, step_scale)
-    return _with_own_coverage(model, e, s, h, y)
+    return UncertaintyModel(scale, floor, courses, residual2.size, 0.0, 0.0, step_scale)
+
+
+def _floors_for_coverage(
+    model: UncertaintyModel, spreads: np.ndarray, steps: np.ndarray, residual2: np.ndarray
+) -> UncertaintyModel:
+    """``model`` with each floor (one per band, or the one without bands) the smallest under
+    which 68.3 % of its samples lie within 1 std, the spread and step terms as fitted. Each
+    sample is covered from the floor ``sqrt(residual^2 - other terms^2)`` up, so the floor
+    is an order statistic of those: exact, no search. Where the other terms alone cover
+    68.3 %, the floor is 0 (and the model stays wider than that)."""
+    others = (model.scale * spreads) ** 2 + (model.step_scale * steps) ** 2
+    needed = np.sqrt(np.maximum(residual2 - others, 0.0))
+    if not model.band_floors:
+        return replace(model, floor=_covering(needed), fit=CalibrationFit.coverage)
+    band = np.searchsorted(np.asarray(model.band_edges), steps, side="right")
+    members = [band == b for b in range(len(model.band_floors))]
+    floors = [_covering(needed[m]) if m.any() else 0.0 for m in members]
+    return replace(
+        model,
+        band_floors=tuple(_fill_empty_bands(floors, members, float(np.sqrt(residual2.mean())))),
+        fit=CalibrationFit.coverage,
+    )
+
+
+def _covering(needed: np.ndarray) -> float:
+    """The smallest floor that covers ceil(68.3 %) of samples which each need ``needed``
+    (a hair above it, so that the std computed from it does not round below a residual)."""
+    k = max(math.ceil(GAUSSIAN_WITHIN_1STD * needed.size) - 1, 0)
+    return float(np.partition(needed, k)[k]) * (1 + 1e-9)
 
 
 def _with_own_coverage(
@@ -298,13 +358,19 @@ def _fit_banded(
             for g, j in zip(floors, chosen, strict=True)
         ]
     scale, band_floors = fitted
+    return scale, _fill_empty_bands(band_floors, members, rms)
+
+
+def _fill_empty_bands(floors: list[float], members: list[np.ndarray], rms: float) -> list[float]:
+    """``floors`` with each band without samples given its nearest neighbour's floor (the
+    one below on a tie), or every band ``rms`` when none has samples."""
     filled = [b for b, m in enumerate(members) if m.any()]
     if not filled:
-        band_floors = [rms] * len(members)
-    for b, m in enumerate(members):
-        if not m.any() and filled:
-            band_floors[b] = band_floors[min(filled, key=lambda k: (abs(k - b), k))]
-    return scale, band_floors
+        return [rms] * len(members)
+    return [
+        floor if m.any() else floors[min(filled, key=lambda k: (abs(k - b), k))]
+        for b, (floor, m) in enumerate(zip(floors, members, strict=True))
+    ]
 
 
 def _best_on_grid(
@@ -352,9 +418,12 @@ class CalibrationSample:
 
 
 def fit_samples(
-    samples: Sequence[CalibrationSample], courses: int, band_edges: Sequence[float] = ()
+    samples: Sequence[CalibrationSample],
+    courses: int,
+    band_edges: Sequence[float] = (),
+    fit: CalibrationFit = CalibrationFit.likelihood,
 ) -> UncertaintyModel:
-    """The uncertainty model of least negative log-likelihood on ``samples``."""
+    """The uncertainty model fitted on ``samples`` (``fit_uncertainty``)."""
     return fit_uncertainty(
         [c.estimate for c in samples],
         [c.spread for c in samples],
@@ -362,6 +431,7 @@ def fit_samples(
         [c.simulated for c in samples],
         courses,
         band_edges,
+        fit,
     )
 
 
@@ -376,6 +446,7 @@ def calibrate_on_pool(
     simulator: str,
     designs_per_course: int = 0,
     band_edges: Sequence[float] = (),
+    fit: CalibrationFit = CalibrationFit.likelihood,
 ) -> tuple[UncertaintyModel, list[CalibrationSample]]:
     """Simulate the valid designs on ``courses`` fresh courses of the training distribution
     and fit the uncertainty model to the network's estimates there: every valid design, or
@@ -405,7 +476,7 @@ def calibrate_on_pool(
                 job.terrain.seed, job.design, estimate, spread, step, tuple(result.distances)
             )
         )
-    return fit_samples(samples, courses, band_edges), samples
+    return fit_samples(samples, courses, band_edges, fit), samples
 
 
 def write_samples(

@@ -254,6 +254,8 @@ def test_calibrate_refits_the_uncertainty_model_in_place(
     # own (two courses fill at most two) taking a neighbour's.
     assert model["band_edges"] == [0.03, 0.06, 0.1] and len(model["band_floors"]) == 4
     assert all(f > 0 for f in model["band_floors"]) and model["step_scale"] == 0
+    # The default fit: each band's floor the smallest that covers 68.3 % of its samples.
+    assert model["fit"] == "coverage" and model["within_1std"] >= 0.6827
     # The samples it was fitted on lie beside the checkpoint, and refit to the same model.
     from designrl.rl.uncertainty import CalibrationSample, fit_samples
 
@@ -264,7 +266,7 @@ def test_calibrate_refits_the_uncertainty_model_in_place(
     ]
     assert {len(c.distances) for c in samples} == {1}
     assert len({c.course_seed for c in samples}) == 2
-    assert fit_samples(samples, 2, model["band_edges"]).to_json() == model
+    assert fit_samples(samples, 2, model["band_edges"], model["fit"]).to_json() == model
     weights = before["learner"]["online"]
     assert all(torch.equal(weights[k], after["learner"]["online"][k]) for k in weights)
     # select reads the refit model: every design gets a standard deviation.

@@ -3,11 +3,14 @@ designs ``select verify`` simulates. Plain numpy."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
 from designrl.config.loading import load_config
+from designrl.config.schema import CalibrationFit
 from designrl.errors import UsageError
 from designrl.rl.network import QNetwork
 from designrl.rl.uncertainty import (
@@ -114,6 +117,71 @@ def test_a_band_without_samples_takes_its_neighbours_floor() -> None:
     assert between == low and above == mid
 
 
+def _laplace_bands(seed: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steps, spreads and errors whose scale peaks at mid-height steps, drawn from a Laplace
+    distribution: heavier-tailed than a Gaussian, as the simulator's are (a rare stuck trial)."""
+    rng = np.random.default_rng(seed)
+    steps = rng.uniform(0, 0.15, n)
+    spreads = rng.uniform(0, 0.05, n)
+    scale = np.select([steps < 0.03, steps < 0.06, steps < 0.10], [0.3, 0.6, 1.8], 1.2)
+    return steps, spreads, rng.laplace(0, scale)
+
+
+def test_the_coverage_fit_gives_a_heavy_tailed_error_its_gaussian_share_in_every_band() -> None:
+    """Laplace errors: the likelihood fit's std is the error's true one, and so covers about
+    76 % within 1 std (1 - exp(-sqrt 2)); the coverage fit sets each band's floor so that
+    68.3 % of its samples lie within 1 std, and on a fresh draw 68 % do, with about 90 %
+    within 2 (within 10 points of a Gaussian's 95 %)."""
+    edges = (0.03, 0.06, 0.10)
+    steps, spreads, errors = _laplace_bands(5, 8000)
+    likely = fit_uncertainty(np.zeros(8000), spreads, steps, errors, 100, edges)
+    covering = fit_uncertainty(
+        np.zeros(8000), spreads, steps, errors, 100, edges, CalibrationFit.coverage
+    )
+    assert (likely.fit, covering.fit) == (CalibrationFit.likelihood, CalibrationFit.coverage)
+    assert covering.scale == likely.scale  # only the floors are set again
+    assert likely.within_1std == pytest.approx(0.757, abs=0.02)
+    band = np.searchsorted(edges, steps, side="right")
+    for b in range(4):
+        m = band == b
+        stds = [covering.std(float(s), float(h)) for s, h in zip(spreads[m], steps[m], strict=True)]
+        within_1, _ = coverage(np.zeros(m.sum()), stds, errors[m])
+        # Exactly the smallest floor that covers the share: a hair less covers less.
+        assert within_1 >= 0.6827
+        narrower = [
+            np.hypot(covering.scale * s, 0.999 * covering.band_floors[b]) for s in spreads[m]
+        ]
+        assert coverage(np.zeros(m.sum()), narrower, errors[m])[0] < 0.6827
+    steps, spreads, errors = _laplace_bands(6, 8000)  # fresh samples of the same error
+    stds = [covering.std(float(s), float(h)) for s, h in zip(spreads, steps, strict=True)]
+    within_1, within_2 = coverage(np.zeros(8000), stds, errors)
+    assert within_1 == pytest.approx(0.683, abs=0.02) and within_2 == pytest.approx(0.90, abs=0.02)
+
+
+def test_the_coverage_fit_without_bands_sets_the_one_floor_and_keeps_the_step_term() -> None:
+    rng = np.random.default_rng(7)
+    steps = rng.uniform(0, 0.15, 4000)
+    errors = rng.laplace(0, np.hypot(0.4, 8 * steps))
+    likely = fit_uncertainty(np.zeros(4000), np.zeros(4000), steps, errors, 100)
+    covering = fit_uncertainty(
+        np.zeros(4000), np.zeros(4000), steps, errors, 100, (), CalibrationFit.coverage
+    )
+    assert covering.step_scale == likely.step_scale and covering.band_floors == ()
+    assert covering.floor < likely.floor
+    assert covering.within_1std == pytest.approx(0.683, abs=0.002)
+
+
+def test_the_coverage_fit_fills_a_band_without_samples_from_its_neighbour() -> None:
+    rng = np.random.default_rng(8)
+    steps = np.concatenate([rng.uniform(0, 0.03, 500), rng.uniform(0.06, 0.10, 500)])
+    errors = rng.laplace(0, np.where(steps < 0.03, 0.3, 1.2))
+    model = fit_uncertainty(
+        np.zeros(1000), np.zeros(1000), steps, errors, 10, (0.03, 0.06, 0.10), "coverage"
+    )
+    low, between, mid, above = model.band_floors
+    assert between == low and above == mid and 0 < low < mid
+
+
 def test_the_step_is_the_tallest_rise_between_neighbouring_cells() -> None:
     grid = np.zeros((5, 4), dtype=np.float32)
     assert course_step(grid) == 0.0
@@ -142,6 +210,12 @@ def test_the_model_round_trips_through_json_and_refuses_bad_entries() -> None:
     # A model from before the bands reads back without them.
     unbanded = {k: v for k, v in model.to_json().items() if not k.startswith("band_")}
     assert UncertaintyModel.from_json(unbanded, "here") == model
+    # So does one from before the coverage fit: its floors were fitted by likelihood.
+    covered = replace(banded, fit=CalibrationFit.coverage)
+    assert UncertaintyModel.from_json(covered.to_json(), "here") == covered
+    assert covered.formula().endswith("(floors for 68.3 % coverage)")
+    older_fit = {k: v for k, v in covered.to_json().items() if k != "fit"}
+    assert UncertaintyModel.from_json(older_fit, "here").fit == CalibrationFit.likelihood
     for bad in (
         {**banded.to_json(), "band_edges": [0.1, 0.03]},
         {**banded.to_json(), "band_floors": [0.2, 0.5]},
@@ -151,6 +225,8 @@ def test_the_model_round_trips_through_json_and_refuses_bad_entries() -> None:
         {**model.to_json(), "floor": float("nan")},
         {**model.to_json(), "step_scale": "10"},
         {**model.to_json(), "courses": "8"},
+        {**model.to_json(), "fit": "gaussian"},
+        {**model.to_json(), "fit": ["coverage"]},
         "scale",
     ):
         with pytest.raises(UsageError, match="uncertainty"):

@@ -82,6 +82,7 @@ def run(overrides: Sequence[str]) -> int:
             simulator_key(config),
             config.train.calibration_designs,
             config.train.calibration_bands,
+            config.train.calibration_fit,
         )
     finally:
         pool.close()
@@ -93,8 +94,10 @@ def run(overrides: Sequence[str]) -> int:
             # The path from the folder above the package: the repository's root.
             "command": "designrl calibrate checkpoint="
             f"{path.resolve().relative_to(REFERENCE_DIR.parents[2])} "
-            f"train.calibration_terrains={courses}",
+            f"train.calibration_terrains={courses} "
+            f"train.calibration_fit={config.train.calibration_fit}",
             "courses": courses,
+            "fit": str(config.train.calibration_fit),
             "trials": config.trials_per_design(),
             "commit": git_commit(),
             "refit": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
