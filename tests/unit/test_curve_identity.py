@@ -41,6 +41,20 @@ def test_a_setting_added_after_the_run_counts_at_its_default() -> None:
     ]
 
 
+def test_a_setting_whose_default_changed_behaviour_counts_as_it_ran() -> None:
+    """A run from before the coverage fit and the course-height bands calibrated by
+    likelihood with the step model: it matches a config that asks for those, not today's
+    defaults."""
+    old = _record()
+    del old["train"]["calibration_fit"], old["train"]["calibration_bands"]
+    assert _differences(training_identity(old), training_identity(_record())) == [
+        "train.calibration_bands",
+        "train.calibration_fit",
+    ]
+    as_it_ran = _record("train.calibration_fit=likelihood", "train.calibration_bands=[]")
+    assert _differences(training_identity(old), training_identity(as_it_ran)) == []
+
+
 def test_a_damaged_record_is_another_configuration_not_a_crash() -> None:
     current = _record()
     damaged = {**current, "train": None}

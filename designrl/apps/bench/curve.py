@@ -60,13 +60,24 @@ TRAINING_SECTIONS = (
     CONTROLLER_IDENTITY,
 )
 RUN_RECORD = "curve_run.json"
+# Settings added with a default that changes what a run does: a record without one ran as
+# the value here (the behaviour before the setting), not as today's default.
+BEFORE_THE_SETTING = {
+    ("train", "calibration_bands"): [],
+    ("train", "calibration_fit"): "likelihood",
+}
 
 
 def training_identity(config: dict[str, Any]) -> dict[str, Any]:
     """``TRAINING_SECTIONS`` of a recorded (JSON) config, without the checkpoint folder, so
     a curve folder that was moved still matches its runs. A setting the record lacks (added
-    to the schema after the run) counts at its default: that default keeps the old behaviour."""
-    identity = merged_over(_recorded(AppConfig()), config if isinstance(config, dict) else {})
+    to the schema after the run) counts at its default, which keeps the old behaviour, or
+    where the default does not, at its ``BEFORE_THE_SETTING`` value."""
+    config = json.loads(json.dumps(config)) if isinstance(config, dict) else {}
+    for (section, key), before in BEFORE_THE_SETTING.items():
+        if isinstance(config.get(section), dict) and key not in config[section]:
+            config[section][key] = before
+    identity = merged_over(_recorded(AppConfig()), config)
     identity = {k: identity.get(k) for k in TRAINING_SECTIONS}
     train = identity["train"]
     if isinstance(train, dict):  # a damaged record's is compared as it is
