@@ -34,10 +34,13 @@ from designrl.rl.checkpoint import (
     entry,
     load_checkpoint,
 )
+from designrl.rl.network import QNetwork
 from designrl.rl.resume_checks import CONTROLLER_IDENTITY, check_design_space
 from designrl.rl.rollouts import RolloutPool, make_rollout_pool
 from designrl.rl.trainer import CHECKPOINT_NAME, Trainer, TrainSummary, check_mirror
 from designrl.rl.uncertainty import (
+    CalibrationSample,
+    UncertaintyModel,
     calibrate_on_pool,
     calibration_count,
     write_samples,
@@ -292,6 +295,27 @@ def _ray_line(runtime: RayRuntime, actors: int) -> str:
     )
 
 
+def calibrate_network(
+    config: AppConfig, pool: RolloutPool, network: QNetwork, space: DesignSpace, seed: int
+) -> tuple[UncertaintyModel, list[CalibrationSample]]:
+    """``network``'s uncertainty model, and the samples it was fitted on, from the
+    calibration courses of the run with ``seed``, as ``config.train`` asks (their number,
+    designs, bands and fit): one call for training and ``designrl calibrate``."""
+    return calibrate_on_pool(
+        pool,
+        network,
+        space,
+        config.train.terrain,
+        config.train.calibration_terrains,
+        config.trials_per_design(),
+        seed,
+        simulator_key(config),
+        config.train.calibration_designs,
+        config.train.calibration_bands,
+        config.train.calibration_fit,
+    )
+
+
 def _calibrate(
     config: AppConfig,
     space: DesignSpace,
@@ -308,19 +332,7 @@ def _calibrate(
         f"calibrating the estimates' uncertainty on {courses} simulated courses, "
         f"{per_course} designs each"
     )
-    model, samples = calibrate_on_pool(
-        pool,
-        trainer.learner.online,
-        space,
-        config.train.terrain,
-        courses,
-        config.trials_per_design(),
-        config.seed,
-        simulator_key(config),
-        config.train.calibration_designs,
-        config.train.calibration_bands,
-        config.train.calibration_fit,
-    )
+    model, samples = calibrate_network(config, pool, trainer.learner.online, space, config.seed)
     trainer.uncertainty = model.to_json()
     trainer.save()
     # The samples beside the checkpoint and in MLflow: residuals to review, and what another

@@ -244,7 +244,7 @@ def fit_uncertainty(
     rms = max(float(np.sqrt(residual2.mean())) if residual2.size else 1.0, 1e-3)
     model = _fit_likelihood(s, h, residual2, rms, courses, tuple(float(b) for b in band_edges))
     if fit == CalibrationFit.coverage and residual2.size:
-        model = _floors_for_coverage(model, s, h, residual2)
+        model = _floors_for_coverage(model, s, h, residual2, rms)
     return _with_own_coverage(model, e, s, h, y)
 
 
@@ -280,7 +280,11 @@ def _fit_likelihood(
 
 
 def _floors_for_coverage(
-    model: UncertaintyModel, spreads: np.ndarray, steps: np.ndarray, residual2: np.ndarray
+    model: UncertaintyModel,
+    spreads: np.ndarray,
+    steps: np.ndarray,
+    residual2: np.ndarray,
+    rms: float,
 ) -> UncertaintyModel:
     """``model`` with each floor (one per band, or the one without bands) the smallest under
     which 68.3 % of its samples lie within 1 std, the spread and step terms as fitted. Each
@@ -296,7 +300,7 @@ def _floors_for_coverage(
     floors = [_covering(needed[m]) if m.any() else 0.0 for m in members]
     return replace(
         model,
-        band_floors=tuple(_fill_empty_bands(floors, members, float(np.sqrt(residual2.mean())))),
+        band_floors=tuple(_fill_empty_bands(floors, members, rms)),
         fit=CalibrationFit.coverage,
     )
 

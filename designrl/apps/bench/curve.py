@@ -29,7 +29,7 @@ from designrl.apps.evaluation_run import evaluate
 from designrl.apps.training_run import train
 from designrl.config.loading import load_config
 from designrl.config.records import differences, merged_over
-from designrl.config.schema import AppConfig, LoggerName
+from designrl.config.schema import AppConfig, CalibrationFit, LoggerName
 from designrl.errors import UsageError
 from designrl.evaluate.comparison import NOISE_FLOOR, EvaluationReport
 from designrl.evaluate.plots import plot_quality_curves
@@ -64,7 +64,7 @@ RUN_RECORD = "curve_run.json"
 # the value here (the behaviour before the setting), not as today's default.
 BEFORE_THE_SETTING = {
     ("train", "calibration_bands"): [],
-    ("train", "calibration_fit"): "likelihood",
+    ("train", "calibration_fit"): CalibrationFit.likelihood.value,
 }
 
 

@@ -19,22 +19,18 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from designrl.apps.training_run import calibrate_network
 from designrl.config.loading import load_config
 from designrl.config.records import differences, merged_over
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError, first_line
 from designrl.rl.checkpoint import entry, load_checkpoint, save_checkpoint
 from designrl.rl.rollouts import make_rollout_pool
-from designrl.rl.uncertainty import (
-    calibrate_on_pool,
-    calibration_count,
-    write_samples,
-)
+from designrl.rl.uncertainty import calibration_count, write_samples
 from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import git_commit
 from designrl.select.reference import REFERENCE_DIR, reference_path
 from designrl.select.selector import check_compatible, selector_from_payload
-from designrl.sim.cache import simulator_key
 from designrl.sim.factory import make_design_space
 
 PROVENANCE = "provenance.json"
@@ -71,19 +67,7 @@ def run(overrides: Sequence[str]) -> int:
     )
     pool, _ = make_rollout_pool(config)
     try:
-        model, samples = calibrate_on_pool(
-            pool,
-            selector.network,
-            space,
-            config.train.terrain,
-            courses,
-            config.trials_per_design(),
-            seed,
-            simulator_key(config),
-            config.train.calibration_designs,
-            config.train.calibration_bands,
-            config.train.calibration_fit,
-        )
+        model, samples = calibrate_network(config, pool, selector.network, space, seed)
     finally:
         pool.close()
     payload["uncertainty"] = model.to_json()
