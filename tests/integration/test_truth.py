@@ -181,6 +181,11 @@ def test_bench_truth_and_the_verify_table_on_real_actors(tmp_path: Path) -> None
     for agreement in high["by_trials"].values():
         assert 0 <= agreement["regret_top1"] <= agreement["regret_top1_worst"] <= 1
         assert 0 <= agreement["overlap_top5"] <= 5
+        assert 0 <= agreement["reachable_regret_top1"] <= 1
+    # At the largest count, ranking by all the replica's trials is the self-agreement.
+    full = high["by_trials"]["3"]
+    assert full["reachable_regret_top1"] == full["regret_top1"]
+    assert full["reachable_overlap_top5"] == full["overlap_top5"]
     assert figures["trials_tried"] == [1, 3]
     table = verify_table(config, load_selector(str(reference_checkpoint()), config.logger))
     assert set(table["regret_top1"]["high"]) == {

@@ -99,6 +99,11 @@ def test_self_agreement_by_hand() -> None:
     two = self_agreement(truth, replica, 2)
     assert two["regret_top1"] == pytest.approx(1 / 3, abs=1e-4)
     assert two["overlap_top5"] == 2
+    # Ranked by all its trials the replica picks a (2.5 > 2): the truth's first trial agrees
+    # (regret 0), its two trials do not (regret 1/3, the self-regret at the full count).
+    assert one["reachable_regret_top1"] == 0
+    assert two["reachable_regret_top1"] == pytest.approx(two["regret_top1"])
+    assert one["reachable_overlap_top5"] == 2
 
 
 def test_only_spaces_whose_designs_can_be_lopsided_get_the_independent_sides_revision() -> None:

@@ -3,6 +3,9 @@ itself: on the held-out courses of ``designrl evaluate`` (the same courses and t
 trial-seed sets, so the results warm its cache), every valid design is simulated with
 ``evaluation.truth_trials`` trials in each seed set; for every candidate count T up to that,
 the first T trials of one set rank the designs and the first T of the other judge them.
+Beside each T, the same judge scores the ranking by all of the other set's trials: near what
+a selector that knew every design's mean would score against a T-trial truth, so it shows
+how low any selector's regret can go when measured against that truth.
 
 A trial draws its perturbations from one generator in order, so the first T trials of a
 longer run are exactly a T-trial run: one simulation answers every candidate.
@@ -37,17 +40,24 @@ def self_agreement(
     trials: int,
 ) -> dict[str, float]:
     """Mean top-1 regret and top-5 overlap of the replica's first ``trials`` trials judged by
-    the truth's first ``trials``, over courses; and the worst course's regret."""
-    regrets, overlaps = [], []
+    the truth's first ``trials``, over courses; the worst course's regret; and, as
+    ``reachable_*``, the same judge's regret and overlap of the replica ranked by all its
+    trials (at the largest count these are the self-agreement itself)."""
+    regrets, overlaps, reachable, reachable_overlaps = [], [], [], []
     for a, b in zip(truth, replica, strict=True):
         judge = {d: float(np.mean(r.distances[:trials])) for d, r in a.items()}
         ranking = top_k({d: float(np.mean(r.distances[:trials])) for d, r in b.items()}, len(b))
         regrets.append(regret(judge, ranking[0]))
         overlaps.append(overlap(ranking[:TOP], top_k(judge, TOP)))
+        best_known = top_k({d: float(np.mean(r.distances)) for d, r in b.items()}, len(b))
+        reachable.append(regret(judge, best_known[0]))
+        reachable_overlaps.append(overlap(best_known[:TOP], top_k(judge, TOP)))
     return {
         "regret_top1": round(float(np.mean(regrets)), 5),
         "regret_top1_worst": round(float(np.max(regrets)), 5),
         "overlap_top5": round(float(np.mean(overlaps)), 3),
+        "reachable_regret_top1": round(float(np.mean(reachable)), 5),
+        "reachable_overlap_top5": round(float(np.mean(reachable_overlaps)), 3),
     }
 
 
