@@ -611,10 +611,14 @@ class Trainer:
             # the pending episodes went out in ``load``).
             for _ in range(self.schedule.capacity - len(self.schedule)):
                 self._prepare_next(None)
+            # After a SIGTERM nothing out on the pool is waited for: a scheduler signals the
+            # whole process group, so the actors (and an embedded Ray's own processes) are
+            # stopping too. Those episodes stay pending in the checkpoint and go out again
+            # on resume; a time limit waits for them, the actors being alive.
             while (
                 (self.completed < train.episodes and not self._stopping)
-                or self.validating
-                or (self._stopping and self.schedule.out > 0)
+                or (self.validating and not self._stop_requested)
+                or (self._stopping and self.schedule.out > 0 and not self._stop_requested)
             ):
                 if not self._stopping and (
                     self._stop_requested or (should_stop is not None and should_stop())
