@@ -3,9 +3,10 @@ instead of aborting the process.
 
 Ray's driver installs a fatal-signal handler that aborts on SIGTERM (exit 134, no final
 checkpoint, the MLflow run left RUNNING). While a training loop runs, the first SIGTERM
-asks the trainer to stop: no new episode, the ones out on the pool left pending (the
-signal reached the actors' process group too) for the resume, a final checkpoint. Outside the loop, or on a second signal, it
-interrupts like Ctrl-C, and the run ends KILLED from its last periodic checkpoint.
+asks the trainer to stop: no new episode, the ones out on the pool left pending for the
+resume (the signal reached the actors' process group too), a final checkpoint. Outside the
+loop, or on a second signal, it interrupts like Ctrl-C, and the run ends KILLED from its
+last periodic checkpoint.
 """
 
 from __future__ import annotations
