@@ -578,8 +578,9 @@ class Trainer:
 
     # -- the loop ------------------------------------------------------------------------
     def request_stop(self) -> None:
-        """Stop as ``should_stop`` would: no new episode, the ones out waited for, a final
-        checkpoint. Safe to call from a signal handler (it sets a flag)."""
+        """Stop at once (a SIGTERM): no new episode, the ones out left pending for the resume
+        (unlike ``should_stop``, which waits for them), a final checkpoint. Safe to call
+        from a signal handler (it sets a flag)."""
         self._stop_requested = True
 
     @property
@@ -615,10 +616,9 @@ class Trainer:
             # whole process group, so the actors (and an embedded Ray's own processes) are
             # stopping too. Those episodes stay pending in the checkpoint and go out again
             # on resume; a time limit waits for them, the actors being alive.
-            while (
-                (self.completed < train.episodes and not self._stopping)
-                or (self.validating and not self._stop_requested)
-                or (self._stopping and self.schedule.out > 0 and not self._stop_requested)
+            while (self.completed < train.episodes and not self._stopping) or (
+                not self._stop_requested
+                and (self.validating or (self._stopping and self.schedule.out > 0))
             ):
                 if not self._stopping and (
                     self._stop_requested or (should_stop is not None and should_stop())

@@ -47,11 +47,12 @@ def self_agreement(
     for a, b in zip(truth, replica, strict=True):
         judge = {d: float(np.mean(r.distances[:trials])) for d, r in a.items()}
         ranking = top_k({d: float(np.mean(r.distances[:trials])) for d, r in b.items()}, len(b))
+        judge_top = top_k(judge, TOP)
         regrets.append(regret(judge, ranking[0]))
-        overlaps.append(overlap(ranking[:TOP], top_k(judge, TOP)))
-        best_known = top_k({d: float(np.mean(r.distances)) for d, r in b.items()}, len(b))
+        overlaps.append(overlap(ranking[:TOP], judge_top))
+        best_known = top_k({d: float(np.mean(r.distances)) for d, r in b.items()}, TOP)
         reachable.append(regret(judge, best_known[0]))
-        reachable_overlaps.append(overlap(best_known[:TOP], top_k(judge, TOP)))
+        reachable_overlaps.append(overlap(best_known, judge_top))
     return {
         "regret_top1": round(float(np.mean(regrets)), 5),
         "regret_top1_worst": round(float(np.max(regrets)), 5),
