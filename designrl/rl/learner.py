@@ -66,6 +66,7 @@ class DQNLearner:
             config.hidden_sizes,
             config.height_scale,
             network.heads,
+            network.global_pool,
         )
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)

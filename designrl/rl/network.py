@@ -8,6 +8,11 @@ With ``heads`` > 1 the last layer is an ensemble: each head gives its own Q-valu
 on its own targets (see ``designrl.rl.learner``); the network's Q-value is their mean and
 their spread is the raw material of an estimate's uncertainty
 (``designrl.rl.uncertainty``).
+
+With ``global_pool`` the last convolution's channels are also reduced over the whole grid
+(their maximum and mean) and appended to the flattened features. A linear layer over
+flattened features can only weigh positions, not take a maximum over them, while whether a
+wheel climbs depends on the course's tallest block wherever it stands.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ class QNetwork(nn.Module):
         hidden_sizes: Sequence[int] = (128, 128),
         height_scale: float = 0.1,
         heads: int = 1,
+        global_pool: bool = False,
     ) -> None:
         super().__init__()
         if len(grid_shape) != 2 or min(grid_shape) < 1:
@@ -40,6 +46,7 @@ class QNetwork(nn.Module):
         if heads < 1:
             raise ValueError(f"heads must be at least 1, got {heads}")
         self.heads = heads
+        self.global_pool = global_pool
         self.grid_shape = (int(grid_shape[0]), int(grid_shape[1]))
         self.state_size = state_size
         self.n_actions = n_actions
@@ -53,10 +60,9 @@ class QNetwork(nn.Module):
                 nn.ReLU(),
             ]
             channels = out
-        layers.append(nn.Flatten())
         self.conv = nn.Sequential(*layers)
         with torch.no_grad():
-            flat = self.conv(torch.zeros(1, 1, *self.grid_shape)).shape[1]
+            flat = self._features(torch.zeros(1, 1, *self.grid_shape)).shape[1]
         fc: list[nn.Module] = []
         width = flat + state_size
         for size in hidden_sizes:
@@ -71,9 +77,16 @@ class QNetwork(nn.Module):
         return self.q_from_features(self.terrain_features(terrain), state)
 
     def terrain_features(self, terrain: torch.Tensor) -> torch.Tensor:
-        """The flattened convolutional features of a batch of height grids."""
-        features: torch.Tensor = self.conv(terrain.unsqueeze(1) / self.height_scale)
-        return features
+        """The flattened convolutional features of a batch of height grids (and, with
+        ``global_pool``, each channel's maximum and mean over the grid)."""
+        return self._features(terrain.unsqueeze(1) / self.height_scale)
+
+    def _features(self, grids: torch.Tensor) -> torch.Tensor:
+        maps: torch.Tensor = self.conv(grids)
+        flat = maps.flatten(1)
+        if not self.global_pool:
+            return flat
+        return torch.cat([flat, maps.amax(dim=(2, 3)), maps.mean(dim=(2, 3))], dim=1)
 
     def q_from_features(self, features: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Q-values from terrain features (the heads' mean): lets one terrain pass serve

@@ -96,6 +96,7 @@ def make_network(dqn: DQNConfig, observation: ObservationConfig, space: DesignSp
         dqn.hidden_sizes,
         dqn.height_scale,
         dqn.heads,
+        dqn.global_pool,
     )
 
 

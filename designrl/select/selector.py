@@ -166,6 +166,7 @@ def _selector(
         int_list(config, "dqn.hidden_sizes", source),
         entry(config, "dqn.height_scale", float, source),
         _heads(config, source),
+        _global_pool(config, source),
     )
     try:
         with torch.device("meta"):
@@ -204,6 +205,18 @@ def _heads(config: dict[str, Any], source: str) -> int:
             f"{source}: not a usable designrl checkpoint: dqn.heads={heads!r} (1 to 64 needed)"
         )
     return heads
+
+
+def _global_pool(config: dict[str, Any], source: str) -> bool:
+    """``dqn.global_pool`` as recorded; checkpoints from before it have none."""
+    dqn = config.get("dqn")
+    pooled = dqn.get("global_pool", False) if isinstance(dqn, dict) else False
+    if not isinstance(pooled, bool):
+        raise UsageError(
+            f"{source}: not a usable designrl checkpoint: dqn.global_pool={pooled!r} "
+            "(true or false needed)"
+        )
+    return pooled
 
 
 def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSelector:

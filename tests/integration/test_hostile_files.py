@@ -501,6 +501,16 @@ SELECTOR_MUTATIONS: list[tuple[str, Callable[[dict[str, Any]], None], str]] = [
         "not a designrl Q-network (its recorded layer sizes do not build one",
     ),
     (
+        "pooled features recorded, weights without",
+        _config(lambda c: c["dqn"].update(global_pool=True)),
+        "'network.head.0.weight' has shape [128, 1052], expected [128, 1084]",
+    ),
+    (
+        "pooled features as text",
+        _config(lambda c: c["dqn"].update(global_pool="yes")),
+        "dqn.global_pool='yes' (true or false needed)",
+    ),
+    (
         "kernel as text",
         _config(lambda c: c["dqn"].update(kernel_size="3")),
         "'dqn.kernel_size' is str, expected integer",
@@ -548,6 +558,17 @@ def test_selection_loads_training_and_network_only_checkpoints(
     save_checkpoint({k: v for k, v in training_state.items() if k != "format"}, path)
     assert selector_from_checkpoint(path).episodes == 2
     assert selector_from_checkpoint(reference_checkpoint()).episodes > 0
+
+
+def test_a_pooled_network_loads_as_it_was_trained(tmp_path: Path) -> None:
+    config = load_config([*TINY, "dqn.global_pool=true"])
+    path = tmp_path / "pooled.pt"
+    trainer = make_trainer(config, make_design_space(config), IdlePool(), path)
+    trainer.save()
+    network = selector_from_checkpoint(path).network
+    assert network.global_pool
+    terrain, state = torch.rand(3, *network.grid_shape) * 0.1, torch.rand(3, network.state_size)
+    torch.testing.assert_close(network(terrain, state), trainer.learner.online(terrain, state))
 
 
 @pytest.mark.parametrize("name", ["folder.pt", "pipe.pt", "zero.pt", "pipe-link", "dangling.pt"])

@@ -122,6 +122,26 @@ def test_an_ensemble_network_answers_the_mean_of_its_heads() -> None:
         QNetwork((8, 4), 4, 2, heads=0)
 
 
+def test_a_pooled_network_sees_the_tallest_block_wherever_it_stands() -> None:
+    """Moving a block by one cell of the last convolution (4 grid rows: two stride-2 layers)
+    moves the flattened features but leaves each channel's maximum and mean over the grid."""
+    torch.manual_seed(0)
+    network = QNetwork((50, 20), 12, 3, (8, 16), 3, (32,), global_pool=True)
+    plain = QNetwork((50, 20), 12, 3, (8, 16), 3, (32,))
+    here, there = torch.zeros(1, 50, 20), torch.zeros(1, 50, 20)
+    here[0, 12:16, 8:12] = 0.12
+    there[0, 28:32, 8:12] = 0.12
+    with torch.no_grad():
+        a, b = network.terrain_features(here), network.terrain_features(there)
+        flat = plain.terrain_features(here).shape[1]
+    assert a.shape[1] == flat + 2 * 16  # each channel's maximum and mean
+    assert not torch.allclose(a[:, :flat], b[:, :flat])
+    torch.testing.assert_close(a[:, flat:], b[:, flat:])
+    assert float(a[:, flat : flat + 16].max()) > 0  # the block reaches the pooled features
+    config = DQNConfig(conv_channels=[8, 16], hidden_sizes=[32])
+    assert DQNLearner(network, config).target.global_pool  # the target has the same layout
+
+
 def test_each_head_gets_its_own_double_dqn_target() -> None:
     config = DQNConfig(lr=1e-9, target_update_interval=1000)
     learner = DQNLearner(_network(config, heads=3), config)
