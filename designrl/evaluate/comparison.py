@@ -40,6 +40,10 @@ MEASURES = ("overlap_top5", "spearman", "kendall", "regret_top1", "mae")
 # The rankers every evaluation measures; ``noise_floor`` is the simulator against itself.
 BASELINES = ("best_on_average", "hand_rule", "random")
 NOISE_FLOOR = "noise_floor"
+# A reference, not a baseline: each held-out course ranked by the designs' replica means over
+# the class's other held-out courses. It knows the class and nothing else of the course, so
+# a selector that does not beat it has learned nothing of the course beyond its class.
+CLASS_CONSTANT = "class_constant"
 
 
 def test_seed(run_seed: int, terrain_class: str, index: int) -> int:
@@ -323,6 +327,23 @@ def _calibration(results: Sequence[CourseResult]) -> Calibration:
     return Calibration(within_1, within_2, len(estimates))
 
 
+def leave_one_out_means(
+    distances: Mapping[int, Mapping[str, float]],
+) -> dict[int, dict[str, float]]:
+    """Per course, each design's mean distance over the other courses (a course's own
+    distances never enter its estimate); a course alone gets none."""
+    means = {}
+    for index, own in distances.items():
+        others = [d for i, d in distances.items() if i != index]
+        if others:
+            means[index] = {
+                design: float(np.mean([d[design] for d in others]))
+                for design in own
+                if all(design in d for d in others)
+            }
+    return means
+
+
 def measures(
     estimates: dict[str, float], ranking: list[str], chosen: str, simulated: dict[str, float]
 ) -> CourseMeasures:
@@ -543,8 +564,17 @@ class Evaluation:
                 "random": [],
                 "best_on_average": [],
                 "hand_rule": [],
+                CLASS_CONSTANT: [],
                 NOISE_FLOOR: [],
             }
+            held_out = [r for r in results if r.terrain_class == terrain_class and r.index > 0]
+            constants = leave_one_out_means(
+                {
+                    r.index: {d: s.mean for d, s in r.replica.items()}
+                    for r in held_out
+                    if r.replica is not None
+                }
+            )
             for r in (r for r in results if r.terrain_class == terrain_class):
                 sims = r.simulated_means()
                 ranking = [s.design for s in r.sampled]
@@ -568,11 +598,14 @@ class Evaluation:
                     twin = {d: s.mean for d, s in r.replica.items()}
                     order = top_k(twin, len(twin))
                     rows[NOISE_FLOOR].append(measures(twin, order, order[0], sims))
+                if r.index in constants:
+                    constant = constants[r.index]
+                    order = top_k(constant, len(constant))
+                    rows[CLASS_CONSTANT].append(measures(constant, order, order[0], sims))
             kept = {name: values for name, values in rows.items() if values}
             classes[terrain_class] = {name: summarise(values) for name, values in kept.items()}
             per_course[terrain_class] = {name: tuple(values) for name, values in kept.items()}
             comparisons[terrain_class] = self._compare(kept, rng)
-            held_out = [r for r in results if r.terrain_class == terrain_class and r.index > 0]
             if held_out and all(r.stds is not None for r in held_out):
                 calibration[terrain_class] = _calibration(held_out)
         return EvaluationReport(
@@ -595,7 +628,7 @@ class Evaluation:
             return ()
         mine = np.array([m.regret_top1 for m in rows["selector"]])
         found = []
-        for other in (*BASELINES, NOISE_FLOOR):
+        for other in (*BASELINES, CLASS_CONSTANT, NOISE_FLOOR):
             if other not in rows:
                 continue
             theirs = np.array([m.regret_top1 for m in rows[other]])

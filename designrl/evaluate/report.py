@@ -16,6 +16,7 @@ from typing import Any
 
 from designrl.evaluate.comparison import (
     BASELINES,
+    CLASS_CONSTANT,
     NOISE_FLOOR,
     EvaluationReport,
     MeasureStats,
@@ -26,7 +27,7 @@ from designrl.evaluate.comparison import (
 from designrl.runtime.files import atomic_write
 from designrl.sim.speed import SPEED_DESIGN
 
-RANKERS = ("selector", NOISE_FLOOR, *BASELINES)
+RANKERS = ("selector", NOISE_FLOOR, CLASS_CONSTANT, *BASELINES)
 MEASURE_NAMES = {
     "overlap_top5": "top-5 overlap",
     "spearman": "Spearman",
@@ -79,7 +80,9 @@ def markdown(report: EvaluationReport) -> str:
     lines.append(
         f"Ground truth: {report.truth_trials} trials per design per course. `{NOISE_FLOOR}` is "
         "the simulator ranking with an independent seed set of as many trials, measured "
-        "against the truth: what a perfect ranker can be measured to reach."
+        "against the truth: what a perfect ranker can be measured to reach. "
+        f"`{CLASS_CONSTANT}` ranks each course by the designs' means over the class's other "
+        "held-out courses (that seed set): it knows the class and nothing else of the course."
     )
     if report.comparisons:
         lines.extend(["", "### Selector minus each ranker, top-1 regret, paired by course", ""])
@@ -176,16 +179,18 @@ def comparison_json(c: PairedComparison) -> dict[str, Any]:
 
 
 def json_summary(report: EvaluationReport) -> dict[str, Any]:
-    """Per class: the selector's means, the noise floor's, each baseline's, the paired
-    comparisons and the per-course measures; plus Table 1 and the simulation cost."""
+    """Per class: the selector's means, the noise floor's and the class constant's, each
+    baseline's, the paired comparisons and the per-course measures; plus Table 1 and the
+    simulation cost."""
     classes = {}
     for terrain_class, rankers in report.classes.items():
         selector = rankers["selector"]
         entry: dict[str, Any] = _means(selector)
         entry["spread"] = {m: selector.measure(m).std for m in MEASURE_NAMES}
         entry["baselines"] = {name: _means(rankers[name]) for name in BASELINES if name in rankers}
-        if NOISE_FLOOR in rankers:
-            entry[NOISE_FLOOR] = _means(rankers[NOISE_FLOOR])
+        for reference in (NOISE_FLOOR, CLASS_CONSTANT):
+            if reference in rankers:
+                entry[reference] = _means(rankers[reference])
         entry["selector_minus"] = {
             c.other: comparison_json(c) for c in report.comparisons.get(terrain_class, ())
         }

@@ -14,7 +14,7 @@ from designrl.apps.evaluation_run import class_presets
 from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
-from designrl.evaluate.comparison import BASELINES, NOISE_FLOOR, Evaluation
+from designrl.evaluate.comparison import BASELINES, CLASS_CONSTANT, NOISE_FLOOR, Evaluation
 from designrl.evaluate.report import json_summary
 from designrl.rl.episodes import LocalPool
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
@@ -114,12 +114,12 @@ def test_an_evaluation_reports_the_noise_floor_and_paired_intervals_and_a_second
     assert first.truth_trials == 2
     for terrain_class in ("low", "high"):
         rankers = first.classes[terrain_class]
-        assert set(rankers) == {"selector", NOISE_FLOOR, *BASELINES}
+        assert set(rankers) == {"selector", NOISE_FLOOR, CLASS_CONSTANT, *BASELINES}
         # The replica is a real second seed set: it is not the truth itself.
         floor = first.per_course[terrain_class][NOISE_FLOOR]
         assert len(floor) == 2 and all(m.mae > 0 for m in floor)
         verdicts = {c.other: c for c in first.comparisons[terrain_class]}
-        assert set(verdicts) == {*BASELINES, NOISE_FLOOR}
+        assert set(verdicts) == {*BASELINES, CLASS_CONSTANT, NOISE_FLOOR}
         for c in verdicts.values():
             assert c.low <= c.mean <= c.high and c.courses == 2
             expected = "better" if c.high < 0 else "worse" if c.low > 0 else "tie"

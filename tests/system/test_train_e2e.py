@@ -247,7 +247,9 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
         assert set(entry["baselines"]) == {"best_on_average", "hand_rule", "random"}
         # The simulator against itself, and the selector against every other ranker.
         assert 0 <= entry["noise_floor"]["overlap_top5"] <= 5
-        assert set(entry["selector_minus"]) == {*entry["baselines"], "noise_floor"}
+        assert 0 <= entry["class_constant"]["overlap_top5"] <= 5
+        references = {"class_constant", "noise_floor"}
+        assert set(entry["selector_minus"]) == {*entry["baselines"], *references}
         assert 0 <= entry["calibration"]["within_1std"] <= entry["calibration"]["within_2std"] <= 1
         for c in entry["selector_minus"].values():
             assert c["low"] <= c["mean"] <= c["high"] and c["verdict"] in {"better", "worse", "tie"}

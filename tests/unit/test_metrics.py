@@ -1,7 +1,10 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
+from designrl.evaluate.comparison import leave_one_out_means
 from designrl.evaluate.measures import (
     average_ranks,
     kendall,
@@ -50,3 +53,33 @@ def test_regret_and_mae_by_hand() -> None:
     assert mean_absolute_error({"www": 9.0, "lll": 8.5, "wll": 5.0}, simulated) == pytest.approx(
         0.5
     )
+
+
+def test_the_class_constant_estimates_a_course_from_the_other_courses_only() -> None:
+    distances = {
+        1: {"www": 10.0, "lll": 2.0},
+        2: {"www": 4.0, "lll": 6.0},
+        3: {"www": 1.0, "lll": 7.0},
+    }
+    means = leave_one_out_means(distances)
+    assert means[1] == pytest.approx({"www": 2.5, "lll": 6.5})
+    assert means[3] == pytest.approx({"www": 7.0, "lll": 4.0})
+    # Alone in its class, a course has nothing to be ranked by.
+    assert leave_one_out_means({4: {"www": 1.0}}) == {}
+
+
+@given(
+    st.dictionaries(
+        st.integers(0, 20),
+        st.fixed_dictionaries({"www": st.floats(0, 20), "lwl": st.floats(0, 20)}),
+        min_size=2,
+        max_size=6,
+    ),
+    st.floats(0, 20),
+)
+def test_a_courses_own_distances_never_enter_its_class_constant(
+    distances: dict[int, dict[str, float]], changed: float
+) -> None:
+    index = min(distances)
+    altered = {**distances, index: {**distances[index], "www": changed}}
+    assert leave_one_out_means(altered)[index] == leave_one_out_means(distances)[index]
