@@ -61,10 +61,9 @@ curve:                           # designrl bench curve: quality against trainin
   episodes: [500, 1000, 2000, 3000]
   variants:                      # add one: +curve.variants.<name>=['key=value',...]
     default: []
-    authors: [replay=uniform, dqn.double_q=false, dqn.batch_size=250, dqn.heads=1, dqn.global_pool=false]
+    authors: [replay=uniform, dqn.double_q=false, dqn.batch_size=250, dqn.heads=1]
     one_head: [dqn.heads=1]        # the default before the ablation
     ensemble: [dqn.heads=5]
-    unpooled: [dqn.heads=5, dqn.global_pool=false]  # the default before pooled features
     thompson: [dqn.heads=5, dqn.exploration=thompson]
     mirror: [dqn.heads=5, train.mirror=true]        # the levers, each on the ensemble
     replay_ratio_4: [dqn.heads=5, dqn.updates_per_episode=4]

@@ -645,8 +645,7 @@ class DQNConfig:
         heads: Q-heads of the ensemble on one shared network body; their spread gives an
             estimate's uncertainty (1: a single head, no uncertainty).
         global_pool: also give the fully connected layers each convolution channel's
-            maximum and mean over the whole grid (a course's tallest block wherever it is);
-            on since session 30's curve (3 seeds), off in the authors' settings.
+            maximum and mean over the whole grid (a course's tallest block wherever it is).
         lr: Adam learning rate.
         batch_size: transitions per optimizer step.
         updates_per_episode: optimizer steps per finished episode.
@@ -668,7 +667,7 @@ class DQNConfig:
     hidden_sizes: list[int] = bounded_list(lambda: [128, 128], ge=1, le=16384)
     height_scale: float = bounded(0.1, gt=0, le=100)
     heads: int = bounded(5, ge=1, le=64)
-    global_pool: bool = True
+    global_pool: bool = False
     lr: float = bounded(1e-3, gt=0, le=1)
     batch_size: int = bounded(128, ge=1, le=65536)
     updates_per_episode: int = bounded(1, ge=1, le=10_000)
@@ -906,12 +905,9 @@ class CurveConfig:
                 "dqn.double_q=false",
                 "dqn.batch_size=250",
                 "dqn.heads=1",
-                "dqn.global_pool=false",
             ],
             "one_head": ["dqn.heads=1"],
             "ensemble": ["dqn.heads=5"],
-            # The default before pooled features (session 30): the base of earlier curves.
-            "unpooled": ["dqn.heads=5", "dqn.global_pool=false"],
             # The levers, each on top of the ensemble (the ablation compares with it).
             "thompson": ["dqn.heads=5", "dqn.exploration=thompson"],
             "mirror": ["dqn.heads=5", "train.mirror=true"],

@@ -2,7 +2,7 @@
 conv_channels: [8, 16]
 kernel_size: 3
 hidden_sizes: [128, 128]
-global_pool: true        # the last convolution's channels also pooled over the grid (max, mean): bench curve, 3 seeds
+global_pool: false       # true: the last convolution's channels also pooled over the grid (max, mean)
 heads: 5                 # an ensemble: estimates with a standard deviation (bench curve: it ties one head on quality)
 lr: 0.001
 batch_size: 128
