@@ -70,6 +70,7 @@ curve:                           # designrl bench curve: quality against trainin
     terminal_squared: [dqn.heads=5, dqn.terminal_loss=squared]
     grid_coarse: [dqn.heads=5, 'train.terrain.observation.shape=[25,10]']   # 0.64 x 0.4 m cells
     grid_fine: [dqn.heads=5, 'train.terrain.observation.shape=[100,40]']    # 0.16 x 0.1 m cells
+    pooled: [dqn.heads=5, dqn.global_pool=true]     # convolution channels' max and mean over the grid
   run: [default, authors]        # the variants compared
   output_dir: curves
 

@@ -915,6 +915,7 @@ class CurveConfig:
             "terminal_squared": ["dqn.heads=5", "dqn.terminal_loss=squared"],
             "grid_coarse": ["dqn.heads=5", "train.terrain.observation.shape=[25,10]"],
             "grid_fine": ["dqn.heads=5", "train.terrain.observation.shape=[100,40]"],
+            "pooled": ["dqn.heads=5", "dqn.global_pool=true"],
         }
     )
     run: list[str] = field(default_factory=lambda: ["default", "authors"])
