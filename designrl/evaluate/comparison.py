@@ -344,6 +344,12 @@ def leave_one_out_means(
     return means
 
 
+def _ranked_by(estimates: dict[str, float], simulated: dict[str, float]) -> CourseMeasures:
+    """The measures of a ranking by ``estimates`` alone, its top design chosen."""
+    order = top_k(estimates, len(estimates))
+    return measures(estimates, order, order[0], simulated)
+
+
 def measures(
     estimates: dict[str, float], ranking: list[str], chosen: str, simulated: dict[str, float]
 ) -> CourseMeasures:
@@ -568,13 +574,14 @@ class Evaluation:
                 NOISE_FLOOR: [],
             }
             held_out = [r for r in results if r.terrain_class == terrain_class and r.index > 0]
-            constants = leave_one_out_means(
-                {
-                    r.index: {d: s.mean for d, s in r.replica.items()}
-                    for r in held_out
-                    if r.replica is not None
-                }
-            )
+            # Each held-out course's replica means: the noise floor's ranking, and the
+            # class constant's material.
+            twins = {
+                r.index: {d: s.mean for d, s in r.replica.items()}
+                for r in held_out
+                if r.replica is not None
+            }
+            constants = leave_one_out_means(twins)
             for r in (r for r in results if r.terrain_class == terrain_class):
                 sims = r.simulated_means()
                 ranking = [s.design for s in r.sampled]
@@ -594,14 +601,10 @@ class Evaluation:
                 )
                 rule = self._hand_rule(r.max_height)
                 rows["hand_rule"].append(measures({}, rule, rule[0], sims))
-                if r.replica is not None:
-                    twin = {d: s.mean for d, s in r.replica.items()}
-                    order = top_k(twin, len(twin))
-                    rows[NOISE_FLOOR].append(measures(twin, order, order[0], sims))
+                if r.index in twins:
+                    rows[NOISE_FLOOR].append(_ranked_by(twins[r.index], sims))
                 if r.index in constants:
-                    constant = constants[r.index]
-                    order = top_k(constant, len(constant))
-                    rows[CLASS_CONSTANT].append(measures(constant, order, order[0], sims))
+                    rows[CLASS_CONSTANT].append(_ranked_by(constants[r.index], sims))
             kept = {name: values for name, values in rows.items() if values}
             classes[terrain_class] = {name: summarise(values) for name, values in kept.items()}
             per_course[terrain_class] = {name: tuple(values) for name, values in kept.items()}
