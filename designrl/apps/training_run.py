@@ -332,7 +332,7 @@ def _calibrate(
         f"calibrating the estimates' uncertainty on {courses} simulated courses, "
         f"{per_course} designs each"
     )
-    model, samples = calibrate_network(config, pool, trainer.learner.online, space, config.seed)
+    model, samples = calibrate_network(config, pool, trainer.learner.trained, space, config.seed)
     trainer.uncertainty = model.to_json()
     trainer.save()
     # The samples beside the checkpoint and in MLflow: residuals to review, and what another
@@ -412,7 +412,7 @@ def _train_on(
         _calibrate(config, space, pool, trainer, tracker, stage)
     shape = config.train.terrain.observation.shape
     network = make_q_network(config, space)
-    network.load_state_dict(trainer.learner.online.state_dict())
+    network.load_state_dict(trainer.learner.trained.state_dict())
     signature = q_network_signature((shape[0], shape[1]), space.state_size, space.n_modules)
     # The model can only go to the store once every metric has (and the store is there).
     tracker.wait_for_store("logging the final model", checkpoint_path)

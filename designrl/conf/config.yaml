@@ -71,6 +71,8 @@ curve:                           # designrl bench curve: quality against trainin
     grid_coarse: [dqn.heads=5, 'train.terrain.observation.shape=[25,10]']   # 0.64 x 0.4 m cells
     grid_fine: [dqn.heads=5, 'train.terrain.observation.shape=[100,40]']    # 0.16 x 0.1 m cells
     pooled: [dqn.heads=5, dqn.global_pool=true]     # convolution channels' max and mean over the grid
+    averaged: [dqn.heads=5, dqn.weight_average=0.995]  # the trained network: an EMA of the weights
+    trials6: [dqn.heads=5, trials=6]                # 6 trials per training episode instead of 3
   run: [default, authors]        # the variants compared
   output_dir: curves
 

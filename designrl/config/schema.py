@@ -651,6 +651,10 @@ class DQNConfig:
         updates_per_episode: optimizer steps per finished episode.
         target_update_interval: optimizer steps between hard target syncs.
         polyak_tau: if > 0, Polyak-average the target every step instead.
+        weight_average: if > 0, the decay of an exponential moving average of the online
+            network's weights, updated every step; that average is the trained network
+            (validation, snapshots, calibration, ``select``), the online one still acts
+            and learns. 0: the online network itself.
         huber_delta: Huber loss threshold (metres).
         terminal_loss: the last step's loss: ``huber`` as every step, or ``squared`` (a
             direct regression of a completed design's value on its mean distance).
@@ -673,6 +677,7 @@ class DQNConfig:
     updates_per_episode: int = bounded(1, ge=1, le=10_000)
     target_update_interval: int = bounded(100, ge=0)
     polyak_tau: float = bounded(0.0, ge=0, le=1)
+    weight_average: float = bounded(0.0, ge=0, lt=1)
     huber_delta: float = bounded(1.0, gt=0, le=1000)
     terminal_loss: TerminalLoss = TerminalLoss.huber
     grad_clip: float = bounded(10.0, gt=0, le=10**6)
@@ -916,6 +921,8 @@ class CurveConfig:
             "grid_coarse": ["dqn.heads=5", "train.terrain.observation.shape=[25,10]"],
             "grid_fine": ["dqn.heads=5", "train.terrain.observation.shape=[100,40]"],
             "pooled": ["dqn.heads=5", "dqn.global_pool=true"],
+            "averaged": ["dqn.heads=5", "dqn.weight_average=0.995"],
+            "trials6": ["dqn.heads=5", "trials=6"],
         }
     )
     run: list[str] = field(default_factory=lambda: ["default", "authors"])

@@ -301,6 +301,18 @@ def check_optimizer_state(
             _check_tensor(value, template, f"{inner}.{name}", source)
 
 
+def trained_weights_key(payload: Mapping[str, Any]) -> str:
+    """Where a checkpoint keeps the network its run hands on: a training checkpoint's
+    weight average (``dqn.weight_average``) if it has one, else its online network; a
+    network-only file's ``network``."""
+    learner = payload.get("learner")
+    if learner is None:
+        return "network"
+    if isinstance(learner, Mapping) and "averaged" in learner:
+        return "learner.averaged"
+    return "learner.online"
+
+
 def check_training_checkpoint(payload: Mapping[str, Any], source: str) -> None:
     """The parts every reader of a training checkpoint uses (``train resume=``, ``designrl
     reference``), so the reference network or another network-only file is refused by

@@ -5,6 +5,10 @@ Episodes are N_max steps long and undiscounted (the paper's return is the plain 
 target of a non-terminal step is the target network's value of the online network's best
 next module, and the target of the last step is the reward itself (with
 ``terminal_loss=squared`` regressed with squared error: toward the mean distance).
+
+With ``dqn.weight_average`` the learner also keeps an exponential moving average of the
+online weights: the network a run hands on (``trained``), smoother than the online one,
+whose last few hundred updates move it around.
 """
 
 from __future__ import annotations
@@ -57,21 +61,33 @@ class DQNLearner:
             raise ValueError("set dqn.target_update_interval >= 1 or dqn.polyak_tau in (0, 1]")
         self.config = config
         self.online = network
-        self.target = QNetwork(
+        self.target = self._frozen_copy()
+        self.averaged = self._frozen_copy() if config.weight_average > 0 else None
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
+        self.updates = 0
+
+    def _frozen_copy(self) -> QNetwork:
+        """A network of the online one's shape and weights that no optimizer touches."""
+        network = self.online
+        copy = QNetwork(
             network.grid_shape,
             network.state_size,
             network.n_actions,
-            config.conv_channels,
-            config.kernel_size,
-            config.hidden_sizes,
-            config.height_scale,
+            self.config.conv_channels,
+            self.config.kernel_size,
+            self.config.hidden_sizes,
+            self.config.height_scale,
             network.heads,
             network.global_pool,
         )
-        self.target.load_state_dict(self.online.state_dict())
-        self.target.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
-        self.updates = 0
+        copy.load_state_dict(network.state_dict())
+        copy.requires_grad_(False)
+        return copy
+
+    @property
+    def trained(self) -> QNetwork:
+        """The network a run hands on: the weights' average if there is one, else online."""
+        return self.averaged if self.averaged is not None else self.online
 
     @torch.no_grad()
     def q_values(self, terrain: np.ndarray, states: np.ndarray) -> np.ndarray:
@@ -132,6 +148,7 @@ class DQNLearner:
         self.optimizer.step()
         self.updates += 1
         self._update_target()
+        self._update_average()
 
         # The priority of a transition: its |TD error| averaged over heads.
         errors = td_error.detach().abs().mean(dim=1)
@@ -156,10 +173,24 @@ class DQNLearner:
         elif self.updates % self.config.target_update_interval == 0:
             self.target.load_state_dict(self.online.state_dict())
 
+    def _update_average(self) -> None:
+        if self.averaged is None:
+            return
+        # The decay is held lower for the first updates (as TensorFlow's moving average
+        # does with num_updates), so the average does not keep the random initial weights.
+        # n updates before this one: (1 + n) / (10 + n), n = self.updates - 1.
+        decay = min(self.config.weight_average, self.updates / (9 + self.updates))
+        with torch.no_grad():
+            for average, online in zip(
+                self.averaged.parameters(), self.online.parameters(), strict=True
+            ):
+                average.lerp_(online, 1 - decay)
+
     def state_dict(self) -> dict[str, Any]:
         return {
             "online": self.online.state_dict(),
             "target": self.target.state_dict(),
+            **({"averaged": self.averaged.state_dict()} if self.averaged is not None else {}),
             "optimizer": self.optimizer.state_dict(),
             "updates": self.updates,
         }
@@ -167,5 +198,7 @@ class DQNLearner:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.online.load_state_dict(state["online"])
         self.target.load_state_dict(state["target"])
+        if self.averaged is not None:
+            self.averaged.load_state_dict(state["averaged"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.updates = int(state["updates"])

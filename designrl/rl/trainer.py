@@ -370,7 +370,7 @@ class Trainer:
         save_checkpoint(
             {
                 **self._identity(),
-                "network": self.learner.online.state_dict(),
+                "network": self.learner.trained.state_dict(),
                 "episodes": self.completed,
                 "run_id": self.tracker.run_id or "",
             },
@@ -533,6 +533,13 @@ class Trainer:
                 template["replay"][key] = value[:0]  # rows: any number (checked below)
         template["completed_ids"] = template["completed_ids"][:0]
         template["pending"] = []
+        has_average = isinstance(state.get("learner"), dict) and "averaged" in state["learner"]
+        if has_average and self.learner.averaged is None:
+            # Resuming without it would drop the run's average silently.
+            raise UsageError(
+                f"{source}: 'learner.averaged' holds a weight average and this run keeps "
+                "none: resume with the dqn.weight_average the run was trained with"
+            )
         check_like(state, template, "", source)
         check_optimizer_state(
             state["learner"]["optimizer"], self.learner.optimizer, "learner.optimizer", source
@@ -647,7 +654,7 @@ class Trainer:
                     and not self._stopping
                 ):
                     next_eval += train.eval_interval
-                    self.validator.start(self.learner.online, self.completed)
+                    self.validator.start(self.learner.trained, self.completed)
                 if self.completed >= next_checkpoint and not self.validating:
                     next_checkpoint += train.checkpoint_interval
                     self.save()

@@ -14,7 +14,7 @@ from typing import Any
 
 from designrl.config.schema import AppConfig, DesignSpaceConfig
 from designrl.errors import UsageError
-from designrl.rl.checkpoint import load_checkpoint, save_checkpoint
+from designrl.rl.checkpoint import entry, load_checkpoint, save_checkpoint, trained_weights_key
 
 REFERENCE_DIR = Path(__file__).resolve().parent / "reference_network"
 NETWORK_FILE = "q_network.pt"
@@ -69,7 +69,7 @@ def export_network(
         "config": payload["config"],
         "design_space": payload["design_space"],
         "observation": payload["observation"],
-        "network": payload["learner"]["online"],
+        "network": entry(payload, trained_weights_key(payload), dict, str(training_checkpoint)),
         "episodes": int(payload["counters"]["completed"]),
         "run_id": payload.get("run_id") or "",
         **({"uncertainty": payload["uncertainty"]} if "uncertainty" in payload else {}),

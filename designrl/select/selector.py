@@ -31,6 +31,7 @@ from designrl.rl.checkpoint import (
     entry,
     int_list,
     load_checkpoint,
+    trained_weights_key,
 )
 from designrl.rl.network import QNetwork
 from designrl.rl.resume_checks import recorded_controller_identity
@@ -220,8 +221,9 @@ def _global_pool(config: dict[str, Any], source: str) -> bool:
 
 
 def selector_from_checkpoint(path: Path, source: str | None = None) -> TrainedSelector:
-    """A selector from a checkpoint file: a training checkpoint (its online network) or a
-    network-only one (the reference network); every field it uses is checked first."""
+    """A selector from a checkpoint file: a training checkpoint (its trained network: the
+    weight average, else the online one) or a network-only one (the reference network);
+    every field it uses is checked first."""
     return selector_from_payload(load_checkpoint(path), source or f"checkpoint {path}")
 
 
@@ -236,7 +238,7 @@ def selector_from_payload(payload: dict[str, Any], source: str) -> TrainedSelect
             f"{source}: not a usable designrl checkpoint: 'config' is not JSON "
             f"({first_line(error)})"
         ) from None
-    weights_key = "learner.online" if "learner" in payload else "network"
+    weights_key = trained_weights_key(payload)
     weights = entry(payload, weights_key, dict, source)
     if "learner" in payload:
         episodes = entry(payload, "counters.completed", int, source)

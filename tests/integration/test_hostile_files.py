@@ -571,6 +571,35 @@ def test_a_pooled_network_loads_as_it_was_trained(tmp_path: Path) -> None:
     torch.testing.assert_close(network(terrain, state), trainer.learner.online(terrain, state))
 
 
+def test_a_weight_averaged_checkpoint_is_checked_like_the_online_network(tmp_path: Path) -> None:
+    """Selection reads the average (``dqn.weight_average``), so a broken one is refused by
+    name; a run without averaging will not resume a checkpoint that has one, nor the
+    other way round."""
+    config = load_config([*TINY, "dqn.weight_average=0.99"])
+    path = tmp_path / "averaged.pt"
+    trainer = make_trainer(config, make_design_space(config), IdlePool(), path)
+    trainer.save()
+    state = load_checkpoint(path)
+    del state["format"]
+    _set(state, "learner/averaged/head.0.weight", torch.zeros(3, 3))
+    broken = tmp_path / "broken.pt"
+    save_checkpoint(state, broken)
+    _refused(
+        lambda: selector_from_checkpoint(broken),
+        f"checkpoint {broken}: ",
+        "'learner.averaged.head.0.weight' has shape [3, 3], expected",
+    )
+    plain = _fresh_trainer(tmp_path / "plain" / "checkpoint.pt")
+    _refused(lambda: plain.load(path), f"checkpoint {path}: ", "'learner.averaged'")
+    plain.save()
+    averaging = make_trainer(config, make_design_space(config), IdlePool(), tmp_path / "a.pt")
+    _refused(
+        lambda: averaging.load(plain.checkpoint_path),
+        f"checkpoint {plain.checkpoint_path}: ",
+        "'learner.averaged' is missing",
+    )
+
+
 @pytest.mark.parametrize("name", ["folder.pt", "pipe.pt", "zero.pt", "pipe-link", "dangling.pt"])
 def test_load_selector_takes_anything_at_the_path_as_a_checkpoint(
     tmp_path: Path, never_blocks: None, name: str

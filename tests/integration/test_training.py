@@ -14,6 +14,7 @@ from designrl.rl.builder import make_trainer
 from designrl.rl.checkpoint import load_checkpoint, save_checkpoint
 from designrl.rl.episodes import EpisodeResult, LocalPool
 from designrl.rl.trainer import Trainer
+from designrl.select.selector import selector_from_checkpoint
 from designrl.sim.factory import make_design_space
 
 TINY = [
@@ -244,6 +245,41 @@ def test_thompson_exploration_trains_an_ensemble(tmp_path: Path) -> None:
     finally:
         pool.close()
     assert summary.episodes == 12 and trainer.learner.online.heads == 3
+
+
+def test_a_weight_averaged_run_hands_on_its_average(tmp_path: Path) -> None:
+    """The checkpoint keeps the average beside the online network, a snapshot and select
+    take the average, and a resume carries it on."""
+    config = load_config(
+        [
+            *TINY,
+            "train.episodes=12",
+            "train.eval_terrains=0",
+            "dqn.weight_average=0.9",
+            "train.snapshots=[12]",
+        ]
+    )
+    pool = CrashingPool(config, crash_after=9)
+    checkpoint = tmp_path / "avg" / "checkpoint.pt"
+    trainer = make_trainer(config, make_design_space(config), pool, checkpoint)
+    with pytest.raises(RuntimeError, match="killed"):
+        trainer.run()
+    saved = load_checkpoint(checkpoint)
+    assert set(saved["learner"]) >= {"online", "averaged"}
+    resumed = make_trainer(config, make_design_space(config), LocalPool(config), checkpoint)
+    resumed.load(checkpoint)
+    assert resumed.learner.averaged is not None
+    for name, value in saved["learner"]["averaged"].items():
+        assert torch.equal(resumed.learner.averaged.state_dict()[name], value)
+    resumed.run()
+    final = load_checkpoint(checkpoint)
+    averaged, online = final["learner"]["averaged"], final["learner"]["online"]
+    assert any(not torch.equal(averaged[k], online[k]) for k in averaged)
+    selected = selector_from_checkpoint(checkpoint).network.state_dict()
+    assert all(torch.equal(selected[k], averaged[k]) for k in averaged)
+    # The last episode's snapshot is taken after every update: the final average itself.
+    snapshot = load_checkpoint(resumed.snapshot_path(12))["network"]
+    assert all(torch.equal(snapshot[k], averaged[k]) for k in averaged)
 
 
 def test_a_resume_drops_restored_metrics_the_store_already_holds(tmp_path: Path) -> None:

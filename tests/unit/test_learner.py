@@ -97,6 +97,54 @@ def test_polyak_target_moves_a_fraction_toward_the_online_network() -> None:
         torch.testing.assert_close(new, 0.5 * old + 0.5 * online)
 
 
+def test_the_weight_average_trails_the_online_weights_by_its_decay() -> None:
+    config = DQNConfig(weight_average=0.9)
+    learner = DQNLearner(_network(config), config)
+    assert learner.averaged is not None and learner.trained is learner.averaged
+    for average, online in zip(
+        learner.averaged.parameters(), learner.online.parameters(), strict=True
+    ):
+        assert torch.equal(average, online)  # it starts from the initial weights
+    batch = _batch([True, True], [2.0, 3.0])
+
+    def step(decay: float) -> None:
+        before = [p.clone() for p in learner.averaged.parameters()]  # type: ignore[union-attr]
+        learner.update(batch)
+        for old, new, online in zip(
+            before,
+            learner.averaged.parameters(),  # type: ignore[union-attr]
+            learner.online.parameters(),
+            strict=True,
+        ):
+            torch.testing.assert_close(new, decay * old + (1 - decay) * online)
+
+    step(1 / 10)  # the first update: held at (1 + 0) / (10 + 0), not 0.9
+    for _ in range(100):
+        learner.update(batch)
+    step(0.9)  # (1 + 101) / (10 + 101) > 0.9: the configured decay itself
+    moved = any(
+        not torch.equal(a, o)
+        for a, o in zip(learner.averaged.parameters(), learner.online.parameters(), strict=True)
+    )
+    assert moved
+    # A checkpoint keeps it; a learner loaded from it carries on from the same average.
+    restored = DQNLearner(_network(config), config)
+    restored.load_state_dict(learner.state_dict())
+    for a, b in zip(
+        restored.averaged.parameters(),  # type: ignore[union-attr]
+        learner.averaged.parameters(),
+        strict=True,
+    ):
+        assert torch.equal(a, b)
+
+
+def test_without_a_weight_average_the_online_network_is_the_trained_one() -> None:
+    config = DQNConfig()
+    learner = DQNLearner(_network(config), config)
+    assert learner.averaged is None and learner.trained is learner.online
+    assert "averaged" not in learner.state_dict()
+
+
 def test_schedules_and_boltzmann_exploration() -> None:
     schedule = LinearSchedule(10.0, 2.0, 100)
     assert [schedule.value(s) for s in (0, 50, 100, 500)] == [10.0, 6.0, 2.0, 2.0]

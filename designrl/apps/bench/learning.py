@@ -65,7 +65,7 @@ def bench_learning(config: AppConfig, courses: int = 4, episodes: int = 1500) ->
                 truth[index[result.episode_id]] = result.reward
     finally:
         pool.close()
-    network = trainer.learner.online
+    network = trainer.learner.trained
     per_course = []
     for k, terrain in enumerate(terrains):
         height_map = make_height_map(terrain)

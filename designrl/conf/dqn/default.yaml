@@ -8,6 +8,7 @@ lr: 0.001
 batch_size: 128
 updates_per_episode: 1
 target_update_interval: 100
+weight_average: 0.0      # > 0: the trained network is this EMA decay's average of the online weights
 double_q: true
 terminal_loss: huber     # or squared: the last step regresses on the mean distance
 exploration: boltzmann   # or thompson (one random head per episode; needs heads >= 2)
