@@ -48,6 +48,7 @@ from designrl.rl.checkpoint import (
     load_checkpoint,
     save_checkpoint,
     to_safe,
+    trained_weights_key,
 )
 from designrl.rl.episodes import (
     CoursePreparation,
@@ -533,8 +534,7 @@ class Trainer:
                 template["replay"][key] = value[:0]  # rows: any number (checked below)
         template["completed_ids"] = template["completed_ids"][:0]
         template["pending"] = []
-        has_average = isinstance(state.get("learner"), dict) and "averaged" in state["learner"]
-        if has_average and self.learner.averaged is None:
+        if trained_weights_key(state) == "learner.averaged" and self.learner.averaged is None:
             # Resuming without it would drop the run's average silently.
             raise UsageError(
                 f"{source}: 'learner.averaged' holds a weight average and this run keeps "
