@@ -73,6 +73,7 @@ curve:                           # designrl bench curve: quality against trainin
     pooled: [dqn.heads=5, dqn.global_pool=true]     # convolution channels' max and mean over the grid
     averaged: [dqn.heads=5, dqn.weight_average=0.995]  # the trained network: an EMA of the weights
     trials6: [dqn.heads=5, trials=6]                # 6 trials per training episode instead of 3
+    wide: [dqn.heads=5, 'dqn.conv_channels=[16,32]', 'dqn.hidden_sizes=[256,256]']  # twice the channels and width
   run: [default, authors]        # the variants compared
   output_dir: curves
 
