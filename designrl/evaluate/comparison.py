@@ -236,6 +236,51 @@ class CourseChoice:
 
 
 @dataclass(frozen=True)
+class DesignRow:
+    """One design on one held-out course: the selector's estimate beside the simulation, so
+    that where its error comes from (a design, a class, a course's height) can be studied
+    from the report alone.
+
+    Fields: ``terrain_class``, ``index``, ``seed`` and ``max_height`` (m) of the course;
+    ``design``; ``estimate`` (m) and its ``std`` (None without an uncertainty model); the
+    truth's ``mean``, ``min`` and ``max`` (m); ``replica_mean``, the same design with the
+    noise floor's independent seed set (None without it)."""
+
+    terrain_class: str
+    index: int
+    seed: int
+    max_height: float
+    design: str
+    estimate: float
+    std: float | None
+    mean: float
+    min: float
+    max: float
+    replica_mean: float | None
+
+
+def design_rows(r: CourseResult) -> list[DesignRow]:
+    """The rows of one course, in design order."""
+    return [
+        DesignRow(
+            r.terrain_class,
+            r.index,
+            r.seed,
+            r.max_height,
+            design,
+            r.estimates[design],
+            r.stds[design] if r.stds is not None else None,
+            sim.mean,
+            sim.min,
+            sim.max,
+            r.replica[design].mean if r.replica is not None else None,
+        )
+        for design, sim in sorted(r.simulated.items())
+        if design in r.estimates
+    ]
+
+
+@dataclass(frozen=True)
 class SimulationCost:
     """How the evaluation's simulations were answered.
 
@@ -262,9 +307,10 @@ class EvaluationReport:
     the training courses (empty without any); ``per_course``, the same measures course by
     course; ``comparisons``, per class the selector against every other ranker, paired by
     course; ``truth_trials``; ``cost``, how the simulations were answered;
-    ``calibration``, per class, of the estimates' standard deviations; ``machine_speed``,
-    how fast the machine ran physics when the evaluation started (cold times compare only
-    beside it).
+    ``calibration``, per class, of the estimates' standard deviations; ``choices``, the
+    selector's pick on each held-out course; ``machine_speed``, how fast the machine ran
+    physics when the evaluation started (cold times compare only beside it); ``designs``,
+    every design on every held-out course, estimate beside truth.
     """
 
     table1: tuple[Table1Row, ...]
@@ -278,6 +324,8 @@ class EvaluationReport:
     calibration: Mapping[str, Calibration] = field(default_factory=dict)
     choices: tuple[CourseChoice, ...] = ()
     machine_speed: MachineSpeed | None = None
+    # Every (held-out course, design): estimate, std, truth and replica.
+    designs: tuple[DesignRow, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -611,6 +659,7 @@ class Evaluation:
             comparisons[terrain_class] = self._compare(kept, rng)
             if held_out and all(r.stds is not None for r in held_out):
                 calibration[terrain_class] = _calibration(held_out)
+        held_out_rows = [row for r in results if r.index > 0 for row in design_rows(r)]
         return EvaluationReport(
             tuple(table1),
             classes,
@@ -621,6 +670,7 @@ class Evaluation:
             cost,
             calibration,
             tuple(choices),
+            designs=tuple(held_out_rows),
         )
 
     def _compare(

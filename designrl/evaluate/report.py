@@ -18,6 +18,7 @@ from designrl.evaluate.comparison import (
     BASELINES,
     CLASS_CONSTANT,
     NOISE_FLOOR,
+    DesignRow,
     EvaluationReport,
     MeasureStats,
     PairedComparison,
@@ -143,6 +144,20 @@ def csv_text(report: EvaluationReport) -> str:
     return out.getvalue()
 
 
+DESIGN_COLUMNS = [f.name for f in dataclasses.fields(DesignRow)]
+
+
+def designs_csv(report: EvaluationReport) -> str:
+    """One CSV row per (held-out course, design): the estimate beside the truth (empty cells
+    where a report has no standard deviation or no replica)."""
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(DESIGN_COLUMNS)
+    for row in report.designs:
+        writer.writerow(["" if v is None else v for v in dataclasses.astuple(row)])
+    return out.getvalue()
+
+
 def _means(stats: RankerMeasures) -> dict[str, float]:
     return {m: stats.measure(m).mean for m in MEASURE_NAMES}
 
@@ -218,15 +233,17 @@ def write_text_atomically(path: Path, text: str) -> None:
 
 
 def write_reports(report: EvaluationReport, folder: Path) -> dict[str, Path]:
-    """``evaluation.md``, ``evaluation.csv`` and ``evaluation.json`` in ``folder``; their
-    paths by kind (``markdown``, ``csv``, ``json``)."""
+    """``evaluation.md``, ``evaluation.csv``, ``evaluation.json`` and ``designs.csv`` in
+    ``folder``; their paths by kind (``markdown``, ``csv``, ``json``, ``designs``)."""
     folder.mkdir(parents=True, exist_ok=True)
     paths = {
         "markdown": folder / "evaluation.md",
         "csv": folder / "evaluation.csv",
         "json": folder / "evaluation.json",
+        "designs": folder / "designs.csv",
     }
     write_text_atomically(paths["markdown"], markdown(report))
     write_text_atomically(paths["csv"], csv_text(report))
     write_text_atomically(paths["json"], json.dumps(json_summary(report), indent=2) + "\n")
+    write_text_atomically(paths["designs"], designs_csv(report))
     return paths

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import multiprocessing
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
 from designrl.evaluate.comparison import BASELINES, CLASS_CONSTANT, NOISE_FLOOR, Evaluation
-from designrl.evaluate.report import json_summary
+from designrl.evaluate.report import DESIGN_COLUMNS, designs_csv, json_summary
 from designrl.rl.episodes import LocalPool
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
 from designrl.select.reference import reference_checkpoint
@@ -112,6 +113,26 @@ def test_an_evaluation_reports_the_noise_floor_and_paired_intervals_and_a_second
     # not equal to itself).
     assert json.dumps(json_summary(second)["classes"]) == json.dumps(json_summary(first)["classes"])
     assert first.truth_trials == 2
+    # Every design on every held-out course, estimate beside truth and replica.
+    rows = {(r.terrain_class, r.index, r.design): r for r in first.designs}
+    assert len(rows) == len(first.designs) == 2 * 2 * designs
+    assert {i for _, i, _ in rows} == {1, 2}
+    for row in rows.values():
+        assert row.min <= row.mean <= row.max and row.replica_mean is not None
+        assert row.std is not None and row.std > 0 and math.isfinite(row.estimate)
+    # The rows are the material of the measures: the truth's best design per course
+    # is the one the regret is measured against.
+    for choice in first.choices:
+        course = [
+            r
+            for r in first.designs
+            if (r.terrain_class, r.index) == (choice.terrain_class, choice.index)
+        ]
+        best = max(course, key=lambda r: r.mean)
+        assert (best.design, best.mean) == (choice.best, choice.best_m)
+        assert next(r.mean for r in course if r.design == choice.selected) == choice.selected_m
+    written = designs_csv(first).splitlines()
+    assert written[0].split(",") == DESIGN_COLUMNS and len(written) == 1 + len(first.designs)
     for terrain_class in ("low", "high"):
         rankers = first.classes[terrain_class]
         assert set(rankers) == {"selector", NOISE_FLOOR, CLASS_CONSTANT, *BASELINES}

@@ -230,6 +230,7 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
         "evaluation.md",
         "evaluation.csv",
         "evaluation.json",
+        "designs.csv",
         "table1_low.png",
         "table1_mid.png",
         "table1_high.png",
