@@ -92,7 +92,9 @@ def report_metrics(report: EvaluationReport) -> dict[str, float]:
     """The report as MLflow metrics: ``evaluate/<class>/<ranker>/<measure>`` (the mean over
     held-out courses, left out when NaN), ``evaluate/table1/<class>/overlap_top5``, the
     paired regret differences ``evaluate/<class>/selector_minus_<ranker>/regret_top1_mean``
-    (``_low``, ``_high``: the bootstrap interval) and how the simulations were answered."""
+    (``_low``, ``_high``: the bootstrap interval), the calibration, the course knowledge
+    (``evaluate/<class>/course_knowledge/{network,replica}``) and how the simulations were
+    answered."""
     metrics = {}
     for terrain_class, rankers in report.classes.items():
         for ranker, stats in rankers.items():
@@ -110,6 +112,10 @@ def report_metrics(report: EvaluationReport) -> dict[str, float]:
     for terrain_class, cal in report.calibration.items():
         metrics[f"evaluate/{terrain_class}/calibration/within_1std"] = cal.within_1std
         metrics[f"evaluate/{terrain_class}/calibration/within_2std"] = cal.within_2std
+    for terrain_class, k in report.course_knowledge.items():
+        metrics[f"evaluate/{terrain_class}/course_knowledge/network"] = k.network
+        if k.replica is not None:
+            metrics[f"evaluate/{terrain_class}/course_knowledge/replica"] = k.replica
     if report.cost is not None:
         metrics["evaluate/simulation/cached"] = float(report.cost.cached)
         metrics["evaluate/simulation/simulated"] = float(report.cost.simulated)

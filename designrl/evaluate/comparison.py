@@ -16,6 +16,7 @@ import numpy as np
 
 from designrl.config.schema import EvaluationConfig, TerrainConfig
 from designrl.evaluate.measures import (
+    course_knowledge,
     kendall,
     mean_absolute_error,
     overlap,
@@ -221,6 +222,22 @@ class Calibration:
 
 
 @dataclass(frozen=True)
+class CourseKnowledge:
+    """How much a class's ranking on each course owes to that course rather than to the
+    class (``designrl.evaluate.measures.course_knowledge`` over the held-out courses).
+
+    Fields: ``network``, the estimates' correlation with the truth's course x design
+    interaction; ``replica``, the noise floor's (the same trials with another seed set:
+    the most trial noise lets any ranker show); ``courses`` and ``designs`` counted.
+    """
+
+    network: float
+    replica: float | None
+    courses: int
+    designs: int
+
+
+@dataclass(frozen=True)
 class CourseChoice:
     """What the selector chose on one held-out course and what simulation found best.
 
@@ -310,7 +327,8 @@ class EvaluationReport:
     ``calibration``, per class, of the estimates' standard deviations; ``choices``, the
     selector's pick on each held-out course; ``machine_speed``, how fast the machine ran
     physics when the evaluation started (cold times compare only beside it); ``designs``,
-    every design on every held-out course, estimate beside truth.
+    every design on every held-out course, estimate beside truth; ``course_knowledge``, per
+    class, how much of each course's own ordering of the designs the estimates know.
     """
 
     table1: tuple[Table1Row, ...]
@@ -326,6 +344,8 @@ class EvaluationReport:
     machine_speed: MachineSpeed | None = None
     # Every (held-out course, design): estimate, std, truth and replica.
     designs: tuple[DesignRow, ...] = ()
+    # Per class with at least two held-out courses.
+    course_knowledge: Mapping[str, CourseKnowledge] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -373,6 +393,16 @@ def _calibration(results: Sequence[CourseResult]) -> Calibration:
             simulated.append(s.mean)
     within_1, within_2 = coverage(estimates, stds, simulated)
     return Calibration(within_1, within_2, len(estimates))
+
+
+def _course_knowledge(results: Sequence[CourseResult], designs: Sequence[str]) -> CourseKnowledge:
+    truth = np.array([[r.simulated[d].mean for d in designs] for r in results])
+    estimates = np.array([[r.estimates[d] for d in designs] for r in results])
+    replica = None
+    if all(r.replica is not None for r in results):
+        twin = np.array([[r.replica[d].mean for d in designs] for r in results])  # type: ignore[index]
+        replica = course_knowledge(twin, truth)
+    return CourseKnowledge(course_knowledge(estimates, truth), replica, len(results), len(designs))
 
 
 def leave_one_out_means(
@@ -612,6 +642,7 @@ class Evaluation:
         comparisons: dict[str, tuple[PairedComparison, ...]] = {}
         calibration: dict[str, Calibration] = {}
         choices: list[CourseChoice] = []
+        knowledge: dict[str, CourseKnowledge] = {}
         for terrain_class in cfg.classes:
             rows: dict[str, list[CourseMeasures]] = {
                 "selector": [],
@@ -659,6 +690,8 @@ class Evaluation:
             comparisons[terrain_class] = self._compare(kept, rng)
             if held_out and all(r.stds is not None for r in held_out):
                 calibration[terrain_class] = _calibration(held_out)
+            if len(held_out) >= 2:
+                knowledge[terrain_class] = _course_knowledge(held_out, self.valid)
         held_out_rows = [row for r in results if r.index > 0 for row in design_rows(r)]
         return EvaluationReport(
             tuple(table1),
@@ -671,6 +704,7 @@ class Evaluation:
             calibration,
             tuple(choices),
             designs=tuple(held_out_rows),
+            course_knowledge=knowledge,
         )
 
     def _compare(

@@ -65,6 +65,34 @@ def mean_absolute_error(estimates: Mapping[str, float], simulated: Mapping[str, 
     return float(np.mean([abs(estimates[d] - simulated[d]) for d in simulated]))
 
 
+def interaction(table: np.ndarray) -> np.ndarray:
+    """A (course x design) table less each design's mean over the courses and each course's
+    mean over the designs, plus the grand mean: what sets the designs apart on one course
+    beyond what sets them apart on every course of the class (and beyond what moves every
+    design on that course alike, which changes no ranking)."""
+    x = np.asarray(table, dtype=np.float64)
+    residual: np.ndarray = (
+        x - x.mean(axis=0, keepdims=True) - x.mean(axis=1, keepdims=True) + float(x.mean())
+    )
+    return residual
+
+
+def course_knowledge(estimates: np.ndarray, truth: np.ndarray) -> float:
+    """The Pearson correlation of two (course x design) tables' interactions: 1 where the
+    estimates know how each course reorders the designs, 0 where they know only the class
+    (a constant per design, plus any per-course shift). 0 when either side has none."""
+    a, b = interaction(estimates).ravel(), interaction(truth).ravel()
+    # An interaction within rounding of none (an additive table) is none: its correlation
+    # would be that of the rounding errors.
+    if _negligible(a, estimates) or _negligible(b, truth):
+        return 0.0
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def _negligible(residual: np.ndarray, table: np.ndarray) -> bool:
+    return bool(np.std(residual) <= 1e-9 * max(1.0, float(np.max(np.abs(table)))))
+
+
 def paired_bootstrap(
     differences: Sequence[float], resamples: int, rng: np.random.Generator, level: float = 0.95
 ) -> tuple[float, float, float]:

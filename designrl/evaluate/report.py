@@ -113,6 +113,22 @@ def markdown(report: EvaluationReport) -> str:
         lines.append("A Gaussian error would put 68.3 % within 1 std and 95.4 % within 2.")
     else:
         lines.extend(["", "This checkpoint has no calibrated uncertainty: no calibration."])
+    if report.course_knowledge:
+        lines.extend(["", "### What the estimates know of each course beyond its class", ""])
+        lines.append("| class | network | noise floor's replica | courses x designs |")
+        lines.append("| --- | --- | --- | --- |")
+        for terrain_class, k in report.course_knowledge.items():
+            replica = f"{k.replica:.3f}" if k.replica is not None else "-"
+            lines.append(
+                f"| {terrain_class} | {k.network:.3f} | {replica} | {k.courses} x {k.designs} |"
+            )
+        lines.append("")
+        lines.append(
+            "The correlation of the estimates' course x design interaction (each value less "
+            "its design's class mean and its course's mean) with the truth's: 0 for a "
+            "ranking that knows only the class, 1 for one that knows how each course "
+            "reorders the designs. The replica's is the most that trial noise lets show."
+        )
     if report.cost is not None:
         cost = report.cost
         lines.append("")
@@ -195,8 +211,8 @@ def comparison_json(c: PairedComparison) -> dict[str, Any]:
 
 def json_summary(report: EvaluationReport) -> dict[str, Any]:
     """Per class: the selector's means, the noise floor's and the class constant's, each
-    baseline's, the paired comparisons and the per-course measures; plus Table 1 and the
-    simulation cost."""
+    baseline's, the paired comparisons, the calibration, the course knowledge and the
+    per-course measures; plus Table 1 and the simulation cost."""
     classes = {}
     for terrain_class, rankers in report.classes.items():
         selector = rankers["selector"]
@@ -211,6 +227,8 @@ def json_summary(report: EvaluationReport) -> dict[str, Any]:
         }
         calibration = report.calibration.get(terrain_class)
         entry["calibration"] = dataclasses.asdict(calibration) if calibration else None
+        knowledge = report.course_knowledge.get(terrain_class)
+        entry["course_knowledge"] = dataclasses.asdict(knowledge) if knowledge else None
         entry["per_course"] = {
             name: [dataclasses.asdict(m) for m in values]
             for name, values in report.per_course.get(terrain_class, {}).items()

@@ -9,6 +9,7 @@ import math
 import multiprocessing
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from designrl.apps.evaluation_run import class_presets
@@ -16,6 +17,7 @@ from designrl.config.loading import load_config
 from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
 from designrl.evaluate.comparison import BASELINES, CLASS_CONSTANT, NOISE_FLOOR, Evaluation
+from designrl.evaluate.measures import course_knowledge
 from designrl.evaluate.report import DESIGN_COLUMNS, designs_csv, json_summary
 from designrl.rl.episodes import LocalPool
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
@@ -131,6 +133,20 @@ def test_an_evaluation_reports_the_noise_floor_and_paired_intervals_and_a_second
         best = max(course, key=lambda r: r.mean)
         assert (best.design, best.mean) == (choice.best, choice.best_m)
         assert next(r.mean for r in course if r.design == choice.selected) == choice.selected_m
+    # The course knowledge is the interaction measure over those rows: recomputed here.
+    for terrain_class, k in first.course_knowledge.items():
+        course_rows = sorted(
+            (r for r in first.designs if r.terrain_class == terrain_class),
+            key=lambda r: (r.index, r.design),
+        )
+
+        def table(field: str, rows: list = course_rows) -> np.ndarray:
+            return np.array([getattr(r, field) for r in rows]).reshape(2, designs)
+
+        assert (k.courses, k.designs) == (2, designs)
+        assert k.network == pytest.approx(course_knowledge(table("estimate"), table("mean")))
+        assert k.replica == pytest.approx(course_knowledge(table("replica_mean"), table("mean")))
+    assert set(first.course_knowledge) == {"low", "high"}
     written = designs_csv(first).splitlines()
     assert written[0].split(",") == DESIGN_COLUMNS and len(written) == 1 + len(first.designs)
     for terrain_class in ("low", "high"):

@@ -255,11 +255,16 @@ def test_evaluate_logs_tables_plots_and_gifs_linked_to_the_training_run(
         for c in entry["selector_minus"].values():
             assert c["low"] <= c["mean"] <= c["high"] and c["verdict"] in {"better", "worse", "tie"}
         assert 0 <= entry["overlap_top5"] <= 5 and -1 <= entry["spearman"] <= 1
+        knowledge = entry["course_knowledge"]
+        assert -1 <= knowledge["network"] <= 1 and -1 <= knowledge["replica"] <= 1
+        logged = run.data.metrics[f"evaluate/{terrain_class}/course_knowledge/network"]
+        assert logged == knowledge["network"]
     assert [row["class"] for row in summary["table1"]] == ["low", "mid", "high"]
     assert "evaluate/low/selector/regret_top1" in run.data.metrics
     assert "evaluate/high/selector_minus_random/regret_top1_low" in run.data.metrics
     assert "noise_floor" in result.stdout and "paired by course" in result.stdout
     assert "Calibration of the estimates' standard deviations" in result.stdout
+    assert "What the estimates know of each course beyond its class" in result.stdout
     assert "evaluate/mid/calibration/within_2std" in run.data.metrics
     # How fast the machine ran physics, beside the wall time it explains.
     speed = summary["machine_speed"]

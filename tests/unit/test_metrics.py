@@ -1,12 +1,16 @@
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from designrl.evaluate.comparison import leave_one_out_means
 from designrl.evaluate.measures import (
     average_ranks,
+    course_knowledge,
+    interaction,
     kendall,
     mean_absolute_error,
     overlap,
@@ -83,3 +87,35 @@ def test_a_courses_own_distances_never_enter_its_class_constant(
     index = min(distances)
     altered = {**distances, index: {**distances[index], "www": changed}}
     assert leave_one_out_means(altered)[index] == leave_one_out_means(distances)[index]
+
+
+def test_course_knowledge_by_hand() -> None:
+    truth = np.array([[10.0, 9.0], [8.0, 9.0]])  # the second course reverses the designs
+    # Its interaction: +-0.75 in a checkerboard (design means 9, 9; course means 9.5, 8.5).
+    assert interaction(truth) == pytest.approx(np.array([[0.5, -0.5], [-0.5, 0.5]]))
+    assert course_knowledge(truth * 2 + 1, truth) == pytest.approx(1.0)
+    assert course_knowledge(truth[::-1], truth) == pytest.approx(-1.0)
+    # A constant per design (the class alone) knows nothing of the courses.
+    class_only = np.array([[10.0, 9.0], [10.0, 9.0]])
+    assert course_knowledge(class_only, truth) == 0.0
+
+
+tables = arrays(np.float64, (4, 3), elements=st.floats(-20, 20))
+
+
+@given(
+    tables,
+    tables,
+    arrays(np.float64, (4, 1), elements=st.floats(-5, 5)),
+    arrays(np.float64, (1, 3), elements=st.floats(-5, 5)),
+)
+def test_course_knowledge_ignores_what_moves_a_whole_course_or_a_whole_design(
+    estimates: np.ndarray, truth: np.ndarray, per_course: np.ndarray, per_design: np.ndarray
+) -> None:
+    """A shift of every design on one course, or of one design on every course, changes
+    no course's ordering beyond the class's, so it cannot change the measure."""
+    shifted = estimates + per_course + per_design
+    value = course_knowledge(estimates, truth)
+    assert course_knowledge(per_course + per_design + 0 * truth, truth) == 0.0
+    assert -1.0 - 1e-9 <= value <= 1.0 + 1e-9
+    assert course_knowledge(shifted, truth) == pytest.approx(value, abs=1e-6)
