@@ -74,6 +74,7 @@ curve:                           # designrl bench curve: quality against trainin
     averaged: [dqn.heads=5, dqn.weight_average=0.995]  # the trained network: an EMA of the weights
     trials6: [dqn.heads=5, trials=6]                # 6 trials per training episode instead of 3
     wide: [dqn.heads=5, 'dqn.conv_channels=[16,32]', 'dqn.hidden_sizes=[256,256]']  # twice the channels and width
+    pool500: [dqn.heads=5, train.course_pool=500]    # a fixed pool of 500 training courses, about 6 designs each
   run: [default, authors]        # the variants compared
   output_dir: curves
 
