@@ -220,14 +220,22 @@ def plot_quality_curves(
     noise_floor: dict[str, float] | None,
     path: Path,
 ) -> None:
-    """Top-1 regret and top-5 overlap against training episodes: one line per variant
-    (mean over seeds, a band of one std), the simulator's own noise floor dashed."""
+    """Top-1 regret, top-5 overlap and (where measured) course knowledge against training
+    episodes: one line per variant (mean over seeds, a band of one std), the simulator's own
+    noise floor dashed."""
     plt = _pyplot()
-    figure, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for axis, measure, label, scale in (
-        (axes[0], "regret_top1", "top-1 regret (%)", 100.0),
-        (axes[1], "overlap_top5", "top-5 overlap", 1.0),
-    ):
+    panels = [
+        ("regret_top1", "top-1 regret (%)", 100.0),
+        ("overlap_top5", "top-5 overlap", 1.0),
+        ("course_knowledge", "course knowledge", 1.0),
+    ]
+    panels = [
+        p
+        for p in panels
+        if all(p[0] in entry for by_budget in table.values() for entry in by_budget.values())
+    ]
+    figure, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), squeeze=False)
+    for axis, (measure, label, scale) in zip(axes[0], panels, strict=True):
         for variant, by_budget in table.items():
             budgets = sorted(int(b) for b in by_budget)
             mean = np.array([by_budget[str(b)][measure]["mean"] for b in budgets]) * scale
@@ -236,7 +244,7 @@ def plot_quality_curves(
             runs = f"{seeds} seed" if seeds == 1 else f"{seeds} seeds"
             axis.plot(budgets, mean, marker="o", label=f"{variant} ({runs})")
             axis.fill_between(budgets, mean - std, mean + std, alpha=0.2)
-        if noise_floor is not None:
+        if noise_floor is not None and measure in noise_floor:
             axis.axhline(
                 noise_floor[measure] * scale,
                 color="grey",
@@ -246,7 +254,7 @@ def plot_quality_curves(
         axis.set_xlabel("training episodes")
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
-    axes[0].legend()
+    axes[0][0].legend()
     figure.suptitle("Selection quality on held-out courses, mean over classes")
     save_figure(figure, path, dpi=100)
 

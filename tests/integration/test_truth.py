@@ -283,7 +283,11 @@ def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_trut
             assert 0 <= entry["regret_top1"]["mean"] <= 1
             assert entry["regret_top1"]["std"] == 0  # one seed: no spread
             assert len(entry["overlap_top5"]["seeds"]) == 1
+            # evaluate's course knowledge, the network's, on a correlation's scale.
+            assert -1 <= entry["course_knowledge"]["mean"] <= 1
+            assert set(entry["course_knowledge"]["by_class"]) == {"high"}
     assert figures["noise_floor"] is not None
+    assert -1 <= figures["noise_floor"]["course_knowledge"] <= 1
     for run in figures["runs"]:
         folder = tmp_path / "curves" / run["variant"] / "seed3"
         assert sorted(p.name for p in folder.rglob("snapshot_*.pt")) == [

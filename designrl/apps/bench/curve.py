@@ -40,7 +40,9 @@ from designrl.rl.trainer import CHECKPOINT_NAME
 from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import MlflowTracker
 
-MEASURES = ("regret_top1", "overlap_top5")
+# Course knowledge: evaluate's, the network's for the selector and the replica's for the
+# noise floor (absent where a class has fewer than two held-out courses).
+MEASURES = ("regret_top1", "overlap_top5", "course_knowledge")
 # The parts of a config that decide what a training run learns (not where it logs or how
 # it is evaluated): two runs that agree on these are the same experiment.
 TRAINING_SECTIONS = (
@@ -134,14 +136,21 @@ def snapshot_path(folder: Path, budget: int) -> Path:
 
 
 def _class_means(report: EvaluationReport, ranker: str) -> dict[str, dict[str, float]]:
-    return {
+    means = {
         measure: {
             c: rankers[ranker].measure(measure).mean
             for c, rankers in report.classes.items()
             if ranker in rankers
         }
         for measure in MEASURES
+        if measure != "course_knowledge"
     }
+    knowledge = {
+        c: k.network if ranker == "selector" else k.replica
+        for c, k in report.course_knowledge.items()
+    }
+    means["course_knowledge"] = {c: v for c, v in knowledge.items() if v is not None}
+    return means
 
 
 def bench_curve(config: AppConfig, overrides: Sequence[str]) -> dict[str, Any]:
@@ -243,7 +252,7 @@ def _figures(
     """The curve so far: every variant with at least one evaluated seed."""
     done = {v: by_budget for v, by_budget in points.items() if all(by_budget.values())}
     floor = (
-        {m: float(np.mean(list(floor_by_class[m].values()))) for m in MEASURES}
+        {m: float(np.mean(list(floor_by_class[m].values()))) for m in MEASURES if floor_by_class[m]}
         if floor_by_class
         else None
     )
@@ -301,6 +310,7 @@ def _log(
                 {
                     f"curve/{variant}/{m}{suffix}": entry[m][key]
                     for m in MEASURES
+                    if m in entry
                     for suffix, key in (("", "mean"), ("_std", "std"))
                 },
                 step=int(budget),
@@ -322,6 +332,8 @@ def _table(
         for budget, per_seed in by_budget.items():
             entry: dict[str, Any] = {}
             for measure in MEASURES:
+                if not all(s[measure] for s in per_seed):
+                    continue  # not measured (course knowledge needs two courses per class)
                 over_classes = [float(np.mean(list(s[measure].values()))) for s in per_seed]
                 entry[measure] = {
                     "mean": float(np.mean(over_classes)),
