@@ -923,6 +923,8 @@ class CurveConfig:
             "pooled": ["dqn.heads=5", "dqn.global_pool=true"],
             "averaged": ["dqn.heads=5", "dqn.weight_average=0.995"],
             "trials6": ["dqn.heads=5", "trials=6"],
+            "wide": ["dqn.heads=5", "dqn.conv_channels=[16,32]", "dqn.hidden_sizes=[256,256]"],
+            "pool500": ["dqn.heads=5", "train.course_pool=500"],
         }
     )
     run: list[str] = field(default_factory=lambda: ["default", "authors"])
