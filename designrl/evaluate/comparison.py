@@ -398,10 +398,10 @@ def _calibration(results: Sequence[CourseResult]) -> Calibration:
 def _course_knowledge(results: Sequence[CourseResult], designs: Sequence[str]) -> CourseKnowledge:
     truth = np.array([[r.simulated[d].mean for d in designs] for r in results])
     estimates = np.array([[r.estimates[d] for d in designs] for r in results])
+    twins = [r.replica for r in results if r.replica is not None]
     replica = None
-    if all(r.replica is not None for r in results):
-        twin = np.array([[r.replica[d].mean for d in designs] for r in results])  # type: ignore[index]
-        replica = course_knowledge(twin, truth)
+    if len(twins) == len(results):
+        replica = course_knowledge(np.array([[t[d].mean for d in designs] for t in twins]), truth)
     return CourseKnowledge(course_knowledge(estimates, truth), replica, len(results), len(designs))
 
 
