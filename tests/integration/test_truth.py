@@ -139,13 +139,13 @@ def test_an_evaluation_reports_the_noise_floor_and_paired_intervals_and_a_second
             (r for r in first.designs if r.terrain_class == terrain_class),
             key=lambda r: (r.index, r.design),
         )
-
-        def table(field: str, rows: list = course_rows) -> np.ndarray:
-            return np.array([getattr(r, field) for r in rows]).reshape(2, designs)
-
+        table = {
+            field: np.array([getattr(r, field) for r in course_rows]).reshape(2, designs)
+            for field in ("estimate", "mean", "replica_mean")
+        }
         assert (k.courses, k.designs) == (2, designs)
-        assert k.network == pytest.approx(course_knowledge(table("estimate"), table("mean")))
-        assert k.replica == pytest.approx(course_knowledge(table("replica_mean"), table("mean")))
+        assert k.network == pytest.approx(course_knowledge(table["estimate"], table["mean"]))
+        assert k.replica == pytest.approx(course_knowledge(table["replica_mean"], table["mean"]))
     assert set(first.course_knowledge) == {"low", "high"}
     written = designs_csv(first).splitlines()
     assert written[0].split(",") == DESIGN_COLUMNS and len(written) == 1 + len(first.designs)

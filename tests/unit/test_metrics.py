@@ -91,7 +91,7 @@ def test_a_courses_own_distances_never_enter_its_class_constant(
 
 def test_course_knowledge_by_hand() -> None:
     truth = np.array([[10.0, 9.0], [8.0, 9.0]])  # the second course reverses the designs
-    # Its interaction: +-0.75 in a checkerboard (design means 9, 9; course means 9.5, 8.5).
+    # Its interaction: +-0.5 in a checkerboard (design means 9, 9; course means 9.5, 8.5).
     assert interaction(truth) == pytest.approx(np.array([[0.5, -0.5], [-0.5, 0.5]]))
     assert course_knowledge(truth * 2 + 1, truth) == pytest.approx(1.0)
     assert course_knowledge(truth[::-1], truth) == pytest.approx(-1.0)
@@ -116,6 +116,6 @@ def test_course_knowledge_ignores_what_moves_a_whole_course_or_a_whole_design(
     no course's ordering beyond the class's, so it cannot change the measure."""
     shifted = estimates + per_course + per_design
     value = course_knowledge(estimates, truth)
-    assert course_knowledge(per_course + per_design + 0 * truth, truth) == 0.0
+    assert course_knowledge(per_course + per_design, truth) == 0.0
     assert -1.0 - 1e-9 <= value <= 1.0 + 1e-9
     assert course_knowledge(shifted, truth) == pytest.approx(value, abs=1e-6)

@@ -40,9 +40,11 @@ from designrl.rl.trainer import CHECKPOINT_NAME
 from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import MlflowTracker
 
+# Measured per ranker over the held-out courses.
+RANKER_MEASURES = ("regret_top1", "overlap_top5")
 # Course knowledge: evaluate's, the network's for the selector and the replica's for the
 # noise floor (absent where a class has fewer than two held-out courses).
-MEASURES = ("regret_top1", "overlap_top5", "course_knowledge")
+MEASURES = (*RANKER_MEASURES, "course_knowledge")
 # The parts of a config that decide what a training run learns (not where it logs or how
 # it is evaluated): two runs that agree on these are the same experiment.
 TRAINING_SECTIONS = (
@@ -142,8 +144,7 @@ def _class_means(report: EvaluationReport, ranker: str) -> dict[str, dict[str, f
             for c, rankers in report.classes.items()
             if ranker in rankers
         }
-        for measure in MEASURES
-        if measure != "course_knowledge"
+        for measure in RANKER_MEASURES
     }
     knowledge = {
         c: k.network if ranker == "selector" else k.replica
