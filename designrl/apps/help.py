@@ -126,7 +126,7 @@ COMMANDS: dict[str, CommandSpec] = {
         "A benchmark, printed as JSON: sim, pipeline, learning, select, soak, explore, replay, "
         "truth, curve, real, controller.",
         ("seed", "trials", "samples", "checkpoint"),
-        ("ray", "train", "dqn", "soak", "explore", *SIMULATOR_SECTIONS),
+        ("ray", "train", "dqn", "soak", "explore", "surrogate", *SIMULATOR_SECTIONS),
         ("designrl bench sim", "designrl bench soak soak.minutes=2"),
         "<sim|pipeline|learning|select|soak|explore|replay|truth|curve|real|controller> "
         "[key=value ...]",
@@ -185,6 +185,8 @@ BENCHMARK_HELP: dict[str, str] = {
     "lateral offset",
     "search": "the selector at 0 simulations against random search and TPE per simulation "
     "budget, on courses whose every design is simulated twice (truth and search)",
+    "surrogate": "the selector against gradient-boosted trees on the corridor profile, fit on "
+    "as many simulations as training spends, on evaluate's held-out courses",
 }
 
 

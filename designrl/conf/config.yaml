@@ -89,6 +89,11 @@ search:                          # designrl bench search: the selector against p
   best_known_budget: 300
   tpe_multivariate: true         # TPE models the slots jointly: it repeats itself half as often
 
+surrogate:                       # designrl bench surrogate: the selector against a fitted surrogate
+  simulations: 3000              # each surrogate's: every valid design on simulations // designs courses
+  seeds: [0, 1, 2]               # one surrogate per seed, each on courses of its own
+  output_dir: surrogate
+
 es:                              # designrl train-controller: evolution strategies for the controller
   generations: 300
   population: 16                 # noise vectors; each with both signs, plus the mean: 33 members

@@ -1006,6 +1006,26 @@ class SearchConfig:
 
 
 @dataclass
+class SurrogateConfig:
+    """``designrl bench surrogate``: the trained selector against a supervised surrogate
+    (gradient-boosted trees on the observation grid's corridor profile) fit on as many
+    simulations as training spends, judged on ``evaluate``'s held-out courses.
+
+    Attributes:
+        simulations: simulations each surrogate is fit on: every valid design on
+            ``simulations // valid designs`` courses of ``train.terrain``, with the
+            training's trials per simulation (``trials``, else ``sim.trials``). 3,000 is the
+            default training budget (3,000 episodes, one simulation each).
+        seeds: one surrogate per seed, each on courses of its own.
+        output_dir: where ``surrogate.json`` and the plot go.
+    """
+
+    simulations: int = bounded(3000, ge=1, le=10_000_000)
+    seeds: list[int] = bounded_list(lambda: [0, 1, 2], ge=0, le=MAX_SEED)
+    output_dir: str = "surrogate"
+
+
+@dataclass
 class ExploreConfig:
     """``designrl explore``: the interactive explorer (browser app or PyBullet window).
 
@@ -1090,6 +1110,7 @@ class AppConfig:
     curve: CurveConfig = field(default_factory=CurveConfig)
     es: EvolutionConfig = field(default_factory=EvolutionConfig)
     search: SearchConfig = field(default_factory=SearchConfig)
+    surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     experiment_name: str = "default"
     resume: str | None = None

@@ -422,7 +422,7 @@ def leave_one_out_means(
     return means
 
 
-def _ranked_by(estimates: dict[str, float], simulated: dict[str, float]) -> CourseMeasures:
+def ranked_by(estimates: dict[str, float], simulated: dict[str, float]) -> CourseMeasures:
     """The measures of a ranking by ``estimates`` alone, its top design chosen."""
     order = top_k(estimates, len(estimates))
     return measures(estimates, order, order[0], simulated)
@@ -681,9 +681,9 @@ class Evaluation:
                 rule = self._hand_rule(r.max_height)
                 rows["hand_rule"].append(measures({}, rule, rule[0], sims))
                 if r.index in twins:
-                    rows[NOISE_FLOOR].append(_ranked_by(twins[r.index], sims))
+                    rows[NOISE_FLOOR].append(ranked_by(twins[r.index], sims))
                 if r.index in constants:
-                    rows[CLASS_CONSTANT].append(_ranked_by(constants[r.index], sims))
+                    rows[CLASS_CONSTANT].append(ranked_by(constants[r.index], sims))
             kept = {name: values for name, values in rows.items() if values}
             classes[terrain_class] = {name: summarise(values) for name, values in kept.items()}
             per_course[terrain_class] = {name: tuple(values) for name, values in kept.items()}

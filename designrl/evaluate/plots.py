@@ -383,3 +383,40 @@ def save_search_plot(
         axis.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
     save_figure(figure, path, dpi=100)
+
+
+def plot_surrogate(by_class: dict[str, dict[str, Any]], path: Path) -> None:
+    """``bench surrogate``: per class, top-1 regret and course knowledge of the surrogate
+    (its seeds' mean, their spread as the error bar) beside the selector, the class
+    constant and the noise floor."""
+    plt = _pyplot()
+    classes = list(by_class)
+    rankers = ("surrogate", "selector", "class_constant", "noise_floor")
+    figure, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    width = 0.8 / len(rankers)
+    for axis, measure, label, scale in (
+        (axes[0], "regret_top1", "top-1 regret (%)", 100.0),
+        (axes[1], "course_knowledge", "course knowledge", 1.0),
+    ):
+        for r, ranker in enumerate(rankers):
+            heights, errors = [], []
+            for c in classes:
+                value = by_class[c].get(ranker, {}).get(measure)
+                if isinstance(value, dict):
+                    heights.append(value["mean"] * scale)
+                    errors.append(value["std"] * scale)
+                else:
+                    heights.append(np.nan if value is None else value * scale)
+                    errors.append(0.0)
+            axis.bar(
+                np.arange(len(classes)) + (r - (len(rankers) - 1) / 2) * width,
+                heights,
+                width,
+                yerr=errors,
+                label=ranker.replace("_", " "),
+            )
+        axis.set_xticks(np.arange(len(classes)), classes)
+        axis.set_ylabel(label)
+    axes[0].legend(fontsize=8)
+    axes[1].set_title("knows how each course reorders the designs", fontsize=9)
+    save_figure(figure, path)

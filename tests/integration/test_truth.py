@@ -320,3 +320,72 @@ def test_bench_curve_trains_snapshots_and_evaluates_each_against_one_cached_trut
     changed += overrides[-2:]
     with pytest.raises(UsageError, match=r"another configuration \(differs in dqn.lr\)"):
         bench_curve(load_config(changed), changed)
+
+
+def test_bench_surrogate_fits_on_its_own_courses_and_is_judged_beside_the_selector(
+    tmp_path: Path,
+) -> None:
+    """Real actors and PyBullet: the evaluation, two surrogates on courses of their own, the
+    figures paired by course, an MLflow run; run again, everything comes from the cache."""
+    from mlflow.tracking import MlflowClient
+
+    from designrl.apps.bench.surrogate import bench_surrogate
+
+    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    config = _fast(
+        "evaluation=small",
+        "evaluation.classes=[low,high]",
+        "evaluation.truth_trials=2",
+        "evaluation.train_terrains=0",
+        f"evaluation.output_dir={tmp_path / 'evaluation'}",
+        f"evaluation.cache_path={tmp_path / 'cache.sqlite'}",
+        "surrogate.simulations=300",  # 25 courses of 12 designs
+        "surrogate.seeds=[0,1]",
+        f"surrogate.output_dir={tmp_path / 'surrogate'}",
+        "trials=1",
+        f"logger.tracking_uri={store}",
+        "ray.num_actors=2",
+    )
+    figures = bench_surrogate(config)
+    assert figures["training"]["courses_per_seed"] == 25
+    assert figures["training"]["simulated"] == 2 * 300 and figures["training"]["cached"] == 0
+    assert figures["training"]["trials_per_simulation"] == 1
+    for terrain_class in ("low", "high"):
+        entry = figures["by_class"][terrain_class]
+        assert set(entry) == {"surrogate", "selector", CLASS_CONSTANT, NOISE_FLOOR}
+        mine = entry["surrogate"]
+        assert len(mine["regret_top1"]["seeds"]) == 2
+        assert all(0 <= r <= 1 for r in mine["regret_top1"]["seeds"])
+        assert all(0 <= o <= 5 for o in mine["overlap_top5"]["seeds"])
+        assert all(-1 <= k <= 1 for k in mine["course_knowledge"]["seeds"])
+        # Two surrogates on different courses are different models.
+        assert mine["course_knowledge"]["seeds"][0] != mine["course_knowledge"]["seeds"][1]
+        for paired in figures["comparisons"][terrain_class].values():
+            assert paired["low"] <= paired["mean"] <= paired["high"] and paired["courses"] == 2
+            expected = "better" if paired["high"] < 0 else "worse" if paired["low"] > 0 else "tie"
+            assert paired["verdict"] == expected
+    # The selector's figures are the evaluation's own.
+    written = json.loads(next((tmp_path / "evaluation").rglob("evaluation.json")).read_text())
+    for terrain_class in ("low", "high"):
+        selector = written["classes"][terrain_class]["regret_top1"]
+        assert figures["by_class"][terrain_class]["selector"]["regret_top1"] == pytest.approx(
+            selector
+        )
+    assert (tmp_path / "surrogate" / "surrogate.png").stat().st_size > 10_000
+    assert (
+        json.loads((tmp_path / "surrogate" / "surrogate.json").read_text())["mean"]
+        == (figures["mean"])
+    )
+    client = MlflowClient(tracking_uri=store)
+    runs = client.search_runs(
+        [e.experiment_id for e in client.search_experiments()], "tags.kind = 'surrogate'"
+    )
+    assert len(runs) == 1
+    logged = runs[0].data.metrics
+    assert logged["surrogate/high/surrogate/regret_top1"] == pytest.approx(
+        figures["by_class"]["high"]["surrogate"]["regret_top1"]["mean"]
+    )
+    # Again: the truth and the surrogates' courses come from the cache, the figures repeat.
+    again = bench_surrogate(config)
+    assert again["training"]["simulated"] == 0 and again["training"]["cached"] == 2 * 300
+    assert again["by_class"] == figures["by_class"]

@@ -181,6 +181,16 @@ CASES = [
     ("curve variant", ["bench", "curve", "curve.run=[fast]"], "no variant 'fast' (variants:"),
     ("soak minutes", ["bench", "soak", "soak.minutes=0"], "soak.minutes=0.0: must be"),
     (
+        "surrogate simulations",
+        ["bench", "surrogate", "surrogate.simulations=12"],
+        "surrogate.simulations=12: needs at least two courses of 12 valid designs",
+    ),
+    (
+        "surrogate seeds",
+        ["bench", "surrogate", "surrogate.seeds=[1,1]"],
+        "surrogate.seeds=[1, 1]: give one or more distinct seeds",
+    ),
+    (
         "real relief",
         ["bench", "real", "evaluation.real_reliefs=[0.15,0]"],
         "evaluation.real_reliefs=[0.15, 0.0]: ",

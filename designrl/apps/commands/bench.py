@@ -18,6 +18,7 @@ from designrl.apps.bench.search import bench_search
 from designrl.apps.bench.selection import bench_select
 from designrl.apps.bench.simulator import bench_sim
 from designrl.apps.bench.soak import bench_soak
+from designrl.apps.bench.surrogate import bench_surrogate
 from designrl.apps.bench.truth import bench_truth
 from designrl.apps.bench.wheel_leg import bench_wheel_leg
 from designrl.apps.commands.json_output import stdout_for_json_only
@@ -39,6 +40,7 @@ BENCHMARKS: dict[str, Callable[[AppConfig], dict[str, Any]]] = {
     "wheel-leg": bench_wheel_leg,
     "drift": bench_drift,
     "search": bench_search,
+    "surrogate": bench_surrogate,
 }
 
 
