@@ -40,8 +40,9 @@ from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
 from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import MlflowTracker
+from designrl.select.reference import checkpoint_or_reference
 from designrl.select.surrogate import CourseSurrogate
-from designrl.sim.cache import close_store, open_store, simulator_key
+from designrl.sim.cache import ResultStore, close_store, open_store, simulator_key
 from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import generate_height_map, observation_grid
 
@@ -78,7 +79,19 @@ def bench_surrogate(config: AppConfig) -> dict[str, Any]:
     trials = config.trials_per_design()
     started = time.perf_counter()
     counts = JobCounts()
-    fitted = {seed: _fit(config, seed, courses, designs, trials, counts) for seed in settings.seeds}
+    store = open_store(
+        config.evaluation.cache, config.evaluation.store_path().resolve(), "evaluation.cache_path"
+    )
+    # One actor pool for every seed's courses, started only if the cache lacks a result.
+    pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
+    try:
+        fitted = {
+            seed: _fit(config, seed, courses, designs, trials, (pool, store, counts))
+            for seed in settings.seeds
+        }
+    finally:
+        pool.close()
+        close_store(store)
     training = {
         "courses_per_seed": courses,
         "simulations_per_seed": courses * len(designs),
@@ -90,7 +103,7 @@ def bench_surrogate(config: AppConfig) -> dict[str, Any]:
     }
     figures = _figures(config, report, held_out, fitted, designs)
     figures |= {
-        "checkpoint": config.checkpoint or "(the reference network)",
+        "checkpoint": checkpoint_or_reference(config),
         "evaluation": str(evaluation_folder),
         "training": training,
     }
@@ -131,9 +144,11 @@ def _fit(
     courses: int,
     designs: Sequence[str],
     trials: int,
-    counts: JobCounts,
+    simulation: tuple[PoolOnDemand, ResultStore, JobCounts],
 ) -> CourseSurrogate:
-    """Simulate every design on ``courses`` training courses of its own, then fit."""
+    """Simulate every design on ``courses`` training courses of its own (on the pool,
+    through the store), then fit."""
+    pool, store, counts = simulation
     jobs, grids = [], []
     for index in range(courses):
         terrain = dataclasses.replace(
@@ -143,10 +158,6 @@ def _fit(
         grids.append(observation_grid(height_map, terrain.observation))
         trial_seed = truth_seed(config.seed, terrain.seed, 0)
         jobs += [SimulationJob(terrain, height_map, d, trial_seed) for d in designs]
-    store = open_store(
-        config.evaluation.cache, config.evaluation.store_path().resolve(), "evaluation.cache_path"
-    )
-    pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
     bar = tqdm(
         total=len(jobs), desc=f"surrogate {seed}: training courses", unit="sim", mininterval=1.0
     )
@@ -156,8 +167,6 @@ def _fit(
         )
     finally:
         bar.close()
-        pool.close()
-        close_store(store)
     means = np.array([r.mean for r in results]).reshape(courses, len(designs))
     space = make_design_space(config)
     return CourseSurrogate.fit(
