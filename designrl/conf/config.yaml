@@ -92,6 +92,7 @@ search:                          # designrl bench search: the selector against p
 surrogate:                       # designrl bench surrogate: the selector against a fitted surrogate
   simulations: 3000              # each surrogate's: every valid design on simulations // designs courses
   seeds: [0, 1, 2]               # one surrogate per seed, each on courses of its own
+  model: trees                   # trees | network (the Q-network's architecture, regressed)
   output_dir: surrogate
 
 es:                              # designrl train-controller: evolution strategies for the controller

@@ -159,6 +159,14 @@ class TerminalLoss(StrEnum):
     squared = "squared"
 
 
+class SurrogateModel(StrEnum):
+    """``bench surrogate``: gradient-boosted trees on the corridor profile, or the
+    Q-network's architecture regressed on the same table."""
+
+    trees = "trees"
+    network = "network"
+
+
 class SelectMode(StrEnum):
     """``select``: the paper's sampling tree, or every valid design by its estimate."""
 
@@ -1017,11 +1025,15 @@ class SurrogateConfig:
             training's trials per simulation (``trials``, else ``sim.trials``). 3,000 is the
             default training budget (3,000 episodes, one simulation each).
         seeds: one surrogate per seed, each on courses of its own.
+        model: ``trees`` (gradient-boosted trees on the corridor profile) or ``network``
+            (the Q-network's architecture, ``dqn``'s sizes, regressed on the same table:
+            what the network learns from these simulations without reinforcement learning).
         output_dir: where ``surrogate.json`` and the plot go.
     """
 
     simulations: int = bounded(3000, ge=1, le=10_000_000)
     seeds: list[int] = bounded_list(lambda: [0, 1, 2], ge=0, le=MAX_SEED)
+    model: SurrogateModel = SurrogateModel.trees
     output_dir: str = "surrogate"
 
 

@@ -3,9 +3,13 @@ whose every valid design was simulated.
 
 It is a yardstick for the Q-network, not the paper's method: it answers the question "what
 does a plain regression learn from the same height grid and the same number of
-simulations?". Its input is the network's own observation grid, reduced to the profile
-along the robot's path (the corridor ahead of the start), so a difference between the two
-is the model's and its data's, not the view's. Trees suit the task: whether a wheel climbs
+simulations?". ``NetworkSurrogate`` is the second yardstick: the Q-network's own
+architecture regressed on the same table, which separates what the architecture can learn
+from what reinforcement learning's data teaches it.
+
+The trees' input is the network's own observation grid, reduced to the profile along the
+robot's path (the corridor ahead of the start), so a difference between the two is the
+model's and its data's, not the view's. Trees suit the task: whether a wheel climbs
 is a threshold on block height, which a tree splits on and a small ReLU network must learn
 from few courses.
 """
@@ -16,9 +20,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 from sklearn.ensemble import HistGradientBoostingRegressor
 
-from designrl.config.schema import ObservationConfig
+from designrl.config.schema import DQNConfig, ObservationConfig
+from designrl.rl.network import QNetwork
 
 # The corridor the robot drives along: |y| below this (m). The side mounts sit 0.18 m off
 # the centre line and the modules reach out from them, so this covers the robot's footprint
@@ -117,3 +123,105 @@ class CourseSurrogate:
             ],
             axis=1,
         )
+
+
+@dataclass
+class NetworkSurrogate:
+    """The Q-network's own architecture (``dqn``'s convolutions over the grid and hidden
+    layers) with the whole design one-hot as its state and one output, regressed on the mean
+    distance of every design on every course: the network without reinforcement learning,
+    its exploration or its bootstrapped targets. One head."""
+
+    designs: tuple[str, ...]
+    modules: tuple[str, ...]
+    network: QNetwork
+    # Targets are standardised for training; estimates are in metres.
+    mean: float
+    scale: float
+
+    # Courses per optimizer step, the share of courses held out to stop on, and how many
+    # epochs without a better held-out loss end training.
+    BATCH_COURSES = 16
+    HELD_OUT = 0.1
+    PATIENCE = 15
+    MAX_EPOCHS = 400
+
+    @classmethod
+    def fit(
+        cls,
+        grids: Sequence[np.ndarray],
+        means: np.ndarray,
+        designs: Sequence[str],
+        modules: Sequence[str],
+        dqn: DQNConfig,
+        seed: int,
+    ) -> NetworkSurrogate:
+        """Fit on ``means[course, design]`` (as ``CourseSurrogate.fit``) with Adam at
+        ``dqn.lr``, stopping when the loss on a tenth of the courses stops falling."""
+        means = np.asarray(means, dtype=np.float64)
+        if means.shape != (len(grids), len(designs)) or len(grids) < 2:
+            raise ValueError(
+                f"means must be (courses >= 2, designs) = ({len(grids)}, {len(designs)}), "
+                f"got {means.shape}"
+            )
+        torch.manual_seed(seed)
+        rng = np.random.default_rng(seed)
+        states = torch.tensor(
+            np.stack([design_features(d, modules) for d in designs]), dtype=torch.float32
+        )
+        network = QNetwork(
+            grids[0].shape,
+            states.shape[1],
+            1,
+            dqn.conv_channels,
+            dqn.kernel_size,
+            dqn.hidden_sizes,
+            dqn.height_scale,
+        )
+        surrogate = cls(
+            tuple(designs), tuple(modules), network, float(means.mean()), float(means.std()) or 1.0
+        )
+        terrain = torch.tensor(np.stack(grids), dtype=torch.float32)
+        target = torch.tensor((means - surrogate.mean) / surrogate.scale, dtype=torch.float32)
+        order = rng.permutation(len(grids))
+        held = order[: max(1, round(len(grids) * cls.HELD_OUT))]
+        train = order[len(held) :]
+
+        def loss(courses: np.ndarray) -> torch.Tensor:
+            grid = terrain[courses].repeat_interleave(len(designs), dim=0)
+            q: torch.Tensor = network(grid, states.repeat(len(courses), 1))[:, 0]
+            squared: torch.Tensor = ((q - target[courses].reshape(-1)) ** 2).mean()
+            return squared
+
+        optimizer = torch.optim.Adam(network.parameters(), lr=dqn.lr)
+        best, best_state, stale = float("inf"), network.state_dict(), 0
+        for _ in range(cls.MAX_EPOCHS):
+            network.train()
+            shuffled = rng.permutation(train)
+            for batch in np.array_split(shuffled, max(1, len(train) // cls.BATCH_COURSES)):
+                optimizer.zero_grad()
+                loss(batch).backward()  # type: ignore[no-untyped-call]
+                optimizer.step()
+            network.eval()
+            with torch.no_grad():
+                held_loss = float(loss(held))
+            if held_loss < best - 1e-4:
+                best, stale = held_loss, 0
+                best_state = {k: v.clone() for k, v in network.state_dict().items()}
+            else:
+                stale += 1
+                if stale >= cls.PATIENCE:
+                    break
+        network.load_state_dict(best_state)
+        network.eval()
+        return surrogate
+
+    def estimates(self, grid: np.ndarray) -> dict[str, float]:
+        """Every design's estimated mean distance on one course."""
+        states = torch.tensor(np.stack([design_features(d, self.modules) for d in self.designs]))
+        terrain = torch.tensor(np.asarray(grid, dtype=np.float32)).expand(len(self.designs), -1, -1)
+        with torch.no_grad():
+            values = self.network(terrain, states.float())[:, 0].numpy()
+        return {
+            d: float(v) * self.scale + self.mean for d, v in zip(self.designs, values, strict=True)
+        }

@@ -14,7 +14,7 @@ import pytest
 
 from designrl.apps.evaluation_run import class_presets
 from designrl.config.loading import load_config
-from designrl.config.schema import AppConfig
+from designrl.config.schema import AppConfig, SurrogateModel
 from designrl.errors import UsageError
 from designrl.evaluate.comparison import BASELINES, CLASS_CONSTANT, NOISE_FLOOR, Evaluation
 from designrl.evaluate.measures import course_knowledge
@@ -389,3 +389,13 @@ def test_bench_surrogate_fits_on_its_own_courses_and_is_judged_beside_the_select
     again = bench_surrogate(config)
     assert again["training"]["simulated"] == 0 and again["training"]["cached"] == 2 * 300
     assert again["by_class"] == figures["by_class"]
+    # The network on the same courses: nothing simulated, another model's figures.
+    network = bench_surrogate(
+        dataclasses.replace(
+            config, surrogate=dataclasses.replace(config.surrogate, model=SurrogateModel.network)
+        )
+    )
+    assert network["model"] == "network" and figures["model"] == "trees"
+    assert network["training"]["simulated"] == 0
+    assert network["by_class"]["low"]["surrogate"] != figures["by_class"]["low"]["surrogate"]
+    assert network["by_class"]["low"]["selector"] == figures["by_class"]["low"]["selector"]

@@ -87,3 +87,22 @@ def test_the_fit_refuses_a_table_of_the_wrong_shape() -> None:
     grids = [np.zeros((50, 20), dtype=np.float32)] * 3
     with pytest.raises(ValueError, match=r"means must be \(courses, designs\) = \(3, 2\)"):
         CourseSurrogate.fit(grids, np.zeros((3, 3)), ["www", "lll"], "lwn", VIEW, seed=0)
+
+
+def test_the_network_surrogate_learns_a_course_dependent_order_and_answers_in_metres() -> None:
+    """The Q-network's architecture regressed on the same kind of table: wheels 8 m on
+    courses without a corridor block, 2 m with one 10 cm tall; legs 5 m on both."""
+    from designrl.config.schema import DQNConfig
+    from designrl.select.surrogate import NetworkSurrogate
+
+    rng = np.random.default_rng(1)
+    tall = rng.random(120) < 0.5
+    grids = [_course(rng, 0.10 if t else 0.0) for t in tall]
+    means = np.stack([np.where(tall, 2.0, 8.0), np.full(120, 5.0)], axis=1)
+    surrogate = NetworkSurrogate.fit(grids, means, ["www", "lll"], "lwn", DQNConfig(), seed=0)
+    flat, blocked = surrogate.estimates(_course(rng, 0.0)), surrogate.estimates(_course(rng, 0.1))
+    assert flat["www"] > flat["lll"] and blocked["www"] < blocked["lll"]
+    # In metres, near the table's values.
+    assert flat["lll"] == pytest.approx(5.0, abs=1.0) and flat["www"] == pytest.approx(8.0, abs=1.5)
+    with pytest.raises(ValueError, match=r"means must be \(courses >= 2, designs\)"):
+        NetworkSurrogate.fit(grids[:1], means[:1], ["www", "lll"], "lwn", DQNConfig(), seed=0)

@@ -2,9 +2,11 @@
 as many simulations as the selector's training spent.
 
 The surrogate (``designrl.select.surrogate``) is gradient-boosted trees on the corridor
-profile of the same observation grid the network sees. Each of ``surrogate.seeds`` fits one
-on courses of its own from ``train.terrain``, with every valid design simulated on each,
-``surrogate.simulations`` simulations in all, at the training's trials per simulation. Both
+profile of the same observation grid the network sees (``surrogate.model=trees``), or the
+Q-network's own architecture regressed on the same table (``surrogate.model=network``).
+Each of ``surrogate.seeds`` fits one on courses of its own from ``train.terrain``, with
+every valid design simulated on each, ``surrogate.simulations`` simulations in all, at the
+training's trials per simulation. Both
 are judged as ``evaluate`` judges the selector: on its held-out courses, against its
 ground truth, beside its noise floor and class constant, paired by course. The evaluation
 runs first (from the simulation cache when it holds the truth), and the surrogate's
@@ -25,7 +27,7 @@ import numpy as np
 from tqdm import tqdm
 
 from designrl.apps.evaluation_run import class_presets, evaluate
-from designrl.config.schema import AppConfig, LoggerName
+from designrl.config.schema import AppConfig, LoggerName, SurrogateModel
 from designrl.errors import UsageError
 from designrl.evaluate.comparison import (
     CLASS_CONSTANT,
@@ -41,12 +43,13 @@ from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs,
 from designrl.runtime.files import atomic_write
 from designrl.runtime.tracking import MlflowTracker
 from designrl.select.reference import checkpoint_or_reference
-from designrl.select.surrogate import CourseSurrogate
+from designrl.select.surrogate import CourseSurrogate, NetworkSurrogate
 from designrl.sim.cache import ResultStore, close_store, open_store, simulator_key
 from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import generate_height_map, observation_grid
 
 MEASURES = ("regret_top1", "overlap_top5", "course_knowledge")
+Surrogate = CourseSurrogate | NetworkSurrogate
 # Rankers of the evaluation shown beside the surrogate.
 COMPARED = ("selector", CLASS_CONSTANT, NOISE_FLOOR)
 
@@ -103,6 +106,7 @@ def bench_surrogate(config: AppConfig) -> dict[str, Any]:
     }
     figures = _figures(config, report, held_out, fitted, designs)
     figures |= {
+        "model": str(config.surrogate.model),
         "checkpoint": checkpoint_or_reference(config),
         "evaluation": str(evaluation_folder),
         "training": training,
@@ -145,7 +149,7 @@ def _fit(
     designs: Sequence[str],
     trials: int,
     simulation: tuple[PoolOnDemand, ResultStore, JobCounts],
-) -> CourseSurrogate:
+) -> Surrogate:
     """Simulate every design on ``courses`` training courses of its own (on the pool,
     through the store), then fit."""
     pool, store, counts = simulation
@@ -168,17 +172,18 @@ def _fit(
     finally:
         bar.close()
     means = np.array([r.mean for r in results]).reshape(courses, len(designs))
-    space = make_design_space(config)
-    return CourseSurrogate.fit(
-        grids, means, designs, space.modules, config.train.terrain.observation, seed
-    )
+    modules = make_design_space(config).modules
+    if config.surrogate.model is SurrogateModel.network:
+        return NetworkSurrogate.fit(grids, means, designs, modules, config.dqn, seed)
+    observation = config.train.terrain.observation
+    return CourseSurrogate.fit(grids, means, designs, modules, observation, seed)
 
 
 def _figures(
     config: AppConfig,
     report: EvaluationReport,
     held_out: HeldOut,
-    fitted: Mapping[int, CourseSurrogate],
+    fitted: Mapping[int, Surrogate],
     designs: Sequence[str],
 ) -> dict[str, Any]:
     """Per class and over classes: each ranker's measures, the surrogate's per seed (mean
@@ -275,6 +280,7 @@ def _log(config: AppConfig, figures: Mapping[str, Any], plot: Path) -> None:
     name = f"surrogate__{time.strftime('%Y%m%d-%H%M%S')}"
     params = {
         "simulations": str(config.surrogate.simulations),
+        "model": str(config.surrogate.model),
         "seeds": str(config.surrogate.seeds),
         "checkpoint": str(figures["checkpoint"]),
     }
