@@ -6,9 +6,9 @@ profile of the same observation grid the network sees (``surrogate.model=trees``
 Q-network's own architecture regressed on the same table (``surrogate.model=network``).
 Each of ``surrogate.seeds`` fits one on courses of its own from ``train.terrain``, with
 every valid design simulated on each, ``surrogate.simulations`` simulations in all, at the
-training's trials per simulation. Both
-are judged as ``evaluate`` judges the selector: on its held-out courses, against its
-ground truth, beside its noise floor and class constant, paired by course. The evaluation
+training's trials per simulation. Surrogate and selector are judged as ``evaluate``
+judges the selector: on its held-out courses, against its ground truth, beside its noise
+floor and class constant, paired by course. The evaluation
 runs first (from the simulation cache when it holds the truth), and the surrogate's
 training simulations go through the same cache, so a second run simulates nothing.
 """
