@@ -14,7 +14,7 @@ import pytest
 
 from designrl.apps.evaluation_run import class_presets
 from designrl.config.loading import load_config
-from designrl.config.schema import AppConfig, SurrogateModel
+from designrl.config.schema import AppConfig
 from designrl.errors import UsageError
 from designrl.evaluate.comparison import BASELINES, CLASS_CONSTANT, NOISE_FLOOR, Evaluation
 from designrl.evaluate.measures import course_knowledge
@@ -332,7 +332,7 @@ def test_bench_surrogate_fits_on_its_own_courses_and_is_judged_beside_the_select
     from designrl.apps.bench.surrogate import bench_surrogate
 
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    config = _fast(
+    overrides = (
         "evaluation=small",
         "evaluation.classes=[low,high]",
         "evaluation.truth_trials=2",
@@ -346,6 +346,7 @@ def test_bench_surrogate_fits_on_its_own_courses_and_is_judged_beside_the_select
         f"logger.tracking_uri={store}",
         "ray.num_actors=2",
     )
+    config = _fast(*overrides)
     figures = bench_surrogate(config)
     assert figures["training"]["courses_per_seed"] == 25
     assert figures["training"]["simulated"] == 2 * 300 and figures["training"]["cached"] == 0
@@ -389,11 +390,10 @@ def test_bench_surrogate_fits_on_its_own_courses_and_is_judged_beside_the_select
     again = bench_surrogate(config)
     assert again["training"]["simulated"] == 0 and again["training"]["cached"] == 2 * 300
     assert again["by_class"] == figures["by_class"]
-    # The network on the same courses: nothing simulated, another model's figures.
+    # The network on the same courses, seen on a coarser grid than the selector's: nothing
+    # simulated (the maps are the same), the held-out courses gridded as its training's.
     network = bench_surrogate(
-        dataclasses.replace(
-            config, surrogate=dataclasses.replace(config.surrogate, model=SurrogateModel.network)
-        )
+        _fast(*overrides, "surrogate.model=network", "train.terrain.observation.shape=[25,10]")
     )
     assert network["model"] == "network" and figures["model"] == "trees"
     assert network["training"]["simulated"] == 0

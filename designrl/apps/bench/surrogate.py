@@ -127,7 +127,8 @@ HeldOut = Mapping[str, list[tuple[np.ndarray, dict[str, float]]]]
 
 
 def _held_out(config: AppConfig, report: EvaluationReport) -> HeldOut:
-    """The evaluation's held-out courses, gridded as it gridded them, with its truth."""
+    """The evaluation's held-out courses with its truth, gridded as the surrogates' training
+    courses are (``train.terrain.observation``: a surrogate reads the grid it was fit on)."""
     presets = class_presets(config)
     truth: dict[tuple[str, int], dict[str, float]] = {}
     seeds: dict[tuple[str, int], int] = {}
@@ -137,7 +138,7 @@ def _held_out(config: AppConfig, report: EvaluationReport) -> HeldOut:
     held: dict[str, list[tuple[np.ndarray, dict[str, float]]]] = {}
     for (terrain_class, index), means in sorted(truth.items(), key=lambda kv: kv[0][1]):
         terrain = dataclasses.replace(presets[terrain_class], seed=seeds[(terrain_class, index)])
-        grid = observation_grid(generate_height_map(terrain), terrain.observation)
+        grid = observation_grid(generate_height_map(terrain), config.train.terrain.observation)
         held.setdefault(terrain_class, []).append((grid, means))
     return held
 
