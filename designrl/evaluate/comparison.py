@@ -24,6 +24,7 @@ from designrl.evaluate.measures import (
     regret,
     spearman,
     top_k,
+    verdict,
 )
 from designrl.rl.episodes import EpisodePool, course_seed
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
@@ -720,8 +721,7 @@ class Evaluation:
                 continue
             theirs = np.array([m.regret_top1 for m in rows[other]])
             mean, low, high = paired_bootstrap(mine - theirs, self.settings.bootstrap, rng)
-            verdict = "better" if high < 0 else "worse" if low > 0 else "tie"
-            found.append(PairedComparison(other, mean, low, high, len(mine), verdict))
+            found.append(PairedComparison(other, mean, low, high, len(mine), verdict(low, high)))
         return tuple(found)
 
     def _hand_rule(self, max_height: float) -> list[str]:

@@ -106,3 +106,9 @@ def paired_bootstrap(
     tail = (1 - level) / 2 * 100
     low, high = np.percentile(means, [tail, 100 - tail])
     return float(x.mean()), float(low), float(high)
+
+
+def verdict(low: float, high: float) -> str:
+    """A paired difference's verdict from its interval (the first ranker's minus the
+    other's regret): ``better`` below 0, ``worse`` above, else ``tie``."""
+    return "better" if high < 0 else "worse" if low > 0 else "tie"

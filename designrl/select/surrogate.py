@@ -67,6 +67,27 @@ def design_features(design: str, modules: Sequence[str]) -> np.ndarray:
     return onehot
 
 
+def _checked_table(
+    grids: Sequence[np.ndarray], means: np.ndarray, designs: Sequence[str], min_courses: int
+) -> np.ndarray:
+    """``means`` as a float (courses, designs) table, one row per grid; else ValueError."""
+    table = np.asarray(means, dtype=np.float64)
+    if table.shape != (len(grids), len(designs)) or len(grids) < min_courses:
+        courses = "courses" if min_courses <= 1 else f"courses >= {min_courses}"
+        raise ValueError(
+            f"means must be ({courses}, designs) = ({len(grids)}, {len(designs)}), "
+            f"got {table.shape}"
+        )
+    return table
+
+
+def _design_states(designs: Sequence[str], modules: Sequence[str]) -> torch.Tensor:
+    """The network surrogate's state input: each design's one-hot, one row per design."""
+    return torch.tensor(
+        np.stack([design_features(d, modules) for d in designs]), dtype=torch.float32
+    )
+
+
 @dataclass
 class CourseSurrogate:
     """Mean distance (m) of a design on a course, from the course's features and the
@@ -89,12 +110,7 @@ class CourseSurrogate:
     ) -> CourseSurrogate:
         """Fit on ``means[course, design]``, the simulated mean distance of each of
         ``designs`` (written in the letters ``modules``) on the course of ``grids[course]``."""
-        means = np.asarray(means, dtype=np.float64)
-        if means.shape != (len(grids), len(designs)):
-            raise ValueError(
-                f"means must be (courses, designs) = ({len(grids)}, {len(designs)}), "
-                f"got {means.shape}"
-            )
+        means = _checked_table(grids, means, designs, min_courses=1)
         surrogate = cls(
             tuple(designs),
             tuple(modules),
@@ -158,17 +174,11 @@ class NetworkSurrogate:
     ) -> NetworkSurrogate:
         """Fit on ``means[course, design]`` (as ``CourseSurrogate.fit``) with Adam at
         ``dqn.lr``, stopping when the loss on a tenth of the courses stops falling."""
-        means = np.asarray(means, dtype=np.float64)
-        if means.shape != (len(grids), len(designs)) or len(grids) < 2:
-            raise ValueError(
-                f"means must be (courses >= 2, designs) = ({len(grids)}, {len(designs)}), "
-                f"got {means.shape}"
-            )
+        # Two courses at least: one is held out to stop on.
+        means = _checked_table(grids, means, designs, min_courses=2)
         torch.manual_seed(seed)
         rng = np.random.default_rng(seed)
-        states = torch.tensor(
-            np.stack([design_features(d, modules) for d in designs]), dtype=torch.float32
-        )
+        states = _design_states(designs, modules)
         network = QNetwork(
             grids[0].shape,
             states.shape[1],
@@ -218,10 +228,10 @@ class NetworkSurrogate:
 
     def estimates(self, grid: np.ndarray) -> dict[str, float]:
         """Every design's estimated mean distance on one course."""
-        states = torch.tensor(np.stack([design_features(d, self.modules) for d in self.designs]))
+        states = _design_states(self.designs, self.modules)
         terrain = torch.tensor(np.asarray(grid, dtype=np.float32)).expand(len(self.designs), -1, -1)
         with torch.no_grad():
-            values = self.network(terrain, states.float())[:, 0].numpy()
+            values = self.network(terrain, states)[:, 0].numpy()
         return {
             d: float(v) * self.scale + self.mean for d, v in zip(self.designs, values, strict=True)
         }

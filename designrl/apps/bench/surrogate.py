@@ -8,9 +8,9 @@ Each of ``surrogate.seeds`` fits one on courses of its own from ``train.terrain`
 every valid design simulated on each, ``surrogate.simulations`` simulations in all, at the
 training's trials per simulation. Surrogate and selector are judged as ``evaluate``
 judges the selector: on its held-out courses, against its ground truth, beside its noise
-floor and class constant, paired by course. The evaluation
-runs first (from the simulation cache when it holds the truth), and the surrogate's
-training simulations go through the same cache, so a second run simulates nothing.
+floor and class constant, paired by course. The evaluation runs first (from the simulation
+cache when it holds the truth), and the surrogate's training simulations go through the
+same cache, so a second run simulates nothing.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from designrl.evaluate.comparison import (
     EvaluationReport,
     ranked_by,
 )
-from designrl.evaluate.measures import course_knowledge, paired_bootstrap
+from designrl.evaluate.measures import course_knowledge, paired_bootstrap, verdict
 from designrl.evaluate.plots import plot_surrogate
 from designrl.rl.rollouts import PoolOnDemand, make_rollout_pool
 from designrl.rl.simulation_jobs import JobCounts, SimulationJob, simulate_jobs, truth_seed
@@ -45,6 +45,7 @@ from designrl.runtime.tracking import MlflowTracker
 from designrl.select.reference import checkpoint_or_reference
 from designrl.select.surrogate import CourseSurrogate, NetworkSurrogate
 from designrl.sim.cache import ResultStore, close_store, open_store, simulator_key
+from designrl.sim.design import DesignSpace
 from designrl.sim.factory import make_design_space
 from designrl.sim.terrain import generate_height_map, observation_grid
 
@@ -89,7 +90,7 @@ def bench_surrogate(config: AppConfig) -> dict[str, Any]:
     pool = PoolOnDemand(lambda: make_rollout_pool(config)[0])
     try:
         fitted = {
-            seed: _fit(config, seed, courses, designs, trials, (pool, store, counts))
+            seed: _fit(config, seed, courses, space, trials, (pool, store, counts))
             for seed in settings.seeds
         }
     finally:
@@ -147,13 +148,14 @@ def _fit(
     config: AppConfig,
     seed: int,
     courses: int,
-    designs: Sequence[str],
+    space: DesignSpace,
     trials: int,
     simulation: tuple[PoolOnDemand, ResultStore, JobCounts],
 ) -> Surrogate:
     """Simulate every design on ``courses`` training courses of its own (on the pool,
     through the store), then fit."""
     pool, store, counts = simulation
+    designs = [str(d) for d in space.valid_designs()]
     jobs, grids = [], []
     for index in range(courses):
         terrain = dataclasses.replace(
@@ -173,11 +175,10 @@ def _fit(
     finally:
         bar.close()
     means = np.array([r.mean for r in results]).reshape(courses, len(designs))
-    modules = make_design_space(config).modules
     if config.surrogate.model is SurrogateModel.network:
-        return NetworkSurrogate.fit(grids, means, designs, modules, config.dqn, seed)
+        return NetworkSurrogate.fit(grids, means, designs, space.modules, config.dqn, seed)
     observation = config.train.terrain.observation
-    return CourseSurrogate.fit(grids, means, designs, modules, observation, seed)
+    return CourseSurrogate.fit(grids, means, designs, space.modules, observation, seed)
 
 
 def _figures(
@@ -248,8 +249,13 @@ def _paired(
     """The surrogate's regret minus another ranker's (per cent), with its interval."""
     other = np.array([m.regret_top1 for m in theirs])
     mean, low, high = paired_bootstrap((mine - other) * 100, config.evaluation.bootstrap, rng)
-    verdict = "better" if high < 0 else "worse" if low > 0 else "tie"
-    return {"mean": mean, "low": low, "high": high, "courses": len(other), "verdict": verdict}
+    return {
+        "mean": mean,
+        "low": low,
+        "high": high,
+        "courses": len(other),
+        "verdict": verdict(low, high),
+    }
 
 
 def _over_classes(by_class: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, float]]:
